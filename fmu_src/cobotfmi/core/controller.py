@@ -1,0 +1,185 @@
+"""The path-following controller (paper section III, eqs. 34-40).
+
+State of the error system, as functions of the cobot's path length s (prime = d/ds):
+
+    dR  = R - R_p(s_p),       dR' = T - T_p s_p'                          (34)
+    dR'' = kappa N - s_p'' T_p - (s_p')^2 kappa_p N_p
+
+with the inputs kappa N (perpendicular to T) and s_p'' (dynamic extension: the
+controller integrates s_p and s_p'). Writing both as projections of one input U,
+
+    s_p'' = T^T U  (36),   kappa N = (I - T T^T) U  (37),   y'' = M U + b  (38)
+
+with M = I - T T^T - T_p T^T and b = -(s_p')^2 kappa_p N_p. Then
+U = M^-1 (nu - b) (39) gives y'' = nu (40), and the outer loop nu = -K [dR; dR']
+places the poles of y'' = nu.
+
+M^-1 in closed form (Sherman-Morrison, M = I - (T + T_p) T^T): with c = T . T_p
+(det M = -c, reading notes, item 9) and w = nu - b,
+
+    s_p'' = -(T . w) / c,     kappa N = (I - T T^T)(w + s_p'' T_p).
+
+Near c = 0 (T perpendicular to T_p) this blows up; the controller bounds |c| from
+below by ``singularity_threshold`` (the command is then no longer exactly
+linearising) and says so in its output.
+"""
+
+import cmath
+import math
+
+import numpy as np
+
+from .errors import ControllerDesignError
+
+
+def gains_from_poles(poles):
+    """Outer-loop gains (k_p, k_d) of nu = -k_p dR - k_d dR' for one pole pair.
+
+    Each axis of y'' = nu then has the characteristic polynomial
+    lambda^2 + k_d lambda + k_p = (lambda - p1)(lambda - p2).
+
+    Parameters
+    ----------
+    poles : sequence of two numbers
+        Closed-loop poles per unit path length (1/m): two real numbers, or a complex
+        conjugate pair, all with negative real part.
+
+    Returns
+    -------
+    k_p : float
+        Position gain (1/m^2).
+    k_d : float
+        Velocity gain (1/m).
+
+    Raises
+    ------
+    ControllerDesignError
+        If the poles are not two, not finite, not a conjugate pair, or not in the open
+        left half-plane.
+
+    Examples
+    --------
+    >>> gains_from_poles([-2, -2])
+    (4.0, 4.0)
+    """
+    try:
+        p = [complex(x) for x in poles]
+    except (TypeError, ValueError):
+        raise ControllerDesignError(f"poles must be two numbers, got {poles!r}") from None
+    if len(p) != 2:
+        raise ControllerDesignError(
+            f"the double integrator y'' = nu needs exactly 2 poles per axis, got {len(p)}")
+    if not all(cmath.isfinite(x) for x in p):
+        raise ControllerDesignError(f"poles must be finite, got {poles!r}")
+    bad = [x for x in p if not x.real < 0.0]
+    if bad:
+        raise ControllerDesignError(
+            f"poles must lie in the open left half-plane (real part < 0) for the loop to be "
+            f"stable; got {[complex(b) if b.imag else b.real for b in bad]}")
+    if abs(p[0].imag) > 0.0 or abs(p[1].imag) > 0.0:
+        if abs(p[0] - p[1].conjugate()) > 1e-9 * max(1.0, abs(p[0])):
+            raise ControllerDesignError(
+                f"complex poles must come as a conjugate pair, got {poles!r}")
+    k_p = (p[0] * p[1]).real
+    k_d = -(p[0] + p[1]).real
+    return float(k_p), float(k_d)
+
+
+class ControlCommand:
+    """What the controller computes at one instant.
+
+    Attributes
+    ----------
+    kN : ndarray, shape (n,)
+        Commanded curvature vector kappa N (1/m), perpendicular to T, eq. (37).
+    s_p_ddot : float
+        s_p'' = d^2 s_p / d s^2 (1/m), eq. (36).
+    R_p, T_p, kN_p : ndarray
+        The reference point, tangent and curvature vector at s_p.
+    dR, dR_prime : ndarray
+        Configuration error and its path derivative, eq. (34).
+    margin : float
+        Singularity margin T . T_p (det M = -T . T_p).
+    limited : bool
+        True when |T . T_p| was below the threshold and the command was bounded.
+    """
+
+    __slots__ = ("kN", "s_p_ddot", "R_p", "T_p", "kN_p", "dR", "dR_prime", "margin", "limited")
+
+    def __init__(self, kN, s_p_ddot, R_p, T_p, kN_p, dR, dR_prime, margin, limited):
+        self.kN = kN
+        self.s_p_ddot = s_p_ddot
+        self.R_p = R_p
+        self.T_p = T_p
+        self.kN_p = kN_p
+        self.dR = dR
+        self.dR_prime = dR_prime
+        self.margin = margin
+        self.limited = limited
+
+
+def linearizing_input(T, T_p, kN_p, s_p_prime, nu, singularity_threshold=0.05):
+    """Feedback-linearising inputs (kappa N, s_p''), eqs. (36)-(39).
+
+    Returns
+    -------
+    kN : ndarray
+    s_p_ddot : float
+    margin : float
+        c = T . T_p.
+    limited : bool
+    """
+    c = float(T @ T_p)
+    limited = abs(c) < singularity_threshold
+    c_used = math.copysign(singularity_threshold, c) if limited else c
+    w = nu + (s_p_prime * s_p_prime) * kN_p  # w = nu - b
+    s_p_ddot = -float(T @ w) / c_used
+    v = w + s_p_ddot * T_p
+    kN = v - T * float(T @ v)
+    return kN, s_p_ddot, c, limited
+
+
+class PathFollowingController:
+    """Path-following controller of section III for a given path and outer loop.
+
+    Parameters
+    ----------
+    path : cobotfmi.core.paths.Path
+    poles : sequence of two numbers, optional
+        Closed-loop poles per unit path length (default a double pole at -2).
+    gains : (k_p, k_d), optional
+        Instead of poles: the outer-loop gains directly.
+    singularity_threshold : float
+        Smallest |T . T_p| used in M^-1 (default 0.05).
+    """
+
+    def __init__(self, path, poles=(-2.0, -2.0), gains=None, singularity_threshold=0.05):
+        self.path = path
+        self.k_p, self.k_d = gains_from_poles(poles) if gains is None else map(float, gains)
+        if not (self.k_p > 0.0 and self.k_d > 0.0):
+            raise ControllerDesignError(
+                f"outer-loop gains must both be positive for a stable loop, got "
+                f"k_p = {self.k_p}, k_d = {self.k_d}")
+        if not (0.0 < singularity_threshold < 1.0):
+            raise ControllerDesignError(
+                f"singularity_threshold must lie in (0, 1), got {singularity_threshold}")
+        self.singularity_threshold = float(singularity_threshold)
+
+    def command(self, R, T, s_p, s_p_prime):
+        """The control command for configuration R, allowed direction T and the
+        controller state (s_p, s_p'), eqs. (34)-(40)."""
+        ref = self.path.point(s_p)
+        dR = R - ref.R
+        dR_prime = T - ref.T * s_p_prime
+        nu = -self.k_p * dR - self.k_d * dR_prime
+        kN, s_p_ddot, margin, limited = linearizing_input(
+            T, ref.T, ref.kN, s_p_prime, nu, self.singularity_threshold)
+        return ControlCommand(kN, s_p_ddot, ref.R, ref.T, ref.kN, dR, dR_prime, margin, limited)
+
+    def initial_state(self, R, T, s_p=None, s_p_prime=None):
+        """Default s_p(0) (the closest point of the path to R) and s_p'(0) = T . T_p."""
+        if s_p is None:
+            s_p, _ = self.path.closest(np.asarray(R, dtype=float))
+        if s_p_prime is None:
+            s_p_prime = float(np.asarray(T, dtype=float) @ self.path.point(s_p).T)
+        return float(s_p), float(s_p_prime)

@@ -1,0 +1,278 @@
+"""A cobot at run time: its compiled kinematic maps plus its CVTs.
+
+The maps come from a *generated* module (see :mod:`cobotfmi.architecture`, which
+derives them symbolically from a declaration and prints them as plain Python), so
+this module needs nothing but numpy. A generated module defines:
+
+``NAME``, ``TASK_DIMENSION`` (n), ``JOINT_DIMENSION`` (N), ``CVT_COUNT`` (p)
+``TASK_COORDINATES``, ``JOINT_COORDINATES``: tuples of (name, unit, description)
+``PARAMETERS``: tuple of (name, default, unit, description, min, max)
+``CVTS``: tuple of CVT specifications (kind, name, coupling unit, [t map, dt map])
+``DOMAIN``, ``PARAMETER_CONDITIONS``: messages for the margins below
+``LENGTH_UNIT``: the unit of task-space path length
+functions of the configuration R and the parameter tuple p:
+``joint_map`` (N,), ``joint_jacobian`` (N, n), ``joint_jacobian_derivative`` (N, n, n),
+``transmission`` (p, 2, N) (a function of q), ``coupling_map`` (p, 2),
+``coupling_jacobians`` (p, 2, n), ``coupling_hessians`` (p, 2, n, n),
+``coupling_second_terms(R, T, p)`` (p, 2), ``domain_margins`` and ``parameter_margins(p)``
+(tuples that must be positive).
+"""
+
+import math
+
+import numpy as np
+
+from .cvt import TangentMapCVT, TetrahedralCVT, Wheel
+from .errors import ArchitectureError, SingularConfigurationError
+from .geometry import as_finite_vector, check_unit_tangent
+from .transforms import (
+    coupling_curvature_from_second_term,
+    orient,
+    signed_curvature,
+    task_tangent_from_couplings,
+)
+
+#: Domain margins at or below this value count as outside the domain.
+DOMAIN_TOLERANCE = 1e-12
+
+
+def make_cvt(spec):
+    """Build a CVT object from a generated specification tuple."""
+    kind, name = spec[0], spec[1]
+    if kind == "wheel":
+        return Wheel(name=name)
+    if kind == "tetrahedral":
+        return TetrahedralCVT(name=name)
+    if kind == "tangent_map":
+        return TangentMapCVT(spec[3], spec[4], name=name, coupling_unit=spec[2])
+    raise ArchitectureError(f"unknown CVT kind {kind!r}; expected 'wheel', 'tetrahedral' "
+                            "or 'tangent_map'")
+
+
+class TangentEstimate:
+    """The allowed direction T computed from the steering angles.
+
+    Attributes
+    ----------
+    T : ndarray, shape (n,)
+        Unit tangent in task space, oriented continuously.
+    disagreement : float
+        Smallest singular value of the stacked constraints (0 unless redundant).
+    margin : float
+        Next-smallest singular value (near zero: the CVTs leave more than one
+        direction free).
+    """
+
+    __slots__ = ("T", "disagreement", "margin")
+
+    def __init__(self, T, disagreement, margin):
+        self.T = T
+        self.disagreement = disagreement
+        self.margin = margin
+
+
+class CobotKinematics:
+    """Kinematics of one cobot: maps between task, joint, coupling and steering space.
+
+    Parameters
+    ----------
+    maps : module
+        A generated kinematic-maps module (see the module docstring).
+    parameters : dict, optional
+        Values of the architecture's parameters by name; defaults otherwise.
+
+    Raises
+    ------
+    ArchitectureError
+        On an unknown parameter name, a value outside its [min, max], or a violated
+        parameter condition (for example two coincident Scooter wheels).
+    """
+
+    def __init__(self, maps, parameters=None):
+        self.maps = maps
+        self.name = maps.NAME
+        self.n = maps.TASK_DIMENSION
+        self.N = maps.JOINT_DIMENSION
+        self.cvts = [make_cvt(spec) for spec in maps.CVTS]
+        self.p = len(self.cvts)
+        self.redundant = self.p >= self.n
+        self.parameter_names = tuple(spec[0] for spec in maps.PARAMETERS)
+        self.parameters = self._parameter_tuple(parameters or {})
+        self._coupling_jacobians = maps.coupling_jacobians
+        self._coupling_second_terms = maps.coupling_second_terms
+
+    def _parameter_tuple(self, given):
+        unknown = sorted(set(given) - set(self.parameter_names))
+        if unknown:
+            raise ArchitectureError(
+                f"{self.name}: unknown parameter(s) {unknown}; expected some of "
+                f"{list(self.parameter_names)}")
+        values = []
+        for name, default, unit, _description, low, high in self.maps.PARAMETERS:
+            value = float(given.get(name, default))
+            if not math.isfinite(value):
+                raise ArchitectureError(f"{self.name}: parameter {name} must be finite, got {value}")
+            if (low is not None and value < low) or (high is not None and value > high):
+                raise ArchitectureError(
+                    f"{self.name}: parameter {name} = {value} {unit} is outside its range "
+                    f"[{low}, {high}]")
+            values.append(value)
+        values = tuple(values)
+        for margin, message in zip(self.maps.parameter_margins(values),
+                                   self.maps.PARAMETER_CONDITIONS):
+            if not margin > DOMAIN_TOLERANCE:
+                raise ArchitectureError(f"{self.name}: invalid parameters: {message}")
+        return values
+
+    # -- configuration-level maps -------------------------------------------------
+
+    def check_configuration(self, R):
+        """Return R as a float array after checking it is finite and in the domain.
+
+        Raises
+        ------
+        SingularConfigurationError
+            If R is outside the domain of the kinematic maps (e.g. the jib at r = 0).
+        """
+        R = as_finite_vector(R, f"{self.name} configuration R", self.n)
+        for margin, message in zip(self.maps.domain_margins(R, self.parameters),
+                                   self.maps.DOMAIN):
+            if not margin > DOMAIN_TOLERANCE:
+                raise SingularConfigurationError(
+                    f"{self.name}: configuration R = {R.tolist()} is singular: {message}")
+        return R
+
+    def joint_coordinates(self, R):
+        """q = L(R), eq. (5)."""
+        return np.array(self.maps.joint_map(R, self.parameters))
+
+    def coupling_coordinates(self, R):
+        """r_i = M_i(L(R)), eq. (12), shape (p, 2)."""
+        return np.array(self.maps.coupling_map(R, self.parameters))
+
+    def joint_jacobian(self, R):
+        """J = dL/dR, eq. (6), shape (N, n)."""
+        return np.array(self.maps.joint_jacobian(R, self.parameters))
+
+    def joint_jacobian_derivative(self, R):
+        """dJ/dR with [i, j, k] = d J_ij / d R_k, eq. (10), shape (N, n, n)."""
+        return np.array(self.maps.joint_jacobian_derivative(R, self.parameters))
+
+    def transmission_matrices(self, q):
+        """D_i = dM_i/dq, eq. (14), shape (p, 2, N)."""
+        return np.array(self.maps.transmission(q, self.parameters))
+
+    def coupling_jacobians(self, R):
+        """J_i = dr_i/dR = D_i J, eq. (16), shape (p, 2, n)."""
+        return np.array(self._coupling_jacobians(R, self.parameters))
+
+    def coupling_jacobian_derivatives(self, R):
+        """dJ_i/dR with [i, a, j, k] = d (J_i)_aj / d R_k, shape (p, 2, n, n)."""
+        return np.array(self.maps.coupling_hessians(R, self.parameters))
+
+    def coupling_second_terms(self, R, T):
+        """h_i = T^T (dJ_i/dR) T of eqs. (10), (18), shape (p, 2)."""
+        return np.array(self._coupling_second_terms(R, T, self.parameters))
+
+    # -- steering space -----------------------------------------------------------
+
+    def coupling_tangents(self, phi):
+        """t_i(phi_i) for every CVT, shape (p, 2) (eq. 25 for a tetrahedral CVT)."""
+        return np.array([cvt.tangent(angle) for cvt, angle in zip(self.cvts, phi)])
+
+    def task_tangent(self, R, phi, reference=None):
+        """Allowed direction T in task space from the steering angles (section II-E).
+
+        T spans the null space of the rows (W t_i)^T J_i (eqs. 27-31 in task space,
+        with J_i = D_i J by eq. 16); for a redundant cobot it is the least-squares
+        null vector (reading notes, item 5).
+
+        Parameters
+        ----------
+        R : ndarray, shape (n,)
+        phi : ndarray, shape (p,)
+            Steering angles (rad).
+        reference : ndarray, shape (n,), optional
+            The previous allowed direction: T is oriented to agree with it. Without
+            one, T is oriented so that the first CVT rolls forward (u_1 > 0).
+
+        Returns
+        -------
+        TangentEstimate
+        """
+        J = self._coupling_jacobians(R, self.parameters)
+        tangents = [cvt.tangent(angle) for cvt, angle in zip(self.cvts, phi)]
+        T, disagreement, margin = task_tangent_from_couplings(tangents, J)
+        if reference is None:
+            J1 = np.asarray(J[0])
+            reference = J1.T @ tangents[0]
+        return TangentEstimate(orient(T, reference), disagreement, margin)
+
+    def steering_angles(self, R, T, near=None):
+        """Steering angles phi_i (rad) whose CVTs all roll forward along T.
+
+        The inverse of :meth:`task_tangent`: t_i(phi_i) is parallel to +J_i T
+        (eq. 17), so that u_i > 0 for a positive path speed.
+
+        Parameters
+        ----------
+        near : ndarray, shape (p,), optional
+            Choose each angle within pi of this one (for continuity).
+        """
+        T = check_unit_tangent(T, "T", self.n)
+        J = self._coupling_jacobians(R, self.parameters)
+        phi = np.empty(self.p)
+        for i, cvt in enumerate(self.cvts):
+            phi[i] = cvt.steering_angle(np.asarray(J[i]) @ T,
+                                        None if near is None else near[i])
+        return phi
+
+    def coupling_speeds(self, R, T, s_dot, phi):
+        """Signed coupling speeds u_i = t_i(phi_i)^T J_i T s_dot (text after eq. 26).
+
+        Positive when CVT i moves along +t_i(phi_i); in coupling units per second.
+        """
+        J = np.array(self._coupling_jacobians(R, self.parameters))
+        tangents = self.coupling_tangents(phi)
+        return np.einsum("ia,iaj,j->i", tangents, J, T) * s_dot
+
+    def steering_rates(self, R, T, kN, s_dot, phi):
+        """Steering rates phi_dot_i (rad/s) that realise the curvature kappa N.
+
+        For each CVT: t_i by eq. (17), kappa_i n_i by eq. (18), the signed curvature
+        kappa_i = t_i x kappa_i n_i (eq. 19), the coupling speed u_i, and
+        phi_dot_i = u_i kappa_i / (d beta_i / d phi_i) (eqs. 22, 26 corrected), with
+        kappa_i counted along +t_i(phi_i).
+
+        A CVT that does not move (J_i T = 0, e.g. a Scooter wheel at the centre of
+        rotation) has no defined coupling curvature; its steering rate is 0.
+
+        Parameters
+        ----------
+        R : ndarray, shape (n,)
+        T : ndarray, shape (n,)
+            Unit allowed direction, oriented so that R_dot = T s_dot.
+        kN : ndarray, shape (n,)
+            Desired curvature vector, perpendicular to T (1/length unit).
+        s_dot : float
+            Path speed (length unit/s).
+        phi : ndarray, shape (p,)
+            Current steering angles (rad).
+        """
+        J = self._coupling_jacobians(R, self.parameters)
+        H = self._coupling_second_terms(R, T, self.parameters)
+        rates = np.zeros(self.p)
+        for i, cvt in enumerate(self.cvts):
+            J_i = np.asarray(J[i])
+            r_prime = J_i @ T
+            speed_ratio = math.hypot(r_prime[0], r_prime[1])
+            if speed_ratio < 1e-12:
+                continue
+            t_i = r_prime / speed_ratio
+            kn_i = coupling_curvature_from_second_term(J_i, np.asarray(H[i]), T, kN)
+            kappa_i = signed_curvature(t_i, kn_i)
+            t_phi = cvt.tangent(phi[i])
+            direction = 1.0 if float(t_phi @ t_i) >= 0.0 else -1.0
+            u_i = direction * speed_ratio * s_dot
+            rates[i] = cvt.steering_rate(phi[i], u_i, direction * kappa_i)
+        return rates

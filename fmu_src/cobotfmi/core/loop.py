@@ -1,0 +1,168 @@
+"""The two halves of the closed loop of Fig. 7: the steering controller and the cobot.
+
+:class:`SteeringController` is the controller in task space plus the curvature
+transformations: from measured steering angles phi and configuration R it forms T
+(forward tangent transformation), the command kappa N (section III) and the
+steering rates phi_dot (eqs. 17-19, 22, 26). :class:`CobotPlant` is the cobot
+model in steering space: it integrates phi from phi_dot and R from R_dot = T s_dot.
+Both are used by the reference simulator and by the FMUs.
+"""
+
+import math
+
+import numpy as np
+
+from .errors import CobotValueError
+from .geometry import as_finite_vector
+
+
+class SteeringOutput:
+    """Result of :meth:`SteeringController.evaluate`.
+
+    Attributes
+    ----------
+    steering_rates : ndarray, shape (p,)
+        phi_dot (rad/s).
+    T : ndarray, shape (n,)
+        Allowed direction computed from phi.
+    command : ControlCommand
+    disagreement : float
+        Smallest singular value of the CVT constraints (0 unless redundant).
+    s_p_rate, s_p_prime_rate : float
+        d s_p/dt = s_p' s_dot and d s_p'/dt = s_p'' s_dot: the controller's own state
+        equations (dynamic extension).
+    rate_limited : bool
+        True when a steering rate was clipped to the limit.
+    """
+
+    __slots__ = ("steering_rates", "T", "command", "disagreement", "s_p_rate",
+                 "s_p_prime_rate", "rate_limited")
+
+    def __init__(self, steering_rates, T, command, disagreement, s_p_rate, s_p_prime_rate,
+                 rate_limited):
+        self.steering_rates = steering_rates
+        self.T = T
+        self.command = command
+        self.disagreement = disagreement
+        self.s_p_rate = s_p_rate
+        self.s_p_prime_rate = s_p_prime_rate
+        self.rate_limited = rate_limited
+
+
+class SteeringController:
+    """Path-following steering controller for one cobot (Fig. 7, left).
+
+    Parameters
+    ----------
+    kinematics : CobotKinematics
+    controller : PathFollowingController
+    agreement_gain : float
+        For a redundant cobot, the low-level controller that keeps the CVTs agreeing
+        on one allowed direction (section IV-B): each steering angle is also driven
+        towards the one its CVT would have for the consensus T, at this rate per unit
+        path length (1/m). Zero when the CVTs agree, so it does not change the
+        linearised loop. Ignored for non-redundant cobots.
+    steering_rate_limit : float
+        Largest |phi_dot| (rad/s) commanded; inf for none.
+    """
+
+    def __init__(self, kinematics, controller, agreement_gain=10.0, steering_rate_limit=math.inf):
+        if not (agreement_gain >= 0.0 and math.isfinite(agreement_gain)):
+            raise CobotValueError(f"agreement_gain must be finite and >= 0, got {agreement_gain}")
+        if not steering_rate_limit > 0.0:
+            raise CobotValueError(f"steering_rate_limit must be > 0 rad/s, got {steering_rate_limit}")
+        if controller.path.dimension != kinematics.n:
+            raise CobotValueError(
+                f"the path is {controller.path.dimension}-dimensional but the {kinematics.name} "
+                f"task space has dimension {kinematics.n}")
+        self.kinematics = kinematics
+        self.controller = controller
+        self.agreement_gain = float(agreement_gain)
+        self.steering_rate_limit = float(steering_rate_limit)
+
+    def evaluate(self, R, phi, s_dot, s_p, s_p_prime, T_reference=None):
+        """Steering rates and controller-state derivatives at one instant."""
+        kin = self.kinematics
+        estimate = kin.task_tangent(R, phi, T_reference)
+        T = estimate.T
+        command = self.controller.command(R, T, s_p, s_p_prime)
+        rates = kin.steering_rates(R, T, command.kN, s_dot, phi)
+        if kin.redundant and self.agreement_gain > 0.0:
+            rates = rates + (self.agreement_gain * abs(s_dot)) * self.agreement_errors(R, T, phi)
+        limited = False
+        limit = self.steering_rate_limit
+        if limit < math.inf and np.any(np.abs(rates) > limit):
+            rates = np.clip(rates, -limit, limit)
+            limited = True
+        return SteeringOutput(rates, T, command, estimate.disagreement, s_p_prime * s_dot,
+                              command.s_p_ddot * s_dot, limited)
+
+    def agreement_errors(self, R, T, phi):
+        """phi_i* - phi_i (rad), with phi_i* the steering angle that makes CVT i agree
+        with T (rolling in the same sense as now)."""
+        kin = self.kinematics
+        J = kin.coupling_jacobians(R)
+        errors = np.zeros(kin.p)
+        for i, cvt in enumerate(kin.cvts):
+            direction = J[i] @ T
+            if math.hypot(direction[0], direction[1]) < 1e-12:
+                continue
+            t_phi = cvt.tangent(phi[i])
+            if float(t_phi @ direction) < 0.0:
+                direction = -direction
+            errors[i] = cvt.steering_angle(direction, near=phi[i]) - phi[i]
+        return errors
+
+
+class CobotPlant:
+    """The cobot model in steering space (Fig. 7, right).
+
+    State: configuration R (task units) and steering angles phi (rad). Inputs, held
+    constant over a step: steering rates phi_dot (rad/s) and the operator's path
+    speed s_dot. Over a step of length h, phi(t) = phi + phi_dot (t - t0) exactly and
+    R_dot = T(R, phi(t)) s_dot is integrated by classical Runge-Kutta (fourth order)
+    with ``substeps`` stages per step. T keeps its orientation continuous.
+
+    Parameters
+    ----------
+    kinematics : CobotKinematics
+    R0 : array_like, shape (n,)
+    phi0 : array_like, shape (p,)
+    substeps : int
+    """
+
+    def __init__(self, kinematics, R0, phi0, substeps=1):
+        self.kinematics = kinematics
+        self.R = kinematics.check_configuration(R0)
+        self.phi = as_finite_vector(phi0, "initial steering angles phi", kinematics.p)
+        if not (isinstance(substeps, int) and substeps >= 1):
+            raise CobotValueError(f"substeps must be a positive integer, got {substeps!r}")
+        self.substeps = substeps
+        estimate = kinematics.task_tangent(self.R, self.phi)
+        self.T = estimate.T
+        self.disagreement = estimate.disagreement
+
+    def tangent(self, R, phi):
+        """Allowed direction at (R, phi), oriented like the current T."""
+        return self.kinematics.task_tangent(R, phi, self.T).T
+
+    def step(self, h, steering_rates, s_dot):
+        """Advance the state by h seconds with the inputs held constant."""
+        kin = self.kinematics
+        dt = h / self.substeps
+        R, phi = self.R, self.phi
+        for _ in range(self.substeps):
+            half = phi + steering_rates * (0.5 * dt)
+            end = phi + steering_rates * dt
+            k1 = self.tangent(R, phi)
+            k2 = self.tangent(R + (0.5 * dt * s_dot) * k1, half)
+            k3 = self.tangent(R + (0.5 * dt * s_dot) * k2, half)
+            k4 = self.tangent(R + (dt * s_dot) * k3, end)
+            R = R + (dt * s_dot / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            phi = end
+            kin.check_configuration(R)
+            self.T = k4
+        self.R, self.phi = R, phi
+        estimate = kin.task_tangent(R, phi, self.T)
+        self.T = estimate.T
+        self.disagreement = estimate.disagreement

@@ -1,0 +1,120 @@
+"""Scenarios: a cobot, its initial state, a path, an operator and an outer loop.
+
+A :class:`Scenario` is plain data; :meth:`Scenario.build` turns it into the run-time
+objects of the core (kinematics, path, operator model, steering controller,
+initial state). The paper's scenarios are in :mod:`cobotfmi.scenarios`.
+"""
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .core.controller import PathFollowingController
+from .core.errors import CobotValueError
+from .core.geometry import check_unit_tangent
+from .core.loop import SteeringController
+from .core.operator import make_operator
+from .core.paths import make_path
+
+
+@dataclass
+class Scenario:
+    """A closed-loop scenario.
+
+    Parameters
+    ----------
+    name : str
+    architecture : cobotfmi.architecture.Architecture
+    R0 : list of float
+        Initial configuration (task units).
+    path : dict
+        Path specification for :func:`cobotfmi.core.paths.make_path`.
+    operator : dict
+        Operator specification for :func:`cobotfmi.core.operator.make_operator`.
+    duration : float
+        Simulated time (s).
+    parameters : dict
+        Architecture parameter values (defaults otherwise).
+    phi0 : list of float, optional
+        Initial steering angles (rad). Without them, ``T0`` decides.
+    T0 : list of float, optional
+        Initial allowed direction; the steering angles are the ones that give it with
+        every CVT rolling forward.
+    poles : (float, float)
+        Outer-loop poles per unit path length (default a double pole at -2).
+    s_p0, s_p_prime0 : float, optional
+        Initial controller state; defaults: closest path point and T(0) . T_p.
+    agreement_gain : float
+        Low-level CVT agreement gain (1/m), redundant cobots only.
+    steering_rate_limit : float
+        rad/s; inf for none.
+    singularity_threshold : float
+        Smallest |T . T_p| used by the linearising controller.
+    output_interval : float
+        Sampling interval of results (s).
+    description : str
+    figures : tuple of str
+        Which paper-style figures to draw ("plane", "error", "task3d", "coupling").
+    """
+
+    name: str
+    architecture: object
+    R0: list
+    path: dict
+    operator: dict
+    duration: float
+    parameters: dict = field(default_factory=dict)
+    phi0: list | None = None
+    T0: list | None = None
+    poles: tuple = (-2.0, -2.0)
+    s_p0: float | None = None
+    s_p_prime0: float | None = None
+    agreement_gain: float = 10.0
+    steering_rate_limit: float = math.inf
+    singularity_threshold: float = 0.05
+    output_interval: float = 0.01
+    description: str = ""
+    figures: tuple = ("plane",)
+
+    def build(self):
+        """The run-time objects of this scenario (a :class:`BuiltScenario`)."""
+        kinematics = self.architecture.kinematics(self.parameters)
+        R0 = kinematics.check_configuration(self.R0)
+        if self.phi0 is not None:
+            phi0 = np.asarray(self.phi0, dtype=float)
+            if phi0.shape != (kinematics.p,) or not np.all(np.isfinite(phi0)):
+                raise CobotValueError(
+                    f"{self.name}: phi0 must be {kinematics.p} finite angles, got {self.phi0}")
+        elif self.T0 is not None:
+            T0 = check_unit_tangent(self.T0, "T0", kinematics.n)
+            phi0 = kinematics.steering_angles(R0, T0)
+        else:
+            raise CobotValueError(f"{self.name}: give either phi0 or T0")
+        if not (self.duration > 0.0 and math.isfinite(self.duration)):
+            raise CobotValueError(f"{self.name}: duration must be positive, got {self.duration}")
+        T0 = kinematics.task_tangent(R0, phi0).T
+        path = make_path(self.path, kinematics.n)
+        controller = PathFollowingController(path, poles=self.poles,
+                                             singularity_threshold=self.singularity_threshold)
+        s_p0, s_p_prime0 = controller.initial_state(R0, T0, self.s_p0, self.s_p_prime0)
+        steering = SteeringController(kinematics, controller, self.agreement_gain,
+                                      self.steering_rate_limit)
+        return BuiltScenario(self, kinematics, path, make_operator(self.operator), steering,
+                             R0, phi0, T0, s_p0, s_p_prime0)
+
+
+@dataclass
+class BuiltScenario:
+    """The run-time objects of a scenario."""
+
+    scenario: Scenario
+    kinematics: object
+    path: object
+    operator: object
+    steering: object
+    R0: np.ndarray
+    phi0: np.ndarray
+    T0: np.ndarray
+    s_p0: float
+    s_p_prime0: float

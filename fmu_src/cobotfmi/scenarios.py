@@ -1,0 +1,106 @@
+"""The paper's scenarios (section IV), with the parameters the paper leaves open fixed.
+
+``SCENARIOS`` maps a name to a :class:`~cobotfmi.scenario.Scenario`:
+
+``jib-line`` (Fig. 8)
+    rho = 1; R(0) = (1.5, 0) heading +y; the line through the origin at 45 degrees;
+    s_p(0) = R(0) . T_p, s_p'(0) = T(0) . T_p; the paper's speed ramp; 10 s.
+``jib-circle`` (Fig. 9)
+    as above, following the unit circle about the origin counter-clockwise from
+    (1, 0); s_p(0) = 0, s_p'(0) = 1.
+``scooter-helix`` (Figs. 10-12)
+    l_i = 0.5 (cos 2 pi (i-1)/3, sin 2 pi (i-1)/3) m; R(0) = (1.5, 0, pi/2); all
+    wheels heading +y (phi_i = pi/2, fixed frame); helix R_p(sigma) =
+    (cos sigma, sin sigma, pi/2 + sigma), s_p = sqrt(2) sigma; s_p(0) = 0,
+    s_p'(0) = T(0) . T_p(0); constant speed 1; 12 s.
+``unicycle-spline``
+    a closed C2 spline through six waypoints around an oval, started outside it
+    heading +y, with a speed table; 15 s.
+
+Every scenario uses a double outer-loop pole at -2 per unit path length
+(nu = -4 dR - 4 dR').
+"""
+
+import math
+
+from .cobots import JIB, SCOOTER, UNICYCLE
+from .scenario import Scenario
+
+SQRT_HALF = math.sqrt(0.5)
+
+SCENARIOS = {}
+
+
+def _register(scenario):
+    SCENARIOS[scenario.name] = scenario
+    return scenario
+
+
+_register(Scenario(
+    name="jib-line",
+    description="Jib cobot following a line at 45 degrees (paper Fig. 8).",
+    architecture=JIB,
+    parameters={"rho": 1.0},
+    R0=[1.5, 0.0],
+    T0=[0.0, 1.0],
+    path={"type": "line", "point": [0.0, 0.0], "direction": [1.0, 1.0]},
+    s_p0=1.5 * SQRT_HALF,
+    s_p_prime0=SQRT_HALF,
+    operator={"type": "ramp"},
+    duration=10.0,
+    figures=("plane",),
+))
+
+_register(Scenario(
+    name="jib-circle",
+    description="Jib cobot following the unit circle about the origin (paper Fig. 9).",
+    architecture=JIB,
+    parameters={"rho": 1.0},
+    R0=[1.5, 0.0],
+    T0=[0.0, 1.0],
+    path={"type": "circle", "center": [0.0, 0.0], "radius": 1.0},
+    s_p0=0.0,
+    s_p_prime0=1.0,
+    operator={"type": "ramp"},
+    duration=10.0,
+    figures=("plane",),
+))
+
+_register(Scenario(
+    name="scooter-helix",
+    description="Scooter following a helix in (x, y, theta) (paper Figs. 10-12).",
+    architecture=SCOOTER,
+    R0=[1.5, 0.0, math.pi / 2],
+    phi0=[math.pi / 2] * 3,
+    path={"type": "helix", "center": [0.0, 0.0, math.pi / 2], "radius": 1.0,
+          "rise_per_radian": 1.0},
+    s_p0=0.0,
+    operator={"type": "constant", "speed": 1.0},
+    duration=12.0,
+    figures=("error", "task3d", "coupling"),
+))
+
+_register(Scenario(
+    name="unicycle-spline",
+    description="Unicycle following a closed spline through six waypoints, started off the path.",
+    architecture=UNICYCLE,
+    R0=[2.6, -1.0],
+    T0=[0.0, 1.0],
+    path={"type": "spline", "closed": True,
+          "waypoints": [[2.0, 0.0], [1.0, 1.5], [-1.0, 1.5], [-2.0, 0.0], [-1.0, -1.5], [1.0, -1.5]]},
+    operator={"type": "table", "times": [0.0, 3.0, 6.0, 10.0, 15.0],
+              "speeds": [0.3, 1.0, 1.5, 0.8, 1.0]},
+    duration=15.0,
+    figures=("plane",),
+))
+
+#: The scenarios of the paper itself (Figs. 8-12).
+PAPER_SCENARIOS = ("jib-line", "jib-circle", "scooter-helix")
+
+
+def get_scenario(name):
+    """The built-in scenario called ``name``."""
+    try:
+        return SCENARIOS[name]
+    except KeyError:
+        raise KeyError(f"unknown scenario {name!r}; expected one of {sorted(SCENARIOS)}") from None
