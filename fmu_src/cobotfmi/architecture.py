@@ -281,6 +281,8 @@ class _Generator:
         M_q = [[e.subs({**self.to_q, **self.to_P}) for e in pair]
                for pair in a.coupling_expressions_in_joints()]
         D = [[[sp.diff(M_q[i][r], q[c]) for c in range(N)] for r in range(2)] for i in range(p)]
+        dD = [[[[sp.diff(D[i][r][c], q[k]) for k in range(N)] for c in range(N)] for r in range(2)]
+              for i in range(p)]
         r = [[e.subs(subs_RP) for e in pair] for pair in a.coupling_expressions()]
         Ji = [[[sp.diff(r[i][c], R[j]) for j in range(n)] for c in range(2)] for i in range(p)]
         Hi = [[[[sp.diff(Ji[i][c][j], R[k]) for k in range(n)] for j in range(n)]
@@ -338,6 +340,7 @@ class _Generator:
             self._function("joint_jacobian", args_R, flat(J), (N, n)),
             self._function("joint_jacobian_derivative", args_R, flat(dJ), (N, n, n)),
             self._function("transmission", [("q", q), args_R[1]], flat(D), (p, 2, N)),
+            self._function("transmission_derivative", [("q", q), args_R[1]], flat(dD), (p, 2, N, N)),
             self._function("coupling_map", args_R, flat(r), (p, 2)),
             self._function("coupling_jacobians", args_R, flat(Ji), (p, 2, n)),
             self._function("coupling_hessians", args_R, flat(Hi), (p, 2, n, n)),

@@ -12,7 +12,8 @@ this module needs nothing but numpy. A generated module defines:
 ``LENGTH_UNIT``: the unit of task-space path length
 functions of the configuration R and the parameter tuple p:
 ``joint_map`` (N,), ``joint_jacobian`` (N, n), ``joint_jacobian_derivative`` (N, n, n),
-``transmission`` (p, 2, N) (a function of q), ``coupling_map`` (p, 2),
+``transmission`` (p, 2, N) and ``transmission_derivative`` (p, 2, N, N) (functions
+of q), ``coupling_map`` (p, 2),
 ``coupling_jacobians`` (p, 2, n), ``coupling_hessians`` (p, 2, n, n),
 ``coupling_second_terms(R, T, p)`` (p, 2), ``domain_margins`` and ``parameter_margins(p)``
 (tuples that must be positive).
@@ -161,6 +162,10 @@ class CobotKinematics:
     def transmission_matrices(self, q):
         """D_i = dM_i/dq, eq. (14), shape (p, 2, N)."""
         return np.array(self.maps.transmission(q, self.parameters))
+
+    def transmission_derivatives(self, q):
+        """dD_i/dq with [i, a, j, k] = d (D_i)_aj / d q_k, shape (p, 2, N, N)."""
+        return np.array(self.maps.transmission_derivative(q, self.parameters))
 
     def coupling_jacobians(self, R):
         """J_i = dr_i/dR = D_i J, eq. (16), shape (p, 2, n)."""

@@ -207,9 +207,9 @@ class Spline(Path):
     The spline X(u) interpolates the waypoints at their cumulative chord lengths u
     (natural end conditions for an open path, periodic for a closed one). Its arc
     length s(u) is integrated by Gauss-Legendre quadrature, and u(s) is tabulated
-    finely and interpolated by cubic Hermite polynomials with the exact slope
-    du/ds = 1/|X'(u)|, so R_p(s_p) = X(u(s_p)) deviates from unit speed by less than
-    1e-10. T_p and kappa_p N_p are those of the geometric curve at u, eqs. (1)-(3).
+    finely and interpolated by quintic Hermite polynomials with the exact derivatives
+    du/ds = 1/|X'| and d^2u/ds^2 = -(X' . X'')/|X'|^4, so R_p(s_p) = X(u(s_p)) has
+    unit speed to about 1e-10. T_p and kappa_p N_p are those of the geometric curve at u, eqs. (1)-(3).
 
     An open path is continued beyond its ends by straight lines along its end tangents.
 
@@ -309,8 +309,16 @@ class Spline(Path):
                 s_table.append(s_table[-1] + ds)
         self._u = np.array(u_table)
         self._s = np.array(s_table)
-        self._du_ds = np.array([1.0 / self._speed(u) for u in self._u])
+        first, second = [], []
+        for u in self._u:
+            _, dX, d2X = self._local(u)
+            speed2 = float(dX @ dX)
+            first.append(1.0 / math.sqrt(speed2))
+            second.append(-float(dX @ d2X) / (speed2 * speed2))
+        self._du_ds = first
+        self._d2u_ds2 = second
         self._s_list = self._s.tolist()
+        self._u_list = self._u.tolist()
         self.length = float(self._s[-1])
         self._start = self._local(0.0)
         self._end = self._local(self.knots[-1])
@@ -321,11 +329,17 @@ class Spline(Path):
         s0, s1 = self._s_list[j], self._s_list[j + 1]
         h = s1 - s0
         t = (s - s0) / h
-        u0, u1 = self._u[j], self._u[j + 1]
-        m0, m1 = self._du_ds[j] * h, self._du_ds[j + 1] * h
-        t2, t3 = t * t, t * t * t
-        return ((2 * t3 - 3 * t2 + 1) * u0 + (t3 - 2 * t2 + t) * m0
-                + (-2 * t3 + 3 * t2) * u1 + (t3 - t2) * m1)
+        t2 = t * t
+        t3 = t2 * t
+        t4 = t3 * t
+        t5 = t4 * t
+        hh = h * h
+        return ((1 - 10 * t3 + 15 * t4 - 6 * t5) * self._u_list[j]
+                + (t - 6 * t3 + 8 * t4 - 3 * t5) * h * self._du_ds[j]
+                + 0.5 * (t2 - 3 * t3 + 3 * t4 - t5) * hh * self._d2u_ds2[j]
+                + (10 * t3 - 15 * t4 + 6 * t5) * self._u_list[j + 1]
+                + (-4 * t3 + 7 * t4 - 3 * t5) * h * self._du_ds[j + 1]
+                + 0.5 * (t3 - 2 * t4 + t5) * hh * self._d2u_ds2[j + 1])
 
     def point(self, s):
         if self.closed:

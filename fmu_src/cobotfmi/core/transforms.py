@@ -87,13 +87,20 @@ def coupling_tangent_from_joint(D_i, T_J):
     return X / ratio, ratio
 
 
-def coupling_curvature_from_joint(D_i, T_J, kN_J):
-    """Curvature transformation Sigma_i <- C_J, eq. (15), for a constant D_i.
+def coupling_curvature_from_joint(D_i, T_J, kN_J, dD_i=None):
+    """Curvature transformation Sigma_i <- C_J, eq. (15).
 
-    kappa_i n_i = (I - t_i t_i^T) D_i kappa_J N_J / |D_i T_J|^2.
+    kappa_i n_i = (I - t_i t_i^T) [T_J^T (dD_i/dq) T_J + D_i kappa_J N_J] / |D_i T_J|^2.
+
+    The paper's eq. (15) is the case of a constant transmission matrix (dD_i/dq = 0,
+    the usual case of gears and cable drives); ``dD_i`` (shape (2, N, N),
+    [a, j, k] = d (D_i)_aj / d q_k) adds the term that a configuration-dependent
+    D_i needs, exactly as eq. (9) does for J.
     """
     t_i, ratio = coupling_tangent_from_joint(D_i, T_J)
     X2 = D_i @ kN_J
+    if dD_i is not None:
+        X2 = X2 + second_order_term(dD_i, T_J)
     return (X2 - t_i * float(t_i @ X2)) / ratio**2
 
 

@@ -1,0 +1,53 @@
+"""Shared fixtures: every declared cobot, and random configurations and motions."""
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLES = ROOT / "examples"
+
+from cobotfmi.architecture import load_architecture  # noqa: E402
+from cobotfmi.cobots import JIB, SCOOTER, UNICYCLE  # noqa: E402
+
+CART, CART_MODULE = load_architecture(EXAMPLES / "two_wheel_cart.py")
+
+#: Every architecture the tests exercise, with a sampler of valid configurations.
+ARCHITECTURES = {
+    "unicycle": (UNICYCLE, lambda rng: rng.uniform(-3, 3, 2)),
+    "jib": (JIB, lambda rng: _annulus(rng)),
+    "scooter": (SCOOTER, lambda rng: np.array([*rng.uniform(-3, 3, 2), rng.uniform(-math.pi, math.pi)])),
+    "two-wheel-cart": (CART, lambda rng: np.array([*rng.uniform(-3, 3, 2), rng.uniform(-math.pi, math.pi)])),
+}
+
+
+def _annulus(rng):
+    r, a = rng.uniform(0.4, 3.0), rng.uniform(-math.pi, math.pi)
+    return np.array([r * math.cos(a), r * math.sin(a)])
+
+
+def random_unit(rng, n):
+    v = rng.normal(size=n)
+    return v / np.linalg.norm(v)
+
+
+def random_motion(rng, n):
+    """A random unit tangent T and a curvature vector kN perpendicular to it."""
+    T = random_unit(rng, n)
+    k = rng.normal(size=n)
+    return T, k - T * (T @ k)
+
+
+@pytest.fixture(params=sorted(ARCHITECTURES), ids=sorted(ARCHITECTURES))
+def cobot(request):
+    """(name, architecture, kinematics with default parameters, configuration sampler)."""
+    architecture, sampler = ARCHITECTURES[request.param]
+    return request.param, architecture, architecture.kinematics(), sampler
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(20010808)
