@@ -1,0 +1,167 @@
+"""Figures in the style of the paper's Figs. 8-12, plus a convergence plot.
+
+Reference points chosen by the controller are drawn as circles, the cobot's
+positions at the same instants as asterisks; every axis is labelled with its unit.
+"""
+
+import math
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .linear import predicted_error  # noqa: E402
+
+MARKER_INTERVAL = 0.25  # s between plotted circles/asterisks
+
+
+def _marker_indices(result, interval=MARKER_INTERVAL):
+    t = result.time
+    step = max(1, int(round(interval / max(t[1] - t[0], 1e-12))))
+    return np.arange(0, t.size, step)
+
+
+def _axis_labels(built):
+    return [f"{name} ({unit})" for name, unit, _ in built.kinematics.maps.TASK_COORDINATES]
+
+
+def _path_curve(built, result, count=600):
+    path = built.path
+    if path.closed:
+        s = np.linspace(0.0, path.length, count)
+    else:
+        s_p = result["s_p"]
+        s = np.linspace(min(s_p.min(), 0.0) - 0.5, s_p.max() + 0.5, count)
+    return np.array([path.point(x).R for x in s])
+
+
+def plane_figure(built, result, path):
+    """Fig. 8/9 style: the motion in a planar task space C_T."""
+    R, R_p = result.vector("R"), result.vector("R_p")
+    idx = _marker_indices(result)
+    curve = _path_curve(built, result)
+    labels = _axis_labels(built)
+    fig, ax = plt.subplots(figsize=(6, 6))
+    ax.plot(curve[:, 0], curve[:, 1], color="0.7", lw=1, label="pre-planned path $S_P$")
+    ax.plot(R[:, 0], R[:, 1], color="C0", lw=0.8)
+    ax.plot(R_p[idx, 0], R_p[idx, 1], "o", mfc="none", color="C1", ms=5,
+            label="reference point $R_p(s_p)$")
+    ax.plot(R[idx, 0], R[idx, 1], "*", color="C0", ms=6, label="cobot $R$")
+    ax.set_xlabel(labels[0])
+    ax.set_ylabel(labels[1])
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(True, lw=0.3)
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title(f"{result.scenario_name}: path following in $C_T$ "
+                 f"(markers every {MARKER_INTERVAL:g} s)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def error_figure(built, result, path):
+    """Fig. 10 style: the components of the configuration error dR against path length s."""
+    s, dR = result["s"], result.vector("dR")
+    labels = _axis_labels(built)
+    unit = built.kinematics.maps.LENGTH_UNIT
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for k in range(dR.shape[1]):
+        ax.plot(s, dR[:, k], label=f"$\\Delta R_{k + 1}$: {labels[k]}")
+    ax.set_xlabel(f"path length s ({unit})")
+    ax.set_ylabel("configuration error $\\Delta R$ (task units)")
+    ax.grid(True, lw=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(f"{result.scenario_name}: configuration error", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def task3d_figure(built, result, path):
+    """Fig. 11 style: the motion in a three-dimensional task space."""
+    R, R_p = result.vector("R"), result.vector("R_p")
+    idx = _marker_indices(result)
+    curve = _path_curve(built, result)
+    labels = _axis_labels(built)
+    fig = plt.figure(figsize=(7, 6))
+    ax = fig.add_subplot(projection="3d")
+    ax.plot(curve[:, 0], curve[:, 1], curve[:, 2], color="0.7", lw=1, label="pre-planned path $S_P$")
+    ax.plot(R_p[idx, 0], R_p[idx, 1], R_p[idx, 2], "o", mfc="none", color="C1", ms=4,
+            label="reference point $R_p$")
+    ax.plot(R[idx, 0], R[idx, 1], R[idx, 2], "*", color="C0", ms=5, label="cobot $R$")
+    ax.set_xlabel(labels[0])
+    ax.set_ylabel(labels[1])
+    ax.set_zlabel(labels[2])
+    ax.legend(fontsize=8)
+    ax.set_title(f"{result.scenario_name}: path following in $C_T$", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def coupling_figure(built, result, path):
+    """Fig. 12 style: the motion in every coupling space Sigma_i."""
+    kin = built.kinematics
+    R = result.vector("R")
+    r = np.array([kin.coupling_coordinates(x) for x in R])  # (samples, p, 2)
+    idx = _marker_indices(result)
+    unit = kin.cvts[0].coupling_unit
+    fig, ax = plt.subplots(figsize=(6, 6))
+    for i, cvt in enumerate(kin.cvts):
+        ax.plot(r[:, i, 0], r[:, i, 1], color=f"C{i}", lw=0.8)
+        ax.plot(r[idx, i, 0], r[idx, i, 1], "*", color=f"C{i}", ms=4,
+                label=f"$\\Sigma_{i + 1}$: {cvt.name}")
+    ax.set_xlabel(f"first coupling coordinate ({unit})")
+    ax.set_ylabel(f"second coupling coordinate ({unit})")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(True, lw=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(f"{result.scenario_name}: path following in the coupling spaces", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def convergence_figure(built, result, path):
+    """|dR| and the distance to the path against path length, with the linear
+    prediction of the designed poles."""
+    s = result["s"]
+    dR = result.vector("dR")
+    controller = built.steering.controller
+    dR_prime0 = built.T0 - built.path.point(built.s_p0).T * built.s_p_prime0
+    predicted = predicted_error(s, dR[0], dR_prime0, controller.k_p, controller.k_d)
+    unit = built.kinematics.maps.LENGTH_UNIT
+    floor = 1e-14
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.semilogy(s, np.maximum(np.linalg.norm(dR, axis=1), floor), label="simulated $|\\Delta R|$")
+    ax.semilogy(s, np.maximum(np.linalg.norm(predicted, axis=1), floor), "--",
+                label="linear prediction (designed poles)")
+    ax.semilogy(s, np.maximum(result["path_distance"], floor), ":", label="distance to $S_P$")
+    ax.set_xlabel(f"path length s ({unit})")
+    ax.set_ylabel(f"error ({unit})")
+    ax.grid(True, which="both", lw=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(f"{result.scenario_name}: error decay ({result.engine})", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+FIGURES = {"plane": plane_figure, "error": error_figure, "task3d": task3d_figure,
+           "coupling": coupling_figure}
+
+
+def scenario_figures(built, result, directory):
+    """Draw the scenario's figures into ``directory``; return their paths."""
+    paths = []
+    for kind in built.scenario.figures:
+        paths.append(FIGURES[kind](built, result, directory / f"{result.scenario_name}-{kind}.png"))
+    paths.append(convergence_figure(built, result, directory / f"{result.scenario_name}-convergence.png"))
+    return paths

@@ -1,0 +1,68 @@
+"""Closed-loop convergence of every scenario on the reference simulator.
+
+Feedback linearisation makes the error obey y'' = nu exactly (eq. 40), so the
+simulated dR(s) must follow the linear prediction, and with a double pole at -2 per
+unit path length the distance to the path must fall by more than 1000 times over
+5 units of path length.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from cobotfmi.linear import predicted_error
+from cobotfmi.scenarios import SCENARIOS
+from cobotfmi.simulate import simulate_reference
+
+from conftest import CART_MODULE
+
+ALL = {**SCENARIOS, **CART_MODULE.SCENARIOS}
+
+
+@pytest.fixture(scope="module", params=sorted(ALL), ids=sorted(ALL))
+def run(request):
+    scenario = ALL[request.param]
+    return scenario, simulate_reference(scenario)
+
+
+def test_distance_falls_1000_times_over_5_units_of_path_length(run):
+    scenario, result = run
+    s, distance = result["s"], result["path_distance"]
+    assert s[-1] > 5.0, "the scenario must travel at least 5 units of path length"
+    at_5 = np.interp(5.0, s, distance)
+    assert at_5 < distance[0] / 1000.0, f"{scenario.name}: {distance[0]:.3g} -> {at_5:.3g}"
+    assert distance[-1] < 1e-6
+
+
+def test_error_follows_the_designed_linear_dynamics(run):
+    scenario, result = run
+    built = scenario.build()
+    k_p, k_d = built.steering.controller.k_p, built.steering.controller.k_d
+    dR = result.vector("dR")
+    dR_prime0 = built.T0 - built.path.point(built.s_p0).T * built.s_p_prime0
+    predicted = predicted_error(result["s"], dR[0], dR_prime0, k_p, k_d)
+    assert np.max(np.abs(dR - predicted)) < 1e-6 * max(1.0, np.abs(dR[0]).max())
+
+
+def test_redundant_wheels_keep_agreeing(run):
+    scenario, result = run
+    assert result["wheel_disagreement"].max() < 1e-7
+
+
+def test_singularity_is_never_approached(run):
+    scenario, result = run
+    assert result["singularity_margin"].min() > 0.3
+
+
+def test_initial_conditions_are_the_papers():
+    jib = SCENARIOS["jib-line"].build()
+    np.testing.assert_allclose(jib.T0, [0.0, 1.0], atol=1e-12)
+    assert jib.s_p0 == pytest.approx(1.5 / math.sqrt(2))
+    assert jib.s_p_prime0 == pytest.approx(1 / math.sqrt(2))
+    scooter = SCENARIOS["scooter-helix"].build()
+    np.testing.assert_allclose(scooter.T0, [0.0, 1.0, 0.0], atol=1e-12)
+    assert scooter.s_p_prime0 == pytest.approx(1 / math.sqrt(2))
+    np.testing.assert_allclose(scooter.path.point(0.0).R, [1.0, 0.0, math.pi / 2])
+    np.testing.assert_allclose(scooter.path.point(math.sqrt(2) * 1.0).R,
+                               [math.cos(1), math.sin(1), math.pi / 2 + 1])
