@@ -26,12 +26,7 @@ import numpy as np
 from .cvt import TangentMapCVT, TetrahedralCVT, Wheel
 from .errors import ArchitectureError, SingularConfigurationError
 from .geometry import as_finite_vector, check_unit_tangent
-from .transforms import (
-    coupling_curvature_from_second_term,
-    orient,
-    signed_curvature,
-    task_tangent_from_couplings,
-)
+from .transforms import orient, task_tangent_from_couplings
 
 #: Domain margins at or below this value count as outside the domain.
 DOMAIN_TOLERANCE = 1e-12
@@ -101,6 +96,8 @@ class CobotKinematics:
         self.parameters = self._parameter_tuple(parameters or {})
         self._coupling_jacobians = maps.coupling_jacobians
         self._coupling_second_terms = maps.coupling_second_terms
+        self._unit_tangent_maps = all(isinstance(c, Wheel) for c in self.cvts)
+        self._fast_null_vector = self.p == self.n - 1 and self.n in (2, 3)
 
     def _parameter_tuple(self, given):
         unknown = sorted(set(given) - set(self.parameter_names))
@@ -183,7 +180,13 @@ class CobotKinematics:
 
     def coupling_tangents(self, phi):
         """t_i(phi_i) for every CVT, shape (p, 2) (eq. 25 for a tetrahedral CVT)."""
-        return np.array([cvt.tangent(angle) for cvt, angle in zip(self.cvts, phi)])
+        return np.array([cvt._tangent(angle) for cvt, angle in zip(self.cvts, phi)], dtype=float) \
+            / self._tangent_norms(phi)
+
+    def _tangent_norms(self, phi):
+        if self._unit_tangent_maps:
+            return 1.0
+        return np.array([[math.hypot(*cvt._tangent(angle))] for cvt, angle in zip(self.cvts, phi)])
 
     def task_tangent(self, R, phi, reference=None):
         """Allowed direction T in task space from the steering angles (section II-E).
@@ -206,12 +209,48 @@ class CobotKinematics:
         TangentEstimate
         """
         J = self._coupling_jacobians(R, self.parameters)
-        tangents = [cvt.tangent(angle) for cvt, angle in zip(self.cvts, phi)]
+        if self._fast_null_vector:
+            return self._task_tangent_cofactor(J, phi, reference)
+        J = np.array(J)
+        tangents = self.coupling_tangents(phi)
         T, disagreement, margin = task_tangent_from_couplings(tangents, J)
         if reference is None:
-            J1 = np.asarray(J[0])
-            reference = J1.T @ tangents[0]
+            reference = J[0].T @ tangents[0]
         return TangentEstimate(orient(T, reference), disagreement, margin)
+
+    def _task_tangent_cofactor(self, J, phi, reference):
+        """:meth:`task_tangent` for n - 1 CVTs in n = 2 or 3 dimensions, in scalars.
+
+        The constraint rows a_i = (W t_i)^T J_i (eqs. 27-29) have the cofactor vector
+        of eq. (30) as null vector: (a_12, -a_11) for n = 2 and the cross product
+        a_1 x a_2 for n = 3. The margin is |Lambda|/|a_1| (the smaller singular value
+        for n = 2; for n = 3, |a_1||a_2| sin(angle)/|a_1|).
+        """
+        rows = []
+        first = None
+        for cvt, angle, (row_x, row_y) in zip(self.cvts, phi, J):
+            t1, t2 = cvt._tangent(angle)
+            rows.append([t1 * gy - t2 * gx for gx, gy in zip(row_x, row_y)])
+            if first is None:
+                first = (t1, t2, row_x, row_y)
+        if self.n == 2:
+            (a0, a1), = rows
+            lam = (a1, -a0)
+            scale = math.hypot(a0, a1)
+        else:
+            (a0, a1, a2), (b0, b1, b2) = rows
+            lam = (a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0)
+            scale = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+        norm = math.sqrt(sum(c * c for c in lam))
+        if not norm > 1e-300:
+            raise SingularConfigurationError(
+                f"{self.name}: the CVT constraints are dependent at steering angles "
+                f"{list(map(float, phi))}: the allowed direction is not unique (eq. 31)")
+        T = np.array(lam) / norm
+        if reference is None:
+            t1, t2, row_x, row_y = first
+            reference = np.array([t1 * gx + t2 * gy for gx, gy in zip(row_x, row_y)])
+        return TangentEstimate(orient(T, reference), 0.0, norm / scale if scale > 0.0 else 0.0)
 
     def steering_angles(self, R, T, near=None):
         """Steering angles phi_i (rad) whose CVTs all roll forward along T.
@@ -244,10 +283,12 @@ class CobotKinematics:
     def steering_rates(self, R, T, kN, s_dot, phi):
         """Steering rates phi_dot_i (rad/s) that realise the curvature kappa N.
 
-        For each CVT: t_i by eq. (17), kappa_i n_i by eq. (18), the signed curvature
-        kappa_i = t_i x kappa_i n_i (eq. 19), the coupling speed u_i, and
+        For each CVT: t_i = J_i T / |J_i T| (eq. 17); kappa_i n_i from eq. (18); its
+        signed curvature kappa_i = t_i x kappa_i n_i (eq. 19), in which the projection
+        of eq. (18) drops out: kappa_i = t_i x [h_i + J_i kappa N] / |J_i T|^2; the
+        coupling speed u_i = t_i(phi_i)^T J_i T s_dot; and finally
         phi_dot_i = u_i kappa_i / (d beta_i / d phi_i) (eqs. 22, 26 corrected), with
-        kappa_i counted along +t_i(phi_i).
+        kappa_i counted along +t_i(phi_i) (its sign flips with the rolling sense).
 
         A CVT that does not move (J_i T = 0, e.g. a Scooter wheel at the centre of
         rotation) has no defined coupling curvature; its steering rate is 0.
@@ -258,26 +299,28 @@ class CobotKinematics:
         T : ndarray, shape (n,)
             Unit allowed direction, oriented so that R_dot = T s_dot.
         kN : ndarray, shape (n,)
-            Desired curvature vector, perpendicular to T (1/length unit).
+            Desired curvature vector, perpendicular to T (1/m).
         s_dot : float
-            Path speed (length unit/s).
+            Path speed (m/s).
         phi : ndarray, shape (p,)
             Current steering angles (rad).
         """
         J = self._coupling_jacobians(R, self.parameters)
         H = self._coupling_second_terms(R, T, self.parameters)
+        T, kN = T.tolist(), kN.tolist()
         rates = np.zeros(self.p)
-        for i, cvt in enumerate(self.cvts):
-            J_i = np.asarray(J[i])
-            r_prime = J_i @ T
-            speed_ratio = math.hypot(r_prime[0], r_prime[1])
-            if speed_ratio < 1e-12:
+        for i, (cvt, angle, (row_x, row_y), (h_x, h_y)) in enumerate(zip(self.cvts, phi, J, H)):
+            # r_i' = J_i T (eq. 17 numerator) and r_i'' = h_i + J_i kappa N (eq. 18 bracket)
+            r1x = sum(a * b for a, b in zip(row_x, T))
+            r1y = sum(a * b for a, b in zip(row_y, T))
+            r2x = h_x + sum(a * b for a, b in zip(row_x, kN))
+            r2y = h_y + sum(a * b for a, b in zip(row_y, kN))
+            ratio = math.hypot(r1x, r1y)                      # |J_i T| = d s_i / d s
+            if ratio < 1e-12:
                 continue
-            t_i = r_prime / speed_ratio
-            kn_i = coupling_curvature_from_second_term(J_i, np.asarray(H[i]), T, kN)
-            kappa_i = signed_curvature(t_i, kn_i)
-            t_phi = cvt.tangent(phi[i])
-            direction = 1.0 if float(t_phi @ t_i) >= 0.0 else -1.0
-            u_i = direction * speed_ratio * s_dot
-            rates[i] = cvt.steering_rate(phi[i], u_i, direction * kappa_i)
+            kappa = (r1x * r2y - r1y * r2x) / ratio**3         # t_i x kappa_i n_i, eqs. (18), (19)
+            t1, t2 = cvt._tangent(angle)                       # direction set by phi_i
+            sense = 1.0 if t1 * r1x + t2 * r1y >= 0.0 else -1.0
+            u = sense * ratio * s_dot                          # signed coupling speed u_i
+            rates[i] = u * (sense * kappa) / cvt.beta_rate(angle)   # eqs. (22), (26) corrected
         return rates

@@ -162,9 +162,9 @@ def constraint_matrix(tangents, transmissions):
     -------
     A : ndarray, shape (p, N)
     """
-    rows = [(-t[1]) * np.asarray(D[0]) + t[0] * np.asarray(D[1])
-            for t, D in zip(tangents, transmissions)]
-    return np.array(rows)
+    t = np.asarray(tangents, dtype=float)
+    D = np.asarray(transmissions, dtype=float)
+    return -t[:, 1, None] * D[:, 0, :] + t[:, 0, None] * D[:, 1, :]
 
 
 def cofactor_vector(A):

@@ -1,0 +1,192 @@
+"""Discrete-time co-simulation components, independent of FMI.
+
+These are what the FMUs wrap (thin adapters in :mod:`cobotfmi.fmi`) and what the
+benchmark calls in-process without FMI. Each component follows the co-simulation
+contract: inputs are set, outputs are read, and :meth:`advance` moves the state over
+one communication step with the inputs held constant.
+
+:class:`ControllerComponent`
+    Inputs phi (rad), R (task units), s_dot (m/s); outputs the steering rates
+    (rad/s) and diagnostics. Its outputs depend directly on its inputs. Its state is
+    s_p, s_p' (dynamic extension) and the orientation of T; over a step it
+    integrates s_p' and s_p exactly for the held s_p'' and s_dot.
+:class:`PlantComponent`
+    Inputs steering rates and s_dot; state R and phi (see
+    :class:`~cobotfmi.core.loop.CobotPlant`); outputs depend on the state only.
+:class:`OperatorComponent`
+    Output s_dot(t) of an operator model at the current communication point.
+"""
+
+import math
+
+import numpy as np
+
+from .errors import CobotValueError
+from .geometry import as_finite_vector
+from .loop import CobotPlant
+
+
+class ControllerComponent:
+    """The path-following controller as a co-simulation component.
+
+    Parameters
+    ----------
+    steering : SteeringController
+    s_p0, s_p_prime0 : float or None
+        Initial controller state; None for the defaults (closest point, T . T_p),
+        which are taken from the first inputs.
+    """
+
+    def __init__(self, steering, s_p0=None, s_p_prime0=None):
+        self.steering = steering
+        self.kinematics = steering.kinematics
+        self.path = steering.controller.path
+        n, p = self.kinematics.n, self.kinematics.p
+        self.R = np.zeros(n)
+        self.phi = np.zeros(p)
+        self.s_dot = 0.0
+        self.s_p = s_p0
+        self.s_p_prime = s_p_prime0
+        self.T_reference = None
+        self._output = None
+        self._closest_s = None
+
+    # -- inputs ---------------------------------------------------------------------
+
+    def set_inputs(self, R, phi, s_dot):
+        """Set all inputs; the outputs are recomputed on demand."""
+        self.R = as_finite_vector(R, "controller input R", self.kinematics.n)
+        self.phi = as_finite_vector(phi, "controller input phi", self.kinematics.p)
+        if not math.isfinite(s_dot):
+            raise CobotValueError(f"controller input operator_speed must be finite, got {s_dot}")
+        self.s_dot = float(s_dot)
+        self._output = None
+
+    def initialize(self):
+        """Resolve default initial state from the current inputs (call once)."""
+        R = self.kinematics.check_configuration(self.R)
+        T = self.kinematics.task_tangent(R, self.phi).T
+        self.s_p, self.s_p_prime = self.steering.controller.initial_state(
+            R, T, self.s_p, self.s_p_prime)
+        self.T_reference = T
+        self._output = None
+
+    # -- outputs --------------------------------------------------------------------
+
+    @property
+    def output(self):
+        """The :class:`~cobotfmi.core.loop.SteeringOutput` for the current inputs."""
+        if self._output is None:
+            self.kinematics.check_configuration(self.R)
+            self._output = self.steering.evaluate(self.R, self.phi, self.s_dot, self.s_p,
+                                                  self.s_p_prime, self.T_reference)
+        return self._output
+
+    def path_distance(self):
+        """Distance from R to the path (m), by a closest-point search."""
+        s_guess = self._closest_s if type(self.path).__name__ == "Helix" else None
+        self._closest_s, distance = self.path.closest(self.R, s_guess)
+        return distance
+
+    # -- time -----------------------------------------------------------------------
+
+    def advance(self, h):
+        """Integrate s_p, s_p' over a step of h seconds (s_p'' and s_dot held)."""
+        out = self.output
+        ds = self.s_dot * h
+        s_p_ddot = out.command.s_p_ddot
+        self.s_p += self.s_p_prime * ds + 0.5 * s_p_ddot * ds * ds
+        self.s_p_prime += s_p_ddot * ds
+        self.T_reference = out.T
+        self._output = None
+
+    # -- state ------------------------------------------------------------------------
+
+    def get_state(self):
+        return {"R": self.R.copy(), "phi": self.phi.copy(), "s_dot": self.s_dot, "s_p": self.s_p,
+                "s_p_prime": self.s_p_prime,
+                "T_reference": None if self.T_reference is None else self.T_reference.copy(),
+                "closest_s": self._closest_s}
+
+    def set_state(self, state):
+        self.R = np.array(state["R"], dtype=float)
+        self.phi = np.array(state["phi"], dtype=float)
+        self.s_dot = float(state["s_dot"])
+        self.s_p = state["s_p"]
+        self.s_p_prime = state["s_p_prime"]
+        T = state["T_reference"]
+        self.T_reference = None if T is None else np.array(T, dtype=float)
+        self._closest_s = state["closest_s"]
+        self._output = None
+
+
+class PlantComponent:
+    """The cobot model as a co-simulation component (state R, phi).
+
+    Parameters
+    ----------
+    kinematics : CobotKinematics
+    R0, phi0 : array_like
+    substeps : int
+        Runge-Kutta stages per communication step.
+    """
+
+    def __init__(self, kinematics, R0, phi0, substeps=1):
+        self.kinematics = kinematics
+        self.plant = CobotPlant(kinematics, R0, phi0, substeps)
+        self.steering_rates = np.zeros(kinematics.p)
+        self.s_dot = 0.0
+        self._update_outputs(0.0)
+
+    def set_inputs(self, steering_rates, s_dot):
+        self.steering_rates = as_finite_vector(steering_rates, "plant input steering_rate",
+                                               self.kinematics.p)
+        if not math.isfinite(s_dot):
+            raise CobotValueError(f"plant input operator_speed must be finite, got {s_dot}")
+        self.s_dot = float(s_dot)
+
+    def advance(self, h):
+        self.plant.step(h, self.steering_rates, self.s_dot)
+        self._update_outputs(self.s_dot)
+
+    def _update_outputs(self, s_dot):
+        plant, kin = self.plant, self.kinematics
+        self.R = plant.R
+        self.phi = plant.phi
+        self.T = plant.T
+        self.q = kin.joint_coordinates(plant.R)
+        #: coupling speeds over the step just completed (coupling units/s)
+        self.u = kin.coupling_speeds(plant.R, plant.T, s_dot, plant.phi)
+        self.disagreement = plant.disagreement
+
+    def get_state(self):
+        return {"R": self.plant.R.copy(), "phi": self.plant.phi.copy(), "T": self.plant.T.copy(),
+                "disagreement": self.plant.disagreement, "rates": self.steering_rates.copy(),
+                "s_dot": self.s_dot, "u": self.u.copy()}
+
+    def set_state(self, state):
+        self.plant.R = np.array(state["R"], dtype=float)
+        self.plant.phi = np.array(state["phi"], dtype=float)
+        self.plant.T = np.array(state["T"], dtype=float)
+        self.plant.disagreement = float(state["disagreement"])
+        self.steering_rates = np.array(state["rates"], dtype=float)
+        self.s_dot = float(state["s_dot"])
+        self._update_outputs(0.0)
+        self.u = np.array(state["u"], dtype=float)
+
+
+class OperatorComponent:
+    """An operator model s_dot(t) sampled at the communication points."""
+
+    def __init__(self, model, start_time=0.0):
+        self.model = model
+        self.time = float(start_time)
+        self.speed = float(model(self.time))
+
+    def advance(self, h):
+        self.time += h
+        self.speed = float(self.model(self.time))
+
+    def set_time(self, t):
+        self.time = float(t)
+        self.speed = float(self.model(self.time))
