@@ -1,0 +1,15 @@
+#!/usr/bin/env python
+"""Build the project's FMUs into models/ (or --out DIR).
+
+    python build.py                              # Operator + the built-in cobots
+    python build.py --architecture my_cobot.py   # also a cobot declared in your own file
+
+Same as ``cobot-fmi build``.
+"""
+
+import sys
+
+from cobotfmi.cli import main
+
+if __name__ == "__main__":
+    sys.exit(main(["build", *sys.argv[1:]]))

@@ -1,0 +1,175 @@
+"""The project's FMUs: validity, metadata, stable interfaces, and co-simulation accuracy."""
+
+import json
+import re
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import read_model_description
+from fmpy.validation import validate_fmu
+
+from cobotfmi.cli import main
+from cobotfmi.cosim import simulate_fmi, system_toml
+from cobotfmi.fmi.build import build_all
+from cobotfmi.scenarios import PAPER_SCENARIOS, SCENARIOS
+from cobotfmi.simulate import simulate_reference
+
+from conftest import CART, ROOT
+
+FROZEN = json.loads((Path(__file__).parent / "data" / "value_references.json").read_text())
+FMU_NAMES = sorted(FROZEN)
+
+
+@pytest.fixture(scope="session")
+def models(tmp_path_factory):
+    """Every FMU of the project, built once per test session."""
+    from cobotfmi.cobots import ARCHITECTURES
+    directory = tmp_path_factory.mktemp("models")
+    build_all(directory, list(ARCHITECTURES.values()) + [CART], progress=None)
+    return directory
+
+
+@pytest.fixture(params=FMU_NAMES, ids=[n[:-4] for n in FMU_NAMES])
+def fmu(request, models):
+    return models / request.param
+
+
+def test_fmu_passes_fmpy_validation(fmu):
+    assert validate_fmu(str(fmu)) == []
+
+
+def test_every_variable_has_a_description_and_every_real_a_defined_unit(fmu):
+    md = read_model_description(fmu)
+    defined = {u.name for u in md.unitDefinitions}
+    for v in md.modelVariables:
+        assert v.description, f"{v.name} has no description"
+        if v.type == "Real":
+            assert v.unit, f"{v.name} has no unit"
+            assert v.unit in defined, f"{v.name}: unit {v.unit!r} is not in UnitDefinitions"
+
+
+def test_value_references_are_frozen(fmu):
+    md = read_model_description(fmu)
+    assert {v.name: v.valueReference for v in md.modelVariables} == FROZEN[fmu.name]
+
+
+def test_documentation_describes_the_fmu(fmu):
+    with zipfile.ZipFile(fmu) as archive:
+        html = archive.read("documentation/index.html").decode()
+    assert fmu.stem in html and "Gillespie" in html
+
+
+def test_shipped_modules_have_names_unique_to_the_project(fmu):
+    with zipfile.ZipFile(fmu) as archive:
+        names = archive.namelist()
+        slave_module = archive.read("resources/slavemodule.txt").decode().strip()
+    top_level = {n.split("/")[1].removesuffix(".py") for n in names
+                 if n.startswith("resources/") and n.count("/") >= 1 and n != "resources/"}
+    top_level -= {"slavemodule.txt", "pythonfmu"}
+    assert slave_module in top_level
+    for name in top_level:
+        assert re.fullmatch(r"cobotfmi_[a-z0-9_]+_[0-9a-f]{12}", name), name
+
+
+def test_slave_scripts_differ_between_fmus(models):
+    modules = []
+    for name in FMU_NAMES:
+        with zipfile.ZipFile(models / name) as archive:
+            modules.append(archive.read("resources/slavemodule.txt").decode().strip())
+    assert len(set(modules)) == len(modules)
+
+
+def _outputs(fmu):
+    md = read_model_description(fmu)
+    names = {i + 1: v.name for i, v in enumerate(md.modelVariables)}
+    return {u.variable.name: sorted(d.name for d in u.dependencies) for u in md.outputs}
+
+
+def test_plant_outputs_do_not_depend_directly_on_inputs(models):
+    for name in ("JibCobot.fmu", "ScooterCobot.fmu", "UnicycleCobot.fmu"):
+        outputs = _outputs(models / name)
+        assert {"R[1]", "phi[1]", "T[1]", "q[1]", "u[1]", "wheel_disagreement"} <= set(outputs)
+        assert all(deps == [] for deps in outputs.values()), name
+
+
+def test_controller_steering_rates_depend_on_all_inputs(models):
+    outputs = _outputs(models / "ScooterController.fmu")
+    assert outputs["steering_rate[2]"] == sorted(
+        ["phi[1]", "phi[2]", "phi[3]", "R[1]", "R[2]", "R[3]", "operator_speed"])
+    assert outputs["s_p"] == [] and outputs["R_p[1]"] == []
+
+
+def test_parameters_state_their_ranges(models):
+    def variables(name):
+        return {v.name: v for v in read_model_description(models / name).modelVariables}
+    jib = variables("JibController.fmu")
+    assert float(jib["rho"].min) > 0.0
+    assert float(jib["singularity_threshold"].min) > 0 and float(jib["singularity_threshold"].max) < 1
+    assert float(jib["agreement_gain"].min) == 0.0
+    plant = variables("JibCobot.fmu")
+    assert (int(plant["substeps"].min), int(plant["substeps"].max)) == (1, 1000)
+    assert jib["R[1]"].unit == "m" and variables("ScooterCobot.fmu")["R[3]"].unit == "rad"
+
+
+@pytest.fixture(scope="module", params=PAPER_SCENARIOS)
+def paper_run(request, models):
+    scenario = SCENARIOS[request.param]
+    return scenario, simulate_fmi(scenario, models), simulate_reference(scenario)
+
+
+def test_cosimulation_stays_within_a_millimetre_of_the_reference(paper_run):
+    scenario, fmi, reference = paper_run
+    n = scenario.build().kinematics.n
+    np.testing.assert_allclose(fmi.time, reference.time, atol=1e-9)
+    deviation = np.abs(fmi.vector("R") - reference.vector("R")).max()
+    assert deviation < 1e-3, f"{scenario.name}: {deviation:.3g}"
+    assert fmi["path_distance"][-1] < 1e-6
+    assert fmi.columns[:3 + n] == reference.columns[:3 + n]
+
+
+def test_deviation_shrinks_in_proportion_to_the_step(models):
+    """The controller holds its steering rates over a step: first order in h."""
+    scenario = SCENARIOS["jib-circle"]
+    reference = simulate_reference(scenario)
+    deviations = []
+    for h in (0.004, 0.002, 0.001):
+        result = simulate_fmi(scenario, models, step_size=h)
+        R_ref = np.array([np.interp(result.time, reference.time, reference[f"R[{k}]"])
+                          for k in (1, 2)]).T
+        deviations.append(np.abs(result.vector("R") - R_ref).max())
+    orders = np.log2(np.array(deviations[:-1]) / np.array(deviations[1:]))
+    assert np.all((orders > 0.9) & (orders < 1.1)), (deviations, orders)
+
+
+def test_committed_system_files_match_the_scenarios():
+    for name in SCENARIOS:
+        committed = (ROOT / "scenarios" / f"{name}.toml").read_text()
+        assert committed == system_toml(SCENARIOS[name]), (
+            f"scenarios/{name}.toml is stale: run `cobot-fmi export-system {name}`")
+
+
+def test_run_system_from_a_committed_file(models, tmp_path):
+    assert main(["run-system", str(ROOT / "scenarios" / "jib-line.toml"), "--models", str(models),
+                 "--out", str(tmp_path), "--quiet"]) == 0
+    header = (tmp_path / "jib-line.csv").read_text().splitlines()[0].split(",")
+    assert header[0] == "time" and "R[1]" in header and "s_p" in header
+
+
+def test_cli_runs_a_users_cobot_through_its_fmus(tmp_path):
+    """`cobot-fmi run FILE.py:NAME` builds the FMUs of an architecture declared outside
+    the package and runs its scenario through them."""
+    spec = f"{ROOT / 'examples' / 'two_wheel_cart.py'}:cart-circle"
+    models = tmp_path / "models"
+    assert main(["run", spec, "--out", str(tmp_path), "--models", str(models), "--quiet",
+                 "--no-figures"]) == 0
+    assert (models / "TwoWheelCartController.fmu").is_file()
+    header = (tmp_path / "cart-circle.csv").read_text().splitlines()[0].split(",")
+    assert header[:8] == ["time", "R[1]", "R[2]", "R[3]", "phi[1]", "phi[2]", "s_p", "path_distance"]
+
+
+def test_build_command_builds_a_declared_architecture_by_path(tmp_path):
+    assert main(["build", "--out", str(tmp_path), "--architecture",
+                 str(ROOT / "examples" / "two_wheel_cart.py")]) == 0
+    assert {p.name for p in tmp_path.glob("*.fmu")} == set(FMU_NAMES)
