@@ -20,7 +20,7 @@ from .core.errors import CobotValueError
 
 
 #: Modules that add sub-commands through a ``register_cli(subparsers)`` function.
-OPTIONAL_COMMANDS = ("analysis",)
+OPTIONAL_COMMANDS = ("analysis", "ssp")
 
 
 def resolve_scenarios(names):

@@ -37,7 +37,7 @@ def as_finite_vector(value, name, size=None):
     if array.ndim != 1 or (size is not None and array.shape[0] != size):
         expected = f"a vector of {size} elements" if size is not None else "a 1-D vector"
         raise CobotValueError(f"{name} must be {expected}, got shape {array.shape}")
-    if not math.isfinite(float(array.sum())):  # any NaN or infinity spoils the sum
+    if not all(map(math.isfinite, array.tolist())):
         raise CobotValueError(f"{name} must be finite, got {array.tolist()}")
     return array
 

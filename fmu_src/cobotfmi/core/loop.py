@@ -121,7 +121,8 @@ class CobotPlant:
     constant over a step: steering rates phi_dot (rad/s) and the operator's path
     speed s_dot. Over a step of length h, phi(t) = phi + phi_dot (t - t0) exactly and
     R_dot = T(R, phi(t)) s_dot is integrated by classical Runge-Kutta (fourth order)
-    with ``substeps`` stages per step. T keeps its orientation continuous.
+    in ``substeps`` steps; the first stage of each is the T of the state it starts
+    from, evaluated at the end of the step before. T keeps its orientation continuous.
 
     Parameters
     ----------
@@ -154,15 +155,14 @@ class CobotPlant:
         for _ in range(self.substeps):
             half = phi + steering_rates * (0.5 * dt)
             end = phi + steering_rates * dt
-            k1 = self.tangent(R, phi)
+            k1 = self.T  # T(R, phi) of the current state: first stage = last evaluation
             k2 = self.tangent(R + (0.5 * dt * s_dot) * k1, half)
             k3 = self.tangent(R + (0.5 * dt * s_dot) * k2, half)
             k4 = self.tangent(R + (dt * s_dot) * k3, end)
             R = R + (dt * s_dot / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
             phi = end
             kin.check_configuration(R)
-            self.T = k4
+            estimate = kin.task_tangent(R, phi, k4)
+            self.T = estimate.T
         self.R, self.phi = R, phi
-        estimate = kin.task_tangent(R, phi, self.T)
-        self.T = estimate.T
         self.disagreement = estimate.disagreement

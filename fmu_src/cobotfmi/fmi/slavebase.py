@@ -373,7 +373,8 @@ class SlaveError(Exception):
 class _VarInfo:
     """cobotfmi metadata of one registered variable."""
 
-    __slots__ = ("var", "kind", "unit", "min", "max", "nominal", "depends_on", "initial_depends_on")
+    __slots__ = ("var", "kind", "unit", "min", "max", "nominal", "depends_on", "initial_depends_on",
+                 "free_input")
 
     def __init__(self, var, kind, unit, vmin, vmax, nominal, depends_on, initial_depends_on):
         self.var = var
@@ -384,6 +385,9 @@ class _VarInfo:
         self.nominal = nominal
         self.depends_on = depends_on
         self.initial_depends_on = initial_depends_on
+        #: an input without bounds: settable in every phase but "terminated", unchecked
+        self.free_input = (var.causality.name == "input" and var.setter is not None
+                           and vmin is None and vmax is None)
 
     @property
     def causality(self) -> str:
@@ -1298,6 +1302,13 @@ class CobotSlave(Fmi2Slave):
             self._report_exception("fmi2Terminate", exc)
 
     def _get_values(self, kind: str, vrs, coerce, fallback) -> list:
+        # Fast path: every reference valid and of this kind, no getter raises.
+        try:
+            infos = [self._cobot_info[vr] for vr in vrs]
+            if all(info.kind == kind for info in infos):
+                return [coerce(info.var.getter()) for info in infos]
+        except BaseException:
+            pass  # the checked path below reports what went wrong
         values = []
         for vr in vrs:
             try:
@@ -1311,6 +1322,17 @@ class CobotSlave(Fmi2Slave):
         return values
 
     def _set_values(self, kind: str, vrs, values) -> None:
+        # Fast path: unbounded inputs of this kind outside the terminated phase need no
+        # checks. Setting is idempotent, so a failure part-way repeats on the checked path.
+        if self._cobot_phase != "terminated":
+            try:
+                infos = [self._cobot_info[vr] for vr in vrs]
+                if all(info.free_input and info.kind == kind for info in infos):
+                    for info, value in zip(infos, values):
+                        info.var.setter(value)
+                    return
+            except BaseException:
+                pass
         for vr, value in zip(vrs, values):
             try:
                 info = self._cobot_info.get(vr)

@@ -1,0 +1,83 @@
+#!/usr/bin/env python
+"""Benchmark: wall time per communication step of the paper's scenarios.
+
+For each paper scenario, at a 1 ms communication step:
+
+* co-simulation: the Operator, Cobot and Controller FMUs stepped by the project's master
+  (fmpy + pythonfmu), recording every 10 ms;
+* in-process: the same controller and plant code (cobotfmi.core.components) called
+  directly, without FMI, with the same stepping scheme;
+* reference: the scipy reference simulator's whole run divided by the same number of
+  1 ms steps;
+
+and the co-simulation's speed as a multiple of real time and FMI's share of its cost.
+The goals of the project: >= 20x real time at 1 ms, FMI adding <= 30 % to in-process.
+
+    python benchmarks/bench_cosim.py [--models DIR] [--repeat N] [SCENARIO ...]
+"""
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from cobotfmi.core.components import ControllerComponent, OperatorComponent, PlantComponent
+from cobotfmi.cosim import simulate_fmi
+from cobotfmi.fmi.build import build_all
+from cobotfmi.scenarios import PAPER_SCENARIOS, SCENARIOS
+from cobotfmi.simulate import simulate_reference
+
+
+def in_process_step_time(scenario, h):
+    """Seconds per step of the controller + plant + operator components called directly."""
+    built = scenario.build()
+    controller = ControllerComponent(built.steering, built.s_p0, built.s_p_prime0)
+    plant = PlantComponent(built.kinematics, built.R0, built.phi0)
+    operator = OperatorComponent(built.operator)
+    controller.set_inputs(plant.R, plant.phi, operator.speed)
+    controller.initialize()
+    steps = round(scenario.duration / h)
+    started = time.perf_counter()
+    for _ in range(steps):
+        controller.set_inputs(plant.R, plant.phi, operator.speed)
+        plant.set_inputs(controller.output.steering_rates, operator.speed)
+        controller.advance(h)
+        plant.advance(h)
+        operator.advance(h)
+    return (time.perf_counter() - started) / steps
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("scenarios", nargs="*", default=list(PAPER_SCENARIOS))
+    parser.add_argument("--models", help="directory with built FMUs (default: build into a tmp dir)")
+    parser.add_argument("--repeat", type=int, default=3, help="best of N runs (default 3)")
+    parser.add_argument("--step", type=float, default=0.001, help="communication step in s")
+    args = parser.parse_args(argv)
+    h = args.step
+    with tempfile.TemporaryDirectory() as tmp:
+        models = Path(args.models) if args.models else Path(tmp)
+        if not args.models:
+            build_all(models, progress=None)
+        rows = []
+        for name in args.scenarios:
+            scenario = SCENARIOS[name]
+            steps = round(scenario.duration / h)
+            cosim = min(simulate_fmi(scenario, models, step_size=h).master.stepping_wall_time / steps
+                        for _ in range(args.repeat))
+            direct = min(in_process_step_time(scenario, h) for _ in range(args.repeat))
+            reference = min(simulate_reference(scenario).wall_time / steps for _ in range(args.repeat))
+            rows.append((name, cosim, direct, reference, h / cosim, cosim / direct - 1.0))
+    print(f"communication step {h * 1e3:g} ms, best of {args.repeat}, {sys.platform}, "
+          f"Python {sys.version.split()[0]}")
+    print(f"{'scenario':16s} {'co-sim us/step':>15s} {'in-process':>11s} {'reference':>10s} "
+          f"{'x real time':>12s} {'FMI adds':>9s}")
+    for name, cosim, direct, reference, realtime, overhead in rows:
+        print(f"{name:16s} {cosim * 1e6:15.1f} {direct * 1e6:11.1f} {reference * 1e6:10.1f} "
+              f"{realtime:12.1f} {overhead * 100:8.0f}%")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
