@@ -51,3 +51,13 @@ def cobot(request):
 @pytest.fixture
 def rng():
     return np.random.default_rng(20010808)
+
+
+@pytest.fixture(scope="session")
+def models(tmp_path_factory):
+    """Every FMU of the project (and of the example cart), built once per test session."""
+    from cobotfmi.cobots import ARCHITECTURES
+    from cobotfmi.fmi.build import build_all
+    directory = tmp_path_factory.mktemp("models")
+    build_all(directory, list(ARCHITECTURES.values()) + [CART], progress=None)
+    return directory

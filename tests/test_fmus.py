@@ -22,15 +22,6 @@ FROZEN = json.loads((Path(__file__).parent / "data" / "value_references.json").r
 FMU_NAMES = sorted(FROZEN)
 
 
-@pytest.fixture(scope="session")
-def models(tmp_path_factory):
-    """Every FMU of the project, built once per test session."""
-    from cobotfmi.cobots import ARCHITECTURES
-    directory = tmp_path_factory.mktemp("models")
-    build_all(directory, list(ARCHITECTURES.values()) + [CART], progress=None)
-    return directory
-
-
 @pytest.fixture(params=FMU_NAMES, ids=[n[:-4] for n in FMU_NAMES])
 def fmu(request, models):
     return models / request.param
