@@ -37,6 +37,16 @@ def _path_curve(built, result, count=600):
     return np.array([path.point(x).R for x in s])
 
 
+def _finish(fig, ax, title, path):
+    """Common epilogue: legend, title, layout, save, close."""
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
 def plane_figure(built, result, path):
     """Fig. 8/9 style: the motion in a planar task space C_T."""
     R, R_p = result.vector("R"), result.vector("R_p")
@@ -53,13 +63,8 @@ def plane_figure(built, result, path):
     ax.set_ylabel(labels[1])
     ax.set_aspect("equal", adjustable="datalim")
     ax.grid(True, lw=0.3)
-    ax.legend(loc="best", fontsize=8)
-    ax.set_title(f"{result.scenario_name}: path following in $C_T$ "
-                 f"(markers every {MARKER_INTERVAL:g} s)", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _finish(fig, ax, f"{result.scenario_name}: path following in $C_T$ "
+                   f"(markers every {MARKER_INTERVAL:g} s)", path)
 
 
 def error_figure(built, result, path):
@@ -73,12 +78,7 @@ def error_figure(built, result, path):
     ax.set_xlabel(f"path length s ({unit})")
     ax.set_ylabel("configuration error $\\Delta R$ (task units)")
     ax.grid(True, lw=0.3)
-    ax.legend(fontsize=8)
-    ax.set_title(f"{result.scenario_name}: configuration error", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _finish(fig, ax, f"{result.scenario_name}: configuration error", path)
 
 
 def task3d_figure(built, result, path):
@@ -96,12 +96,7 @@ def task3d_figure(built, result, path):
     ax.set_xlabel(labels[0])
     ax.set_ylabel(labels[1])
     ax.set_zlabel(labels[2])
-    ax.legend(fontsize=8)
-    ax.set_title(f"{result.scenario_name}: path following in $C_T$", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _finish(fig, ax, f"{result.scenario_name}: path following in $C_T$", path)
 
 
 def coupling_figure(built, result, path):
@@ -120,12 +115,7 @@ def coupling_figure(built, result, path):
     ax.set_ylabel(f"second coupling coordinate ({unit})")
     ax.set_aspect("equal", adjustable="datalim")
     ax.grid(True, lw=0.3)
-    ax.legend(fontsize=8)
-    ax.set_title(f"{result.scenario_name}: path following in the coupling spaces", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _finish(fig, ax, f"{result.scenario_name}: path following in the coupling spaces", path)
 
 
 def convergence_figure(built, result, path):
@@ -146,12 +136,7 @@ def convergence_figure(built, result, path):
     ax.set_xlabel(f"path length s ({unit})")
     ax.set_ylabel(f"error ({unit})")
     ax.grid(True, which="both", lw=0.3)
-    ax.legend(fontsize=8)
-    ax.set_title(f"{result.scenario_name}: error decay ({result.engine})", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _finish(fig, ax, f"{result.scenario_name}: error decay ({result.engine})", path)
 
 
 FIGURES = {"plane": plane_figure, "error": error_figure, "task3d": task3d_figure,

@@ -43,6 +43,20 @@ def second_order_term(dJ, T):
     return np.einsum("ijk,j,k->i", dJ, T, T)
 
 
+def _unit_and_ratio(X, equation, what):
+    """X/|X| and |X|: the tangent of a mapped curve and its speed ratio."""
+    ratio = math.sqrt(float(X @ X))
+    if not ratio > 0.0:
+        raise SingularConfigurationError(f"{what} = 0: the motion does not move it ({equation})")
+    return X / ratio, ratio
+
+
+def _projected_curvature(t, ratio, X2):
+    """(I - t t^T) X2 / ratio^2: eq. (8) applied to the second derivative X2 of a
+    mapped curve whose first derivative has unit direction t and length ratio."""
+    return (X2 - t * float(t @ X2)) / ratio**2
+
+
 def joint_tangent(J, T):
     """Tangent transformation C_J <- C_T, eq. (7): T_J = J T / |J T|.
 
@@ -52,12 +66,7 @@ def joint_tangent(J, T):
     speed_ratio : float
         |J T| = ds_J / ds, the joint-space speed per unit task-space path length.
     """
-    X = J @ T
-    ratio = math.sqrt(float(X @ X))
-    if not ratio > 0.0:
-        raise SingularConfigurationError(
-            "J T = 0: the task-space direction T does not move the joints (eq. 7)")
-    return X / ratio, ratio
+    return _unit_and_ratio(J @ T, "eq. 7", "J T")
 
 
 def joint_curvature(J, dJ, T, kN):
@@ -66,8 +75,7 @@ def joint_curvature(J, dJ, T, kN):
     kappa_J N_J = (I - T_J T_J^T) [T^T (dJ/dR) T + J kappa N] / |J T|^2.
     """
     T_J, ratio = joint_tangent(J, T)
-    X2 = second_order_term(dJ, T) + J @ kN
-    return (X2 - T_J * float(T_J @ X2)) / ratio**2
+    return _projected_curvature(T_J, ratio, second_order_term(dJ, T) + J @ kN)
 
 
 def coupling_tangent_from_joint(D_i, T_J):
@@ -79,12 +87,7 @@ def coupling_tangent_from_joint(D_i, T_J):
     speed_ratio : float
         |D_i T_J| = ds_i / ds_J.
     """
-    X = D_i @ T_J
-    ratio = math.hypot(X[0], X[1])
-    if not ratio > 0.0:
-        raise SingularConfigurationError(
-            "D_i T_J = 0: the joint motion does not move this CVT (eq. 14)")
-    return X / ratio, ratio
+    return _unit_and_ratio(D_i @ T_J, "eq. 14", "D_i T_J")
 
 
 def coupling_curvature_from_joint(D_i, T_J, kN_J, dD_i=None):
@@ -101,7 +104,7 @@ def coupling_curvature_from_joint(D_i, T_J, kN_J, dD_i=None):
     X2 = D_i @ kN_J
     if dD_i is not None:
         X2 = X2 + second_order_term(dD_i, T_J)
-    return (X2 - t_i * float(t_i @ X2)) / ratio**2
+    return _projected_curvature(t_i, ratio, X2)
 
 
 def coupling_tangent(J_i, T):
@@ -113,12 +116,7 @@ def coupling_tangent(J_i, T):
     speed_ratio : float
         |J_i T| = ds_i / ds.
     """
-    X = J_i @ T
-    ratio = math.hypot(X[0], X[1])
-    if not ratio > 0.0:
-        raise SingularConfigurationError(
-            "J_i T = 0: the task-space direction T does not move this CVT (eq. 17)")
-    return X / ratio, ratio
+    return _unit_and_ratio(J_i @ T, "eq. 17", "J_i T")
 
 
 def coupling_curvature(J_i, dJ_i, T, kN):
@@ -126,14 +124,8 @@ def coupling_curvature(J_i, dJ_i, T, kN):
 
     kappa_i n_i = (I - t_i t_i^T) [T^T (dJ_i/dR) T + J_i kappa N] / |J_i T|^2.
     """
-    return coupling_curvature_from_second_term(J_i, second_order_term(dJ_i, T), T, kN)
-
-
-def coupling_curvature_from_second_term(J_i, h_i, T, kN):
-    """Eq. (18) with the term h_i = T^T (dJ_i/dR) T already evaluated."""
     t_i, ratio = coupling_tangent(J_i, T)
-    X2 = h_i + J_i @ kN
-    return (X2 - t_i * float(t_i @ X2)) / ratio**2
+    return _projected_curvature(t_i, ratio, second_order_term(dJ_i, T) + J_i @ kN)
 
 
 def signed_curvature(t_i, kn_i):
