@@ -66,3 +66,21 @@ def test_initial_conditions_are_the_papers():
     np.testing.assert_allclose(scooter.path.point(0.0).R, [1.0, 0.0, math.pi / 2])
     np.testing.assert_allclose(scooter.path.point(math.sqrt(2) * 1.0).R,
                                [math.cos(1), math.sin(1), math.pi / 2 + 1])
+
+
+def test_start_at_the_singularity_is_bounded_reported_and_recovers():
+    """Heading exactly perpendicular to the path (det M = -T . T_p = 0): the controller
+    bounds the command, says so, and the cobot still turns onto the path."""
+    import dataclasses
+    scenario = dataclasses.replace(
+        SCENARIOS["jib-line"], name="jib-perpendicular",
+        path={"type": "line", "point": [0.0, -0.5], "direction": [1.0, 0.0]},
+        s_p0=None, s_p_prime0=None, operator={"type": "constant", "speed": 1.0})
+    built = scenario.build()
+    command = built.steering.controller.command(built.R0, built.T0, built.s_p0, built.s_p_prime0)
+    assert command.limited and abs(command.margin) < 1e-12
+    assert np.all(np.isfinite(command.kN)) and np.all(np.isfinite([command.s_p_ddot]))
+    result = simulate_reference(scenario)
+    assert np.all(np.isfinite(result.data))
+    assert result["singularity_margin"][-1] > 0.99
+    assert result["path_distance"][-1] < 1e-6
