@@ -191,3 +191,21 @@ def test_coupling_speed_is_transmission_of_joint_speed(cobot, rng):
         t = kin.coupling_tangents(phi)
         expected = [t[i] @ D[i] @ V_J for i in range(kin.p)]
         np.testing.assert_allclose(kin.coupling_speeds(R, T, 1.3, phi), expected, atol=1e-12)
+
+
+def test_scooter_tangent_matches_the_svd_when_the_wheels_disagree(rng):
+    """The scalar adjugate route for three CVTs in 3-D equals the SVD's least-squares
+    null vector, disagreement and margin, also when the wheels disagree a little."""
+    from cobotfmi.cobots import SCOOTER
+    kin = SCOOTER.kinematics()
+    for _ in range(SAMPLES):
+        R = np.array([*rng.uniform(-2, 2, 2), rng.uniform(-math.pi, math.pi)])
+        T, _ = random_motion(rng, 3)
+        phi = kin.steering_angles(R, T) + rng.normal(scale=rng.choice([0.0, 1e-6, 1e-3, 3e-2]), size=3)
+        estimate = kin.task_tangent(R, phi, reference=T)
+        J = kin.coupling_jacobians(R)
+        T_svd, disagreement, margin = tf.task_tangent_from_couplings(kin.coupling_tangents(phi), J)
+        T_svd = tf.orient(T_svd, T)
+        np.testing.assert_allclose(estimate.T, T_svd, atol=1e-9)
+        assert estimate.disagreement == pytest.approx(disagreement, rel=1e-6, abs=1e-12)
+        assert estimate.margin == pytest.approx(margin, rel=1e-6)

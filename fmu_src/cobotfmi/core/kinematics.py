@@ -98,6 +98,7 @@ class CobotKinematics:
         self._coupling_second_terms = maps.coupling_second_terms
         self._unit_tangent_maps = all(isinstance(c, Wheel) for c in self.cvts)
         self._fast_null_vector = self.p == self.n - 1 and self.n in (2, 3)
+        self._fast_redundant_3 = self.p == 3 and self.n == 3
 
     def _parameter_tuple(self, given):
         unknown = sorted(set(given) - set(self.parameter_names))
@@ -211,6 +212,8 @@ class CobotKinematics:
         J = self._coupling_jacobians(R, self.parameters)
         if self._fast_null_vector:
             return self._task_tangent_cofactor(J, phi, reference)
+        if self._fast_redundant_3:
+            return self._task_tangent_adjugate(J, phi, reference)
         J = np.array(J)
         tangents = self.coupling_tangents(phi)
         T, disagreement, margin = task_tangent_from_couplings(tangents, J)
@@ -251,6 +254,69 @@ class CobotKinematics:
             t1, t2, row_x, row_y = first
             reference = np.array([t1 * gx + t2 * gy for gx, gy in zip(row_x, row_y)])
         return TangentEstimate(orient(T, reference), 0.0, norm / scale if scale > 0.0 else 0.0)
+
+    def _task_tangent_adjugate(self, J, phi, reference):
+        """:meth:`task_tangent` for three CVTs in a 3-D task space (Scooter), in scalars.
+
+        The least-squares null vector of A (rows a_i = (W t_i)^T J_i) is the eigenvector
+        of S = A^T A for its smallest eigenvalue. When A is close to rank 2 (the CVTs
+        nearly agree) the adjugate adj(S) = det(S) S^-1 has the eigenvalues lambda_1
+        lambda_2 > lambda_1 lambda_3 > lambda_2 lambda_3 with the same eigenvectors, so
+        power iteration on it converges to n by the factor (sigma_3/sigma_2)^2 per step
+        (one step suffices when the CVTs agree to 1e-4), from v, the sum of the rows'
+        pairwise cross products (each exactly n when the CVTs agree). The disagreement sigma_3 is
+        |A n|; the margin sigma_2 follows from the invariants of S.
+        """
+        rows = []
+        for cvt, angle, (row_x, row_y) in zip(self.cvts, phi, J):
+            t1, t2 = cvt._tangent(angle)
+            norm = math.hypot(t1, t2)
+            rows.append([(t1 * gy - t2 * gx) / norm for gx, gy in zip(row_x, row_y)])
+        (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = rows
+        crosses = [(a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0),
+                   (b1 * c2 - b2 * c1, b2 * c0 - b0 * c2, b0 * c1 - b1 * c0),
+                   (c1 * a2 - c2 * a1, c2 * a0 - c0 * a2, c0 * a1 - c1 * a0)]
+        largest = max(crosses, key=lambda c: c[0] * c[0] + c[1] * c[1] + c[2] * c[2])
+        v = [0.0, 0.0, 0.0]
+        for c in crosses:
+            sign = 1.0 if c[0] * largest[0] + c[1] * largest[1] + c[2] * largest[2] >= 0.0 else -1.0
+            v = [v[k] + sign * c[k] for k in range(3)]
+        S = [[a0 * a0 + b0 * b0 + c0 * c0, a0 * a1 + b0 * b1 + c0 * c1, a0 * a2 + b0 * b2 + c0 * c2],
+             [0.0, a1 * a1 + b1 * b1 + c1 * c1, a1 * a2 + b1 * b2 + c1 * c2],
+             [0.0, 0.0, a2 * a2 + b2 * b2 + c2 * c2]]
+        S[1][0], S[2][0], S[2][1] = S[0][1], S[0][2], S[1][2]
+        adj = [[S[1][1] * S[2][2] - S[1][2] * S[2][1], S[0][2] * S[2][1] - S[0][1] * S[2][2],
+                S[0][1] * S[1][2] - S[0][2] * S[1][1]],
+               [S[1][2] * S[2][0] - S[1][0] * S[2][2], S[0][0] * S[2][2] - S[0][2] * S[2][0],
+                S[0][2] * S[1][0] - S[0][0] * S[1][2]],
+               [S[1][0] * S[2][1] - S[1][1] * S[2][0], S[0][1] * S[2][0] - S[0][0] * S[2][1],
+                S[0][0] * S[1][1] - S[0][1] * S[1][0]]]
+        x = v
+        for _ in range(8):  # power iteration on adj(S): error ratio (sigma_3/sigma_2)^2 each
+            y = [adj[i][0] * x[0] + adj[i][1] * x[1] + adj[i][2] * x[2] for i in range(3)]
+            norm = math.sqrt(y[0] * y[0] + y[1] * y[1] + y[2] * y[2])
+            if not norm > 1e-300:
+                raise SingularConfigurationError(
+                    f"{self.name}: the CVT constraints leave more than one direction free at "
+                    f"steering angles {list(map(float, phi))} (e.g. coincident wheel axes)")
+            y = [c / norm for c in y]
+            change = abs(y[0] - x[0]) + abs(y[1] - x[1]) + abs(y[2] - x[2]) if x is not v else 1.0
+            x = y
+            if change < 1e-15:
+                break
+        T = np.array(x)
+        residual = [r[0] * T[0] + r[1] * T[1] + r[2] * T[2] for r in rows]
+        disagreement = math.sqrt(sum(r * r for r in residual))
+        trace = S[0][0] + S[1][1] + S[2][2]
+        pairs = adj[0][0] + adj[1][1] + adj[2][2]        # lambda_1 l_2 + l_1 l_3 + l_2 l_3
+        lam3 = disagreement * disagreement
+        total, product = trace - lam3, pairs - lam3 * (trace - lam3)
+        lam2 = 0.5 * (total - math.sqrt(max(total * total - 4.0 * product, 0.0)))
+        if reference is None:
+            t1, t2 = self.cvts[0]._tangent(phi[0])
+            (row_x, row_y) = J[0]
+            reference = np.array([t1 * gx + t2 * gy for gx, gy in zip(row_x, row_y)])
+        return TangentEstimate(orient(T, reference), disagreement, math.sqrt(max(lam2, 0.0)))
 
     def steering_angles(self, R, T, near=None):
         """Steering angles phi_i (rad) whose CVTs all roll forward along T.
