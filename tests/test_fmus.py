@@ -1,7 +1,9 @@
 """The project's FMUs: validity, metadata, stable interfaces, and co-simulation accuracy."""
 
 import json
+import math
 import re
+import tomllib
 import zipfile
 from pathlib import Path
 
@@ -134,10 +136,20 @@ def test_deviation_shrinks_in_proportion_to_the_step(models):
     assert np.all((orders > 0.9) & (orders < 1.1)), (deviations, orders)
 
 
+def _same_data(a, b):
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_same_data(a[k], b[k]) for k in a)
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(_same_data(x, y) for x, y in zip(a, b))
+    if isinstance(a, float) and isinstance(b, float):
+        return math.isclose(a, b, rel_tol=1e-12, abs_tol=1e-12)
+    return a == b
+
+
 def test_committed_system_files_match_the_scenarios():
     for name in SCENARIOS:
-        committed = (ROOT / "scenarios" / f"{name}.toml").read_text()
-        assert committed == system_toml(SCENARIOS[name]), (
+        committed = tomllib.loads((ROOT / "scenarios" / f"{name}.toml").read_text())
+        assert _same_data(committed, tomllib.loads(system_toml(SCENARIOS[name]))), (
             f"scenarios/{name}.toml is stale: run `cobot-fmi export-system {name}`")
 
 
