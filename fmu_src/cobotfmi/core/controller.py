@@ -32,17 +32,83 @@ import numpy as np
 from .errors import ControllerDesignError
 
 
+#: Relative tolerance below which two poles count as one repeated (or conjugate) pole.
+REPEATED_POLE_TOLERANCE = 1e-9
+
+
+def check_pole_pair(poles):
+    """Validate one pole pair per axis and return it in a canonical form.
+
+    Parameters
+    ----------
+    poles : sequence of two numbers
+        Closed-loop poles per unit path length (1/m).
+
+    Returns
+    -------
+    tuple of two complex
+        Real poles with zero imaginary part in decreasing order (slowest first); a
+        complex pair as exact conjugates, positive imaginary part first.
+
+    Raises
+    ------
+    ControllerDesignError
+        If there are not exactly two finite poles in the open left half-plane, or
+        complex poles are not a conjugate pair.
+    """
+    if isinstance(poles, (str, bytes)):
+        raise ControllerDesignError(f"poles must be two numbers (1/m), got {poles!r}")
+    try:
+        p = [complex(x) for x in poles]
+    except (TypeError, ValueError):
+        raise ControllerDesignError(f"poles must be two numbers (1/m), got {poles!r}") from None
+    if len(p) != 2:
+        raise ControllerDesignError(
+            f"each axis of y'' = nu is second order and needs exactly 2 poles, got {len(p)}: "
+            f"{poles!r} (the same pair is placed on every axis)")
+    if not all(cmath.isfinite(x) for x in p):
+        raise ControllerDesignError(f"poles must be finite, got {poles!r}")
+    unstable = [x for x in p if not x.real < 0.0]
+    if unstable:
+        raise ControllerDesignError(
+            f"poles must lie in the open left half-plane (real part < 0, in 1/m) for the "
+            f"error to decay along the path; got {_format_poles(unstable)}")
+    scale = max(1.0, abs(p[0]), abs(p[1]))
+    if p[0].imag != 0.0 or p[1].imag != 0.0:
+        if abs(p[0] - p[1].conjugate()) > REPEATED_POLE_TOLERANCE * scale or p[0].imag == 0.0:
+            raise ControllerDesignError(
+                f"complex poles must come as a conjugate pair sigma +/- i omega, got "
+                f"{_format_poles(p)}")
+        upper = complex(0.5 * (p[0].real + p[1].real), abs(0.5 * (p[0].imag - p[1].imag)))
+        return upper, upper.conjugate()
+    a, b = sorted((p[0].real, p[1].real), reverse=True)
+    return complex(a), complex(b)
+
+
+def _format_poles(poles):
+    return "[" + ", ".join(_format_pole(p) for p in poles) + "]"
+
+
+def _format_pole(p):
+    p = complex(p)
+    if p.imag == 0.0:
+        return f"{p.real:.6g}"
+    return f"{p.real:.6g}{p.imag:+.6g}j"
+
+
 def gains_from_poles(poles):
     """Outer-loop gains (k_p, k_d) of nu = -k_p dR - k_d dR' for one pole pair.
 
     Each axis of y'' = nu then has the characteristic polynomial
-    lambda^2 + k_d lambda + k_p = (lambda - p1)(lambda - p2).
+    lambda^2 + k_d lambda + k_p = (lambda - p1)(lambda - p2). This closed form runs
+    inside the controller FMUs; :func:`cobotfmi.design.design_outer_loop` places the
+    same poles with python-control and the tests hold the two to 1e-12.
 
     Parameters
     ----------
     poles : sequence of two numbers
         Closed-loop poles per unit path length (1/m): two real numbers, or a complex
-        conjugate pair, all with negative real part.
+        conjugate pair, all with negative real part (see :func:`check_pole_pair`).
 
     Returns
     -------
@@ -62,27 +128,8 @@ def gains_from_poles(poles):
     >>> gains_from_poles([-2, -2])
     (4.0, 4.0)
     """
-    try:
-        p = [complex(x) for x in poles]
-    except (TypeError, ValueError):
-        raise ControllerDesignError(f"poles must be two numbers, got {poles!r}") from None
-    if len(p) != 2:
-        raise ControllerDesignError(
-            f"the double integrator y'' = nu needs exactly 2 poles per axis, got {len(p)}")
-    if not all(cmath.isfinite(x) for x in p):
-        raise ControllerDesignError(f"poles must be finite, got {poles!r}")
-    bad = [x for x in p if not x.real < 0.0]
-    if bad:
-        raise ControllerDesignError(
-            f"poles must lie in the open left half-plane (real part < 0) for the loop to be "
-            f"stable; got {[complex(b) if b.imag else b.real for b in bad]}")
-    if abs(p[0].imag) > 0.0 or abs(p[1].imag) > 0.0:
-        if abs(p[0] - p[1].conjugate()) > 1e-9 * max(1.0, abs(p[0])):
-            raise ControllerDesignError(
-                f"complex poles must come as a conjugate pair, got {poles!r}")
-    k_p = (p[0] * p[1]).real
-    k_d = -(p[0] + p[1]).real
-    return float(k_p), float(k_d)
+    p1, p2 = check_pole_pair(poles)
+    return float((p1 * p2).real), float(-(p1 + p2).real)
 
 
 class ControlCommand:
