@@ -146,14 +146,43 @@ Module sharing
     package shipped in an FMU a unique name (see
     :func:`cobotfmi.fmi.packaging.vendor_package`), and import nothing
     heavy (scipy, sympy, python-control) at FMU runtime.
+
+Process exit
+    ``libpythonfmu-export.so`` (every FMU's binary is a copy) keeps the
+    embedded interpreter in a global ``std::shared_ptr<PyState>``, created by
+    the first ``fmi2Instantiate``.  At process exit its C++ static destructor
+    (registered with ``__cxa_atexit`` when the library is loaded) destroys
+    it, and then the library's ``__attribute__((destructor))``
+    ``onLibraryUnload`` calls the exported ``finalizePythonInterpreter``,
+    which resets the same, already destroyed, shared_ptr: it decrements the
+    use count inside the freed 128-byte control block (*measured* with
+    valgrind: "Invalid read of size 4 in finalizePythonInterpreter ... inside
+    a block of size 128 free'd ... by __run_exit_handlers"; disassembly of
+    the 0.7.0 binary).  The library defines STB_GNU_UNIQUE symbols, so
+    ``dlclose`` never unloads it and this always happens at exit.  In a C
+    host where pythonfmu started the interpreter (and numpy is loaded) the
+    write lands in a free-list pointer and glibc aborts during exit ("free():
+    corrupted unsorted chunks", SIGABRT, in every run of the C host of
+    ``tests/c_host`` with the project's FMUs and with a minimal pythonfmu FMU
+    that only imports numpy; one without numpy happened to survive).  :class:`CobotSlave`
+    works around it: on its first instantiation in an FMU binary it
+    registers that binary's ``finalizePythonInterpreter`` with
+    ``__cxa_atexit``; registered after the library's static destructor, it
+    runs before it, resets the shared_ptr properly (finalising the
+    interpreter if pythonfmu started it and no instance is alive) and leaves
+    it empty, so that the static destructor and ``onLibraryUnload`` find
+    nothing to free (see :func:`_guard_pythonfmu_exit`).
 """
 
 from __future__ import annotations
 
 import copy
+import ctypes
 import functools
+import glob
 import json
 import math
+import os
 import re
 import sys
 import traceback
@@ -500,6 +529,8 @@ class CobotSlave(Fmi2Slave):
         self.start_time: Optional[float] = None
         self.stop_time: Optional[float] = None
         self.tolerance: Optional[float] = None
+        if "logger" in kwargs:  # instantiated by fmi2Instantiate, not by the builder
+            _guard_pythonfmu_exit(kwargs.get("resources"))
 
     # ------------------------------------------------------------------
     # Hooks for subclasses
@@ -1486,6 +1517,43 @@ def _pin_defining_globals(cls: type) -> None:
         frame = frame.f_back
     if frame is not None:
         _PINNED_MODULE_GLOBALS.append(frame.f_globals)
+
+
+#: Real paths of the FMU binaries whose exit-time use-after-free is guarded (this process).
+_EXIT_GUARDED: set = set()
+
+
+def _guard_pythonfmu_exit(resources: Optional[str]) -> None:
+    """Register the FMU binary's ``finalizePythonInterpreter`` to run at process exit.
+
+    Works around pythonfmu 0.7.0's use-after-free at exit (module docstring,
+    "Process exit"): the handler runs before the library's static destructor
+    and leaves the global ``shared_ptr<PyState>`` empty.  Calling
+    ``finalizePythonInterpreter`` more than once is harmless (it resets an
+    empty pointer).  The binary is found next to the FMU's ``resources``
+    directory; opening it with ctypes returns the handle the host already
+    holds (and keeps the library loaded, which it stays anyway).  Does
+    nothing outside Linux, or if the binary or the symbol is not found.
+    Never raises.
+    """
+    try:
+        if not sys.platform.startswith("linux") or not resources:
+            return
+        root = os.path.dirname(os.path.abspath(str(resources)))
+        for path in sorted(glob.glob(os.path.join(root, "binaries", "linux64", "*.so"))):
+            real = os.path.realpath(path)
+            if real in _EXIT_GUARDED:
+                continue
+            _EXIT_GUARDED.add(real)
+            function = getattr(ctypes.CDLL(real), "finalizePythonInterpreter", None)
+            if function is None:
+                continue
+            register = ctypes.CDLL(None).__cxa_atexit
+            register.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
+            register.restype = ctypes.c_int
+            register(ctypes.cast(function, ctypes.c_void_p), None, None)
+    except Exception:  # the workaround must never break an instantiation
+        pass
 
 
 def _guard_init(cls: type, init: Callable) -> Callable:

@@ -183,9 +183,11 @@ class CobotPlantSlave(_ArchitectureSlave):
 
     def set_internal_state(self, state):
         if state["component"] is not None:
-            if self.component is None:
-                self._build()
+            # rebuild from the parameter values just restored (the instance may have been
+            # initialised with others, or not at all), then restore the dynamic state
+            self._build()
             self.component.set_state(state["component"])
+            self._publish()  # _build() published the start values over the restored outputs
 
 
 class ControllerSlave(_ArchitectureSlave):
@@ -439,8 +441,7 @@ class ControllerSlave(_ArchitectureSlave):
         self._R[:], self._phi[:], self._s_dot = state["inputs"][0], state["inputs"][1], state["inputs"][2]
         self._was_limited = state["was_limited"]
         if state["component"] is not None:
-            if self.component is None:
-                self._build()
+            self._build()  # from the restored parameters: path, gains and kinematics may differ
             self.component.set_state(state["component"])
 
 
@@ -516,7 +517,6 @@ class OperatorSlave(CobotSlave):
 
     def set_internal_state(self, state):
         if state["time"] is not None:
-            if self.component is None:
-                self._build()
+            self._build()  # from the restored parameters (the profile may differ)
             self.component.set_time(state["time"])
             self.operator_speed = self.component.speed

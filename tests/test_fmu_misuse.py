@@ -1,0 +1,253 @@
+"""Misuse of the FMUs by a master: an FMI error status and a log message, never a crash.
+
+Every test drives one FMU through :class:`fmpy.fmi2.FMU2Slave` in a separate Python
+process (``HARNESS`` below), so that a crash fails the test instead of killing
+pytest.  The harness runs a list of actions, records for each the FMI status the
+master saw (0 OK, 2 discard, ...), the value read, and the log messages delivered
+during the call (logging is on), and prints one JSON line per action.
+
+What a master sees with pythonfmu 0.7.0 (see :mod:`cobotfmi.fmi.slavebase`): setters,
+getters and the initialisation functions can only return fmi2OK; an error found
+there is logged with status fmi2Error (3) during that call and the next fmi2DoStep
+returns fmi2Discard (2), as does every later one.  The instance can still be
+terminated and freed.
+"""
+
+import json
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+from cobotfmi.fmi.build import build_all
+
+OK, DISCARD, ERROR = 0, 2, 3
+
+HARNESS = r'''
+import ctypes, json, sys
+import fmpy
+from fmpy import read_model_description
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+
+spec = json.loads(sys.argv[1])
+model = read_model_description(spec["fmu"])
+variables = {v.name: v for v in model.modelVariables}
+unzipped = fmpy.extract(spec["fmu"], spec["unzip"])
+messages = []
+
+def logger(environment, instance, status, category, message):
+    messages.append([status, (message or b"").decode(errors="replace").replace("%%", "%")])
+
+callbacks = fmi2CallbackFunctions()
+callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
+callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(fmpy.free)
+fmu = FMU2Slave(guid=model.guid, unzipDirectory=unzipped,
+                modelIdentifier=model.coSimulation.modelIdentifier, instanceName="misuse")
+
+def number(x):
+    return float("nan") if x == "nan" else x
+
+for action in spec["actions"]:
+    kind, args = action[0], action[1:]
+    status, value = 0, None
+    try:
+        if kind == "instantiate":
+            fmu.instantiate(visible=False, callbacks=callbacks, loggingOn=True)
+        elif kind == "instantiate_at":  # fmi2Instantiate with an explicit fmuResourceLocation
+            location = None if args[0] is None else args[0].encode()
+            fmu.component = fmu.fmi2Instantiate(b"misuse", 1, model.guid.encode(), location,
+                                                ctypes.byref(callbacks), 0, 1)
+            value = bool(fmu.component)
+        elif kind == "setup":
+            fmu.setupExperiment(startTime=0.0, stopTime=1.0)
+        elif kind == "set":
+            variable, x = variables[args[0]], number(args[1])
+            setter = {"Real": fmu.setReal, "Integer": fmu.setInteger, "Boolean": fmu.setBoolean,
+                      "String": fmu.setString}[variable.type]
+            setter([variable.valueReference], [x])
+        elif kind == "get":
+            variable = variables[args[0]]
+            getter = fmu.getBoolean if variable.type == "Boolean" else fmu.getReal
+            value = getter([variable.valueReference])[0]
+        elif kind == "get_vr":
+            value = fmu.getReal([args[0]])[0]
+        elif kind == "enter":
+            fmu.enterInitializationMode()
+        elif kind == "exit":
+            fmu.exitInitializationMode()
+        elif kind == "step":
+            fmu.doStep(args[0], args[1])
+        elif kind == "terminate":
+            fmu.terminate()
+        elif kind == "free":
+            fmu.freeInstance()
+        else:
+            raise ValueError(f"unknown action {kind!r}")
+    except Exception as error:
+        status = getattr(error, "status", None)
+        if status is None:
+            status, value = -1, f"{type(error).__name__}: {error}"
+    if isinstance(value, float) and value != value:
+        value = "nan"
+    print(json.dumps({"action": action, "status": status, "value": value, "log": messages[:]}), flush=True)
+    messages.clear()
+'''
+
+INITIALIZE = [["instantiate"], ["setup"], ["enter"], ["exit"]]
+END = [["terminate"], ["free"]]
+
+
+@pytest.fixture(scope="session")
+def fmus(tmp_path_factory):
+    """The project's FMUs, built once per session (shared with the other issue-5 test files)."""
+    directory = tmp_path_factory.getbasetemp() / "issue5-fmus"
+    if not (directory / ".complete").exists():
+        shutil.rmtree(directory, ignore_errors=True)
+        build_all(directory, progress=None)
+        (directory / ".complete").touch()
+    return directory
+
+
+def drive(fmus, tmp_path, fmu, actions):
+    """Run the actions on ``fmu`` in a subprocess; return one report per action.
+
+    Fails the test (with the process's output) if the process does not exit with
+    status 0, i.e. if the FMU crashed or aborted the host.
+    """
+    spec = {"fmu": str(fmus / fmu), "unzip": str(tmp_path / "unzipped"), "actions": actions}
+    process = subprocess.run([sys.executable, "-c", HARNESS, json.dumps(spec)], capture_output=True,
+                             text=True, timeout=120)
+    reports = [json.loads(line) for line in process.stdout.splitlines() if line.startswith("{")]
+    done = [r["action"][0] for r in reports]
+    assert process.returncode == 0, (
+        f"the host process died with status {process.returncode} "
+        f"({describe_status(process.returncode)}) after the actions {done}; stderr:\n{process.stderr[-2000:]}")
+    assert len(reports) == len(actions), f"only {done} of {actions} ran; stderr:\n{process.stderr[-2000:]}"
+    return reports
+
+
+def describe_status(code):
+    import signal
+    if code < 0:
+        return f"killed by {signal.Signals(-code).name}"
+    return "exit code"
+
+
+def errors_in(report):
+    return [text for status, text in report["log"] if status == ERROR]
+
+
+def assert_error_then_discard(reports, where, fragments):
+    """Every call OK; an fmi2Error message at action ``where`` naming ``fragments``; doStep discarded."""
+    statuses = {tuple(map(str, r["action"])): r["status"] for r in reports}
+    first_step = next(i for i, r in enumerate(reports) if r["action"][0] == "step")
+    for report in reports[:first_step] + reports[first_step + 1:]:
+        if report["action"][0] != "step":
+            assert report["status"] == OK, f"{report['action']} returned {report['status']}: {statuses}"
+    at = next(r for r in reports if r["action"][0] == where)
+    messages = errors_in(at)
+    assert messages, f"no fmi2Error message during {where}; log: {[r['log'] for r in reports]}"
+    for fragment in fragments:
+        assert any(fragment in m for m in messages), f"{fragment!r} not in the {where} error: {messages}"
+    step = reports[first_step]
+    assert step["status"] == DISCARD, f"doStep returned {step['status']}, expected fmi2Discard (2)"
+    assert any("refused" in m and fragments[0] in m for m in errors_in(step)), step["log"]
+    for report in reports[first_step + 1:]:
+        if report["action"][0] == "step":
+            assert report["status"] == DISCARD
+
+
+#: (FMU, parameter values, the call during which the error is reported, text it must contain)
+BAD_PARAMETERS = {
+    "rho-negative": ("JibCobot.fmu", [["rho", -1.0]], "set", ["'rho' = -1.0", "outside"]),
+    "path-type-ellipse": ("JibController.fmu", [["path_type", "ellipse"]], "exit",
+                          ["path_type = 'ellipse'", "'line', 'circle', 'helix', 'spline'"]),
+    "spline-with-two-waypoints": ("UnicycleController.fmu",
+                                  [["path_type", "spline"], ["path_waypoints", "0 0; 1 1"]], "exit",
+                                  ["spline needs at least 3", "got 2"]),
+    "scooter-wheels-coincide-plant": ("ScooterCobot.fmu", [["l_21", 0.5], ["l_22", 0.0]], "enter",
+                                      ["wheels 1 and 2 coincide"]),
+    "scooter-wheels-coincide-controller": ("ScooterController.fmu", [["l_21", 0.5], ["l_22", 0.0]],
+                                           "exit", ["wheels 1 and 2 coincide"]),
+    "poles-in-the-right-half-plane": ("JibController.fmu", [["pole_1_real", 2.0]], "exit",
+                                      ["open left half-plane", "got [2"]),
+    "operator-profile-jog": ("Operator.fmu", [["profile", "jog"]], "enter",
+                             ["profile = 'jog'", "'constant', 'ramp', 'table'"]),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_PARAMETERS), ids=sorted(BAD_PARAMETERS))
+def test_invalid_parameter_is_an_error_by_exit_initialization_mode(fmus, tmp_path, case):
+    fmu, values, where, fragments = BAD_PARAMETERS[case]
+    actions = ([["instantiate"], ["setup"]] + [["set", *v] for v in values]
+               + [["enter"], ["exit"], ["step", 0.0, 0.001], ["step", 0.001, 0.001]] + END)
+    assert_error_then_discard(drive(fmus, tmp_path, fmu, actions), where, fragments)
+
+
+@pytest.mark.parametrize("fmu, name, fragment", [
+    ("JibCobot.fmu", "steering_rate[1]", "plant input steering_rate must be finite"),
+    ("JibController.fmu", "R[1]", "controller input R must be finite"),
+], ids=["plant-nan-steering-rate", "controller-nan-R"])
+def test_nan_input_discards_the_step(fmus, tmp_path, fmu, name, fragment):
+    actions = INITIALIZE + [["step", 0.0, 0.001], ["set", name, "nan"], ["step", 0.001, 0.001],
+                            ["step", 0.002, 0.001]] + END
+    reports = drive(fmus, tmp_path, fmu, actions)
+    assert [r["status"] for r in reports] == [OK] * 6 + [DISCARD, DISCARD] + [OK] * 2
+    assert any(fragment in m for m in errors_in(reports[6])), reports[6]["log"]
+
+
+def test_nan_input_read_through_an_output_gives_zero_and_an_error(fmus, tmp_path):
+    """Reading the controller's steering rate for a NaN R: 0, fmi2Error logged, next step discarded."""
+    actions = INITIALIZE + [["set", "R[1]", "nan"], ["get", "steering_rate[1]"], ["step", 0.0, 0.001]] + END
+    reports = drive(fmus, tmp_path, "JibController.fmu", actions)
+    read = reports[5]
+    assert read["status"] == OK and read["value"] == 0.0
+    assert any("controller input R must be finite, got [nan" in m for m in errors_in(read)), read["log"]
+    assert reports[6]["status"] == DISCARD
+
+
+@pytest.mark.parametrize("setup", [[["instantiate"], ["setup"]], [["instantiate"], ["setup"], ["enter"]]],
+                         ids=["before-initialization", "in-initialization-mode"])
+def test_do_step_before_exit_initialization_mode_is_discarded(fmus, tmp_path, setup):
+    reports = drive(fmus, tmp_path, "JibCobot.fmu", setup + [["step", 0.0, 0.001], ["free"]])
+    step = reports[len(setup)]
+    assert step["status"] == DISCARD
+    phase = "instantiated" if len(setup) == 2 else "initialization"
+    assert any(f"called in phase '{phase}'" in m for m in errors_in(step)), step["log"]
+    assert reports[-1]["status"] == OK
+
+
+def test_setting_a_fixed_parameter_after_initialization_is_an_error(fmus, tmp_path):
+    actions = INITIALIZE + [["set", "rho", 2.0], ["step", 0.0, 0.001]] + END
+    assert_error_then_discard(drive(fmus, tmp_path, "JibCobot.fmu", actions), "set",
+                              ["'rho'", "cannot be set in phase 'step'", "value 2.0 ignored"])
+
+
+def test_unknown_value_reference_reads_nan_and_is_an_error(fmus, tmp_path):
+    actions = INITIALIZE + [["get_vr", 9999], ["step", 0.0, 0.001]] + END
+    reports = drive(fmus, tmp_path, "JibCobot.fmu", actions)
+    assert reports[4]["value"] == "nan" and reports[4]["status"] == OK
+    assert_error_then_discard(reports, "get_vr", ["unknown value reference 9999 (valid: 0.."])
+
+
+def test_out_of_range_parameter_message_states_the_range_and_unit(fmus, tmp_path):
+    reports = drive(fmus, tmp_path, "JibCobot.fmu", [["instantiate"], ["set", "rho", -1.0], ["free"]])
+    message = errors_in(reports[1])[0]
+    assert "'rho' = -1.0 is outside [min, max] = [1e-09, None] m/rad" in message, message
+
+
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
+    "pythonfmu 0.7.0: fmi2Instantiate with an unusable fmuResourceLocation crashes the host "
+    "before any code of the FMU runs: a location that is not a directory of the FMU "
+    "(resources/slavemodule.txt unreadable) ends in PyObject_Call(NULL) inside "
+    "PySlaveInstance::PySlaveInstance (SIGSEGV); a NULL location throws std::logic_error "
+    "(basic_string from null) through the C interface (std::terminate, SIGABRT). Measured "
+    "with gdb; cannot be caught by the slave's Python code."))
+@pytest.mark.parametrize("location", ["file:///nonexistent/cobotfmi/resources", None],
+                         ids=["nonexistent-directory", "null"])
+def test_unusable_resource_location_fails_instantiation_without_crashing(fmus, tmp_path, location):
+    reports = drive(fmus, tmp_path, "Operator.fmu", [["instantiate_at", location]])
+    assert reports[0]["value"] is False, "fmi2Instantiate did not return NULL"
