@@ -4,7 +4,11 @@ Both engines step all FMUs in parallel and exchange afterwards (Jacobi; see
 :mod:`cobotfmi.ssp`), so they cannot reproduce the project master (Gauss-Seidel) to
 1e-9.  They are compared to 1e-9 with :class:`cobotfmi.ssp.SteppedSystem` in its
 ``"jacobi"`` scheme, and their accuracy against the reference simulator is pinned
-to the measured values below.
+to the measured values below.  The controller FMU answers a Jacobi master's read
+after a step with its outputs for the cobot's predicted state at the new time
+(:meth:`cobotfmi.core.components.ControllerComponent.predict_inputs`), so the
+Jacobi scheme stays within the 1e-3 bound too (without that prediction it missed
+it by 10x on jib-circle).
 """
 
 import dataclasses
@@ -36,8 +40,8 @@ needs_libcosim = pytest.mark.skipif(importlib.util.find_spec("libcosimpy") is No
 NS = {k: v for k, v in SSP_NAMESPACES.items()}
 BOUND = 1e-3  # the project's correctness bound: max |R - R_reference| at h = 1 ms
 #: max |R - R_reference| at h = 1 ms of the Jacobi scheme (libcosim, fmpy's SSP simulator),
-#: measured; the project master's are 7.2e-4, 9.0e-4 and 2.4e-4.
-JACOBI_DEVIATION = {"jib-line": 7.735e-4, "jib-circle": 9.981e-3, "scooter-helix": 1.777e-3}
+#: measured; the project master's are 7.18e-4, 9.00e-4 and 2.43e-4.
+JACOBI_DEVIATION = {"jib-line": 7.523e-4, "jib-circle": 9.095e-4, "scooter-helix": 2.429e-4}
 ENGINES = {"libcosim": run_ssp_libcosim, "fmpy-ssp": run_ssp_fmpy}
 ENGINE_PARAMS = [pytest.param("fmpy-ssp"), pytest.param("libcosim", marks=needs_libcosim)]
 
@@ -284,16 +288,18 @@ def test_engine_agrees_with_the_jacobi_loop_to_1e9(jib_line_runs, engine):
 
 @pytest.mark.parametrize("engine", ENGINE_PARAMS)
 def test_engine_differs_from_the_project_master_by_its_scheme(jib_line_runs, engine):
-    """Jacobi vs Gauss-Seidel: an O(h) difference, far above 1e-9."""
+    """Jacobi vs Gauss-Seidel: the controller's prediction holds the operator speed of
+    the step before, so under the paper's speed ramp a small difference remains, far
+    above 1e-9 and far below the correctness bound."""
     deviation = max_deviation(jib_line_runs[engine], jib_line_runs["master"], ["R[1]", "R[2]"])
-    assert 1e-5 < deviation < 1e-3, f"{engine} vs the master: {deviation:.3g}"
+    assert 1e-9 < deviation < 2e-4, f"{engine} vs the master: {deviation:.3g}"
 
 
 @pytest.mark.parametrize("name", PAPER_SCENARIOS)
 @pytest.mark.parametrize("engine", ENGINE_PARAMS)
 def test_engine_deviation_from_the_reference_is_the_measured_one(jib_line_runs, lean_ssp_files, references,
                                                                 engine, name):
-    """Within the 1e-3 bound for jib-line; jib-circle misses it 10x and scooter-helix 1.8x."""
+    """Within the 1e-3 bound for every paper scenario, and as measured."""
     if name == "jib-line":
         result = jib_line_runs[engine]
     else:
@@ -301,7 +307,7 @@ def test_engine_deviation_from_the_reference_is_the_measured_one(jib_line_runs, 
     deviation = float(np.abs(result.vector("R") - references[name].vector("R")).max())
     assert deviation == pytest.approx(JACOBI_DEVIATION[name], rel=0.05), (
         f"{engine} on {name}: max |R - R_ref| = {deviation:.4g}, documented {JACOBI_DEVIATION[name]:.4g}")
-    assert (deviation < BOUND) == (name == "jib-line")
+    assert deviation < BOUND
 
 
 # -- command line ------------------------------------------------------------------------

@@ -123,17 +123,22 @@ correctness bound is 1e-3):
 scenario           project master  libcosim = fmpy SSP = Jacobi      Jacobi vs.
                    (Gauss-Seidel)  loop (agree to 1.3e-12)           master
 =================  ==============  ===============================  ==============
-jib-line           7.2e-4          7.7e-4   (within the bound)      2.7e-4
-jib-circle         9.0e-4          9.98e-3  (misses it 10x)         9.9e-3
-scooter-helix      2.4e-4          1.78e-3  (misses it 1.8x)        1.6e-3
+jib-line           7.2e-4          7.5e-4                           9.5e-5
+jib-circle         9.0e-4          9.1e-4                           5.3e-5
+scooter-helix      2.4e-4          2.4e-4                           0 (bit-identical)
 =================  ==============  ===============================  ==============
 
-The Jacobi error is first order in h with a larger constant (jib-circle
-2.0e-2 / 1.0e-2 / 5.0e-3 at h = 2 / 1 / 0.5 ms; scooter-helix 3.6e-3 /
-1.8e-3 / 8.9e-4) and grows along the run (largest near its end): the
-steering rates the plant integrates lag the configuration by one step.  The
-bound needs h of about 0.1 ms (jib-circle) or 0.5 ms (scooter-helix) with
-these engines.  ``tests/test_ssp.py`` pins these values.
+In a Jacobi master the plant integrates, over [t_k, t_k+1], the steering rates
+the controller gave after its previous step, while the controller's inputs are
+still those of t_k-1. The controller FMU compensates: when a master reads its
+outputs after a step without setting new inputs first, it answers for the
+cobot's state at the new time, predicted with the plant's own integrator from the
+rates it delivered (:meth:`cobotfmi.core.components.ControllerComponent.predict_inputs`).
+The prediction holds the operator speed of the step before, which is the whole
+remaining difference from the master (zero at constant speed, as for
+scooter-helix). Without it the Jacobi engines missed the bound by 10x on
+jib-circle (9.98e-3) and 1.8x on scooter-helix (1.78e-3). ``tests/test_ssp.py``
+pins these values.
 """
 
 from __future__ import annotations

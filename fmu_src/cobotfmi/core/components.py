@@ -9,7 +9,11 @@ one communication step with the inputs held constant.
     Inputs phi (rad), R (task units), s_dot (m/s); outputs the steering rates
     (rad/s) and diagnostics. Its outputs depend directly on its inputs. Its state is
     s_p, s_p' (dynamic extension) and the orientation of T; over a step it
-    integrates s_p' and s_p exactly for the held s_p'' and s_dot.
+    integrates s_p' and s_p exactly for the held s_p'' and s_dot. For masters that
+    read its outputs after a step *before* setting new inputs (Jacobi stepping, as
+    libcosim and fmpy's SSP simulator do), :meth:`ControllerComponent.predict_inputs`
+    replaces the stale inputs by the cobot's state at the end of the step, predicted
+    with the plant's own integrator from the steering rates the plant held.
 :class:`PlantComponent`
     Inputs steering rates and s_dot; state R and phi (see
     :class:`~cobotfmi.core.loop.CobotPlant`); outputs depend on the state only.
@@ -23,7 +27,7 @@ import numpy as np
 
 from .errors import CobotValueError
 from .geometry import as_finite_vector
-from .loop import CobotPlant
+from .loop import CobotPlant, integrate_motion
 
 
 class ControllerComponent:
@@ -50,6 +54,8 @@ class ControllerComponent:
         self.T_reference = None
         self._output = None
         self._closest_s = None
+        #: what predict_inputs needs: the inputs and held rates of the last step
+        self._prediction = None
 
     # -- inputs ---------------------------------------------------------------------
 
@@ -61,6 +67,7 @@ class ControllerComponent:
             raise CobotValueError(f"controller input operator_speed must be finite, got {s_dot}")
         self.s_dot = float(s_dot)
         self._output = None
+        self._prediction = None
 
     def initialize(self):
         """Resolve default initial state from the current inputs (call once)."""
@@ -90,15 +97,45 @@ class ControllerComponent:
 
     # -- time -----------------------------------------------------------------------
 
-    def advance(self, h):
-        """Integrate s_p, s_p' over a step of h seconds (s_p'' and s_dot held)."""
+    def advance(self, h, applied_rates=None):
+        """Integrate s_p, s_p' over a step of h seconds (s_p'' and s_dot held).
+
+        Parameters
+        ----------
+        h : float
+            Step (s).
+        applied_rates : ndarray, optional
+            The steering rates the cobot holds over this step (rad/s): the output
+            the master last read. Default: the output for the current inputs.
+        """
         out = self.output
         ds = self.s_dot * h
         s_p_ddot = out.command.s_p_ddot
         self.s_p += self.s_p_prime * ds + 0.5 * s_p_ddot * ds * ds
         self.s_p_prime += s_p_ddot * ds
         self.T_reference = out.T
+        rates = out.steering_rates if applied_rates is None else applied_rates
+        self._prediction = {"R": self.R.copy(), "phi": self.phi.copy(), "T": out.T.copy(),
+                            "rates": np.array(rates, dtype=float), "s_dot": self.s_dot, "h": h}
         self._output = None
+
+    def predict_inputs(self):
+        """Replace the inputs by the cobot's state predicted at the end of the last step.
+
+        The prediction integrates the cobot's motion from the inputs of the last step
+        with the steering rates and path speed it held (the plant's own integrator,
+        :func:`~cobotfmi.core.loop.integrate_motion`). New inputs, when they arrive,
+        replace it. Returns False if there is nothing to predict from.
+        """
+        p = self._prediction
+        if p is None:
+            return False
+        R, phi, estimate = integrate_motion(self.kinematics, p["R"], p["phi"], p["T"], p["rates"],
+                                            p["s_dot"], p["h"])
+        self.R, self.phi, self.T_reference = R, phi, estimate.T
+        self._prediction = None
+        self._output = None
+        return True
 
     # -- state ------------------------------------------------------------------------
 
@@ -106,7 +143,8 @@ class ControllerComponent:
         return {"R": self.R.copy(), "phi": self.phi.copy(), "s_dot": self.s_dot, "s_p": self.s_p,
                 "s_p_prime": self.s_p_prime,
                 "T_reference": None if self.T_reference is None else self.T_reference.copy(),
-                "closest_s": self._closest_s}
+                "closest_s": self._closest_s,
+                "prediction": None if self._prediction is None else dict(self._prediction)}
 
     def set_state(self, state):
         self.R = np.array(state["R"], dtype=float)
@@ -117,6 +155,11 @@ class ControllerComponent:
         T = state["T_reference"]
         self.T_reference = None if T is None else np.array(T, dtype=float)
         self._closest_s = state["closest_s"]
+        p = state.get("prediction")
+        self._prediction = None if p is None else {
+            "R": np.array(p["R"], dtype=float), "phi": np.array(p["phi"], dtype=float),
+            "T": np.array(p["T"], dtype=float), "rates": np.array(p["rates"], dtype=float),
+            "s_dot": float(p["s_dot"]), "h": float(p["h"])}
         self._output = None
 
 

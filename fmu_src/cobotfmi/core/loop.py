@@ -143,26 +143,51 @@ class CobotPlant:
         self.T = estimate.T
         self.disagreement = estimate.disagreement
 
-    def tangent(self, R, phi):
-        """Allowed direction at (R, phi), oriented like the current T."""
-        return self.kinematics.task_tangent(R, phi, self.T).T
-
     def step(self, h, steering_rates, s_dot):
         """Advance the state by h seconds with the inputs held constant."""
-        kin = self.kinematics
-        dt = h / self.substeps
-        R, phi = self.R, self.phi
-        for _ in range(self.substeps):
-            half = phi + steering_rates * (0.5 * dt)
-            end = phi + steering_rates * dt
-            k1 = self.T  # T(R, phi) of the current state: first stage = last evaluation
-            k2 = self.tangent(R + (0.5 * dt * s_dot) * k1, half)
-            k3 = self.tangent(R + (0.5 * dt * s_dot) * k2, half)
-            k4 = self.tangent(R + (dt * s_dot) * k3, end)
-            R = R + (dt * s_dot / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-            phi = end
-            kin.check_configuration(R)
-            estimate = kin.task_tangent(R, phi, k4)
-            self.T = estimate.T
-        self.R, self.phi = R, phi
+        self.R, self.phi, estimate = integrate_motion(
+            self.kinematics, self.R, self.phi, self.T, steering_rates, s_dot, h, self.substeps)
+        self.T = estimate.T
         self.disagreement = estimate.disagreement
+
+
+def integrate_motion(kinematics, R, phi, T, steering_rates, s_dot, h, substeps=1):
+    """The cobot's motion over h seconds with steering rates and path speed held.
+
+    phi(t) = phi + phi_dot (t - t0) exactly; R_dot = T(R, phi(t)) s_dot by classical
+    fourth-order Runge-Kutta in ``substeps`` steps. The first stage of each step is
+    the T of the state it starts from (``T`` for the first), so T is evaluated four
+    times per step.
+
+    Parameters
+    ----------
+    kinematics : CobotKinematics
+    R, phi, T : ndarray
+        Configuration, steering angles (rad) and the allowed direction there.
+    steering_rates : ndarray
+        phi_dot (rad/s).
+    s_dot : float
+        Path speed (m/s).
+    h : float
+        Duration (s).
+
+    Returns
+    -------
+    R, phi : ndarray
+    estimate : TangentEstimate
+        The allowed direction at the end, oriented continuously.
+    """
+    dt = h / substeps
+    for _ in range(substeps):
+        half = phi + steering_rates * (0.5 * dt)
+        end = phi + steering_rates * dt
+        k1 = T
+        k2 = kinematics.task_tangent(R + (0.5 * dt * s_dot) * k1, half, T).T
+        k3 = kinematics.task_tangent(R + (0.5 * dt * s_dot) * k2, half, T).T
+        k4 = kinematics.task_tangent(R + (dt * s_dot) * k3, end, T).T
+        R = R + (dt * s_dot / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        phi = end
+        kinematics.check_configuration(R)
+        estimate = kinematics.task_tangent(R, phi, k4)
+        T = estimate.T
+    return R, phi, estimate

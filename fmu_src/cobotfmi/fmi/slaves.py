@@ -293,7 +293,7 @@ class ControllerSlave(_ArchitectureSlave):
         for i in range(p):
             self.add_real(f"steering_rate[{i + 1}]", "output", "continuous", "rad/s",
                           f"commanded steering rate of {cvt_names[i]}",
-                          getter=lambda i=i: float(out().steering_rates[i]), depends_on=inputs)
+                          getter=lambda i=i: self._rate(i), depends_on=inputs)
         for k in range(n):
             self.add_real(f"R_p[{k + 1}]", "output", "continuous", units[k],
                           f"reference point R_p(s_p), {self.task_names[k]}",
@@ -319,16 +319,22 @@ class ControllerSlave(_ArchitectureSlave):
                          "steering-rate limit", getter=self._limited, depends_on=inputs)
         self.component = None
         self._was_limited = False
+        #: inputs set since the last step (else the outputs are for the predicted state)
+        self._fresh = True
+        #: the steering rates the master last read: the ones the cobot holds next
+        self._delivered = None
 
     # -- inputs ---------------------------------------------------------------------
 
     def _set_input(self, array, index, value):
         array[index] = value
+        self._fresh = True
         if self.component is not None:
             self.component._output = None
 
     def _set_speed(self, value):
         self._s_dot = float(value)
+        self._fresh = True
         if self.component is not None:
             self.component._output = None
 
@@ -342,12 +348,20 @@ class ControllerSlave(_ArchitectureSlave):
         c = self.component
         if c._output is None:
             try:
-                c.set_inputs(self._R, self._phi, self._s_dot)
+                # A master that reads outputs after a step without setting inputs first
+                # (Jacobi stepping) gets them for the predicted state at the new time.
+                if self._fresh or not c.predict_inputs():
+                    c.set_inputs(self._R, self._phi, self._s_dot)
                 return c.output
             except CobotValueError as error:
                 self.report_error(f"{type(self).__name__}: {error}")
                 return self._placeholder()
         return c._output
+
+    def _rate(self, i):
+        out = self._out()
+        self._delivered = out.steering_rates
+        return float(out.steering_rates[i])
 
     def _placeholder(self):
         """Outputs before initialisation or after an error: zeros (R_p at the start)."""
@@ -429,17 +443,23 @@ class ControllerSlave(_ArchitectureSlave):
                     f"singularity threshold {self.singularity_threshold:g}; the command is bounded")
             else:
                 self.log_info(f"t = {current_time:.6g} s: the singularity margin has recovered")
-        self.component.advance(step_size)
+        self.component.advance(step_size, self._delivered)
+        self._fresh = False
         return True
 
     def get_internal_state(self):
         return {"component": None if self.component is None else self.component.get_state(),
                 "was_limited": self._was_limited,
-                "inputs": [self._R.copy(), self._phi.copy(), self._s_dot]}
+                "inputs": [self._R.copy(), self._phi.copy(), self._s_dot],
+                "fresh": self._fresh,
+                "delivered": None if self._delivered is None else np.array(self._delivered)}
 
     def set_internal_state(self, state):
         self._R[:], self._phi[:], self._s_dot = state["inputs"][0], state["inputs"][1], state["inputs"][2]
         self._was_limited = state["was_limited"]
+        self._fresh = bool(state["fresh"])
+        delivered = state["delivered"]
+        self._delivered = None if delivered is None else np.array(delivered, dtype=float)
         if state["component"] is not None:
             self._build()  # from the restored parameters: path, gains and kinematics may differ
             self.component.set_state(state["component"])
