@@ -10,7 +10,6 @@ bit for bit, and no scipy, sympy, python-control or cobotfmi module may be loade
 import json
 import subprocess
 import sys
-import sysconfig
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +24,20 @@ from conftest import ROOT
 ALLOWED = ("fmpy", "numpy", "numpy.libs", "attrs", "attr", "lxml")
 
 
+def _installed_location(name):
+    """The directory a top-level package is imported from (or, for a data directory
+    such as numpy.libs, where it lies beside numpy), or None."""
+    import importlib.util
+    if name.endswith(".libs"):
+        owner = importlib.util.find_spec(name.split(".")[0])
+        candidate = Path(owner.origin).parent.parent / name
+        return candidate if candidate.exists() else None
+    spec = importlib.util.find_spec(name)
+    if spec is None or not spec.submodule_search_locations:
+        return None
+    return Path(list(spec.submodule_search_locations)[0])
+
+
 @pytest.fixture(scope="module")
 def bare_python(tmp_path_factory):
     """A Python that can import only fmpy (and its own dependencies) and numpy."""
@@ -32,10 +45,10 @@ def bare_python(tmp_path_factory):
     subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(root / "venv")], check=True)
     packages = root / "packages"
     packages.mkdir()
-    site = Path(sysconfig.get_paths()["purelib"])
     for name in ALLOWED:
-        if (site / name).exists():
-            (packages / name).symlink_to(site / name)
+        location = _installed_location(name)
+        if location is not None:
+            (packages / name).symlink_to(location)
     python = root / "venv" / "bin" / "python"
     venv_site = subprocess.run([str(python), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
                                check=True, capture_output=True, text=True).stdout.strip()
