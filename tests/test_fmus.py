@@ -176,3 +176,17 @@ def test_build_command_builds_a_declared_architecture_by_path(tmp_path):
     assert main(["build", "--out", str(tmp_path), "--architecture",
                  str(ROOT / "examples" / "two_wheel_cart.py")]) == 0
     assert {p.name for p in tmp_path.glob("*.fmu")} == set(FMU_NAMES)
+
+
+def test_cosimulation_through_an_operator_reversal(models):
+    """The operator pushes forwards, stops and pushes backwards: through the FMUs the
+    jib still converges onto its circle, and stays within the bound of the reference."""
+    import dataclasses
+    scenario = dataclasses.replace(SCENARIOS["jib-circle"], operator={
+        "type": "table", "times": [0.0, 3.0, 4.0], "speeds": [1.0, 1.0, -1.0]})
+    fmi, reference = simulate_fmi(scenario, models), simulate_reference(scenario)
+    # At the reversal the command jumps (dR' is taken along the direction of motion),
+    # which a held command follows a step late: measured 1.1e-3 at 1 ms, first order
+    # in h (2.2e-3 at 2 ms, 5.6e-4 at 0.5 ms), so this run is held to 2e-3.
+    assert np.abs(fmi.vector("R") - reference.vector("R")).max() < 2e-3
+    assert fmi["path_distance"][-1] < 1e-5

@@ -47,6 +47,8 @@ def test_error_follows_the_designed_linear_dynamics(run):
 
 def test_redundant_wheels_keep_agreeing(run):
     scenario, result = run
+    if not scenario.build().kinematics.redundant:
+        pytest.skip(f"{scenario.name}: not redundant, its CVTs cannot disagree")
     assert result["wheel_disagreement"].max() < 1e-7
 
 
@@ -55,13 +57,26 @@ def test_singularity_is_never_approached(run):
     assert result["singularity_margin"].min() > 0.3
 
 
-def test_initial_conditions_are_the_papers():
-    jib = SCENARIOS["jib-line"].build()
+@pytest.mark.parametrize("name", ["jib-line", "jib-circle"])
+def test_jib_starts_as_in_the_paper(name):
+    """Figs. 8, 9: the cart at (1.5, 0) heading +y, the CVT rolling forward; s_p(0) and
+    s_p'(0) are the project's choices (the paper gives none)."""
+    jib = SCENARIOS[name].build()
+    np.testing.assert_allclose(jib.R0, [1.5, 0.0])
     np.testing.assert_allclose(jib.T0, [0.0, 1.0], atol=1e-12)
-    assert jib.s_p0 == pytest.approx(1.5 / math.sqrt(2))
-    assert jib.s_p_prime0 == pytest.approx(1 / math.sqrt(2))
+    assert jib.kinematics.coupling_speeds(jib.R0, jib.T0, 1.0, jib.phi0)[0] > 0.0
+    expected = {"jib-line": (1.5 / math.sqrt(2), 1 / math.sqrt(2)), "jib-circle": (0.0, 1.0)}[name]
+    assert (jib.s_p0, jib.s_p_prime0) == pytest.approx(expected)
+
+
+def test_scooter_starts_as_in_the_paper():
+    """Figs. 10-12: R(0) = (1.5, 0, pi/2), every wheel heading +y (phi_i = pi/2) and
+    rolling forward, R_p(0) = (1, 0, pi/2)."""
     scooter = SCENARIOS["scooter-helix"].build()
+    np.testing.assert_allclose(scooter.R0, [1.5, 0.0, math.pi / 2])
+    np.testing.assert_allclose(scooter.phi0, [math.pi / 2] * 3)
     np.testing.assert_allclose(scooter.T0, [0.0, 1.0, 0.0], atol=1e-12)
+    assert np.all(scooter.kinematics.coupling_speeds(scooter.R0, scooter.T0, 1.0, scooter.phi0) > 0.0)
     assert scooter.s_p_prime0 == pytest.approx(1 / math.sqrt(2))
     np.testing.assert_allclose(scooter.path.point(0.0).R, [1.0, 0.0, math.pi / 2])
     np.testing.assert_allclose(scooter.path.point(math.sqrt(2) * 1.0).R,
@@ -84,3 +99,19 @@ def test_start_at_the_singularity_is_bounded_reported_and_recovers():
     assert np.all(np.isfinite(result.data))
     assert result["singularity_margin"][-1] > 0.99
     assert result["path_distance"][-1] < 1e-6
+
+
+@pytest.mark.parametrize("operator", [
+    {"type": "constant", "speed": -1.0},
+    {"type": "table", "times": [0.0, 3.0, 4.0], "speeds": [1.0, 1.0, -1.0]},
+], ids=["pushed-backwards", "reversal-at-3.5s"])
+@pytest.mark.parametrize("name", ["jib-circle", "scooter-helix"])
+def test_operator_pushing_backwards_still_converges(name, operator):
+    """The error dynamics live along the direction of motion: pushed backwards (or
+    reversing on the way), the cobot still approaches the path. (jib-circle, not
+    jib-line: backwards along the line the jib would pass its boom axis, r = 0.)"""
+    import dataclasses
+    scenario = dataclasses.replace(SCENARIOS[name], operator=operator, duration=10.0)
+    result = simulate_reference(scenario)
+    assert np.all(np.isfinite(result.data))
+    assert result["path_distance"][-1] < 1e-5, result["path_distance"][-1]

@@ -29,8 +29,9 @@ class SteeringOutput:
     disagreement : float
         Smallest singular value of the CVT constraints (0 unless redundant).
     s_p_rate, s_p_prime_rate : float
-        d s_p/dt = s_p' s_dot and d s_p'/dt = s_p'' s_dot: the controller's own state
-        equations (dynamic extension).
+        d s_p/dt = v s_dot and dv/dt = s_p'' s_dot, with v = d s_p / d s_T the
+        controller's state (see :meth:`SteeringController.evaluate`): the controller's
+        own state equations (dynamic extension).
     rate_limited : bool
         True when a steering rate was clipped to the limit.
     """
@@ -81,11 +82,36 @@ class SteeringController:
         self.steering_rate_limit = float(steering_rate_limit)
 
     def evaluate(self, R, phi, s_dot, s_p, s_p_prime, T_reference=None):
-        """Steering rates and controller-state derivatives at one instant."""
+        """Steering rates and controller-state derivatives at one instant.
+
+        The error dynamics of section III are written along the path length s that
+        R travels, so the command is formed along the direction of motion
+        T_m = sign(s_dot) T, with s_p' = ds_p/ds = sign(s_dot) ``s_p_prime``. The
+        controller's state ``s_p_prime`` is v = ds_p/ds_T, the rate along the signed
+        path length s_T of R_dot = T s_dot; it equals s_p' while s_dot > 0 and, unlike
+        s_p', stays continuous when the operator reverses. Its equations are
+        d s_p/dt = v s_dot and dv/dt = s_p'' s_dot (the sign cancels out of s_p'' and
+        kappa N).
+
+        Parameters
+        ----------
+        R : ndarray, shape (n,)
+        phi : ndarray, shape (p,)
+            Steering angles (rad).
+        s_dot : float
+            Path speed along T (length unit/s); negative when pushed backwards.
+        s_p : float
+            Reference path length (length unit).
+        s_p_prime : float
+            v = d s_p / d s_T (1).
+        T_reference : ndarray, optional
+            Previous allowed direction, for the orientation of T.
+        """
         kin = self.kinematics
         estimate = kin.task_tangent(R, phi, T_reference)
         T = estimate.T
-        command = self.controller.command(R, T, s_p, s_p_prime)
+        sense = -1.0 if s_dot < 0.0 else 1.0
+        command = self.controller.command(R, sense * T, s_p, sense * s_p_prime)
         rates = kin.steering_rates(R, T, command.kN, s_dot, phi)
         if kin.redundant and self.agreement_gain > 0.0:
             rates = rates + (self.agreement_gain * abs(s_dot)) * self.agreement_errors(R, T, phi)
