@@ -36,14 +36,21 @@ def test_linearizing_input_gives_y_double_prime_equal_nu(n, rng):
         np.testing.assert_allclose(kN, U - T * (T @ U), atol=1e-9)
 
 
-def test_singularity_is_detected_and_the_command_bounded(rng):
+@pytest.mark.parametrize("margin", [0.01, -0.01, 0.0], ids=["just-positive", "just-negative", "zero"])
+def test_singularity_is_detected_and_the_command_bounded(margin):
+    """Below the threshold |T . T_p| is replaced by the threshold with the sign of
+    T . T_p: s_p'' = -(T . w) / (sign(c) threshold), and kappa N follows eq. (37)."""
+    threshold = 0.05
     T = np.array([1.0, 0.0])
-    T_p = np.array([1e-9, 1.0])
-    T_p /= np.linalg.norm(T_p)
-    kN, s_p_ddot, margin, limited = linearizing_input(T, T_p, np.zeros(2), 1.0, np.array([1.0, 0.5]),
-                                                      singularity_threshold=0.05)
-    assert limited and abs(margin) < 1e-8
-    assert abs(s_p_ddot) <= 1.0 / 0.05 + 1e-12
+    T_p = np.array([margin, math.sqrt(1.0 - margin**2)])
+    nu = np.array([0.7, -0.4])
+    kN_p = np.array([0.3, 0.0]) - T_p * (T_p @ np.array([0.3, 0.0]))
+    kN, s_p_ddot, c, limited = linearizing_input(T, T_p, kN_p, 1.2, nu, threshold)
+    w = nu + 1.2**2 * kN_p
+    assert limited and c == pytest.approx(margin)
+    assert s_p_ddot == pytest.approx(-(T @ w) / math.copysign(threshold, margin))
+    v = w + s_p_ddot * T_p
+    np.testing.assert_allclose(kN, v - T * (T @ v), atol=1e-12)
     assert np.all(np.isfinite(kN))
 
 

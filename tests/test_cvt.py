@@ -75,3 +75,29 @@ def test_symbolic_cvt_derives_the_same_steering_law_as_the_tetrahedral_cvt():
         np.testing.assert_allclose(generic.tangent(angle), reference.tangent(angle), atol=1e-14)
     d = np.array([0.3, -0.8])
     np.testing.assert_allclose(generic.tangent(generic.steering_angle(d)), d / np.linalg.norm(d), atol=1e-10)
+
+
+def test_symbolic_cvt_may_use_the_architectures_parameters():
+    """A tangent map t(phi; k) with a parameter k: the steering law follows k."""
+    from cobotfmi.architecture import Parameter
+    phi, k = sp.Symbol("phi"), sp.Symbol("k", positive=True)
+    x, y = sp.symbols("x y")
+    arch = Architecture(name="Elliptic", task=[Coordinate(x, "m"), Coordinate(y, "m")],
+                        couplings=[Coupling(SymbolicCVT(phi, (sp.cos(phi), k * sp.sin(phi))), (x, y))],
+                        parameters=[Parameter(k, 2.0, "1", "ratio")])
+    for value in (0.5, 2.0):
+        cvt = arch.kinematics({"k": value}).cvts[0]
+        for angle in ANGLES[::7]:
+            expected = value / (math.cos(angle) ** 2 + value**2 * math.sin(angle) ** 2)
+            assert cvt.beta_rate(angle) == pytest.approx(expected, rel=1e-12)
+            assert cvt.beta_rate(angle) == pytest.approx(numeric_beta_rate(cvt, angle), rel=1e-6)
+
+
+def test_symbolic_cvt_with_an_undeclared_symbol_is_rejected():
+    from cobotfmi.core.errors import ArchitectureError
+    phi, q = sp.Symbol("phi"), sp.Symbol("q")
+    x, y = sp.symbols("x y")
+    arch = Architecture(name="Broken", task=[Coordinate(x, "m"), Coordinate(y, "m")],
+                        couplings=[Coupling(SymbolicCVT(phi, (sp.cos(phi), q * sp.sin(phi))), (x, y))])
+    with pytest.raises(ArchitectureError, match=r"tangent map of CVT 1 uses \['q'\]"):
+        arch.kinematics()

@@ -195,13 +195,15 @@ def test_coupling_speed_is_transmission_of_joint_speed(cobot, rng):
 
 def test_scooter_tangent_matches_the_svd_when_the_wheels_disagree(rng):
     """The scalar adjugate route for three CVTs in 3-D equals the SVD's least-squares
-    null vector, disagreement and margin, also when the wheels disagree a little."""
+    null vector, disagreement and margin, also when the wheels disagree, a little or
+    (up to 1 rad) a lot."""
     from cobotfmi.cobots import SCOOTER
     kin = SCOOTER.kinematics()
-    for _ in range(SAMPLES):
+    for _ in range(8 * SAMPLES):
         R = np.array([*rng.uniform(-2, 2, 2), rng.uniform(-math.pi, math.pi)])
         T, _ = random_motion(rng, 3)
-        phi = kin.steering_angles(R, T) + rng.normal(scale=rng.choice([0.0, 1e-6, 1e-3, 3e-2]), size=3)
+        noise = rng.choice([0.0, 1e-6, 1e-3, 3e-2, 0.3, 1.0])
+        phi = kin.steering_angles(R, T) + rng.normal(scale=noise, size=3)
         estimate = kin.task_tangent(R, phi, reference=T)
         J = kin.coupling_jacobians(R)
         T_svd, disagreement, margin = tf.task_tangent_from_couplings(kin.coupling_tangents(phi), J)
@@ -209,3 +211,15 @@ def test_scooter_tangent_matches_the_svd_when_the_wheels_disagree(rng):
         np.testing.assert_allclose(estimate.T, T_svd, atol=1e-9)
         assert estimate.disagreement == pytest.approx(disagreement, rel=1e-6, abs=1e-12)
         assert estimate.margin == pytest.approx(margin, rel=1e-6)
+
+
+def test_fast_margins_equal_the_svd(cobot, rng):
+    """The margin of the scalar paths (n - 1 CVTs) is the SVD's smallest singular value
+    of the constraint matrix with unit coupling tangents."""
+    name, architecture, kin, sample = cobot
+    for _ in range(SAMPLES):
+        R = sample(rng)
+        phi = rng.uniform(-math.pi, math.pi, kin.p)
+        estimate = kin.task_tangent(R, phi)
+        _, _, margin = tf.task_tangent_from_couplings(kin.coupling_tangents(phi), kin.coupling_jacobians(R))
+        assert estimate.margin == pytest.approx(margin, rel=1e-9), name

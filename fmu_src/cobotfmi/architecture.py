@@ -330,9 +330,15 @@ class _Generator:
                 cvt_specs.append(f"('tetrahedral', {cvt.name!r}, 'rad')")
             else:
                 t = [sp.sympify(e).subs({cvt.phi: phi, **self.to_P}) for e in cvt.tangent]
+                stray = set().union(*(e.free_symbols for e in t)) - {phi} - set(self.P)
+                if stray:
+                    raise ArchitectureError(
+                        f"{a.name}: the tangent map of CVT {i + 1} uses {sorted(map(str, stray))}; "
+                        "expected only its steering angle and the architecture's parameters")
                 dt = [sp.diff(e, phi) for e in t]
-                parts.append(self._function(f"_cvt{i}_tangent", [("_phi", ())], t, (2,)))
-                parts.append(self._function(f"_cvt{i}_tangent_derivative", [("_phi", ())], dt, (2,)))
+                arguments = [("_phi", ()), args_R[1]]
+                parts.append(self._function(f"_cvt{i}_tangent", arguments, t, (2,)))
+                parts.append(self._function(f"_cvt{i}_tangent_derivative", arguments, dt, (2,)))
                 cvt_specs.append(f"('tangent_map', {cvt.name!r}, {cvt.coupling_unit!r}, "
                                  f"_cvt{i}_tangent, _cvt{i}_tangent_derivative)")
         parts += [

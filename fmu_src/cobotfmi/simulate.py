@@ -41,6 +41,9 @@ def simulate_reference(scenario, rtol=1e-10, atol=1e-12, output_interval=None):
     n, p = kin.n, kin.p
     orientation = {"T": built.T0}
 
+    # The orientation of T is carried from one evaluation of rhs to the next, trial
+    # points of rejected steps included: harmless while T turns by less than 90 degrees
+    # between evaluations, which the tight tolerances guarantee.
     def rhs(t, y):
         R, phi = y[:n], y[n:n + p]
         s_dot = operator(t)

@@ -25,7 +25,8 @@ x, y, theta = sp.symbols("x y theta", real=True)
 l = [[sp.Symbol(f"l_{i}{k}", real=True) for k in (1, 2)] for i in (1, 2, 3)]
 joint_symbols = [sp.Symbol(f"{c}_{i}", real=True) for i in (1, 2, 3) for c in ("x", "y")]
 
-#: The wheel positions of the paper's scenario: l_i = 0.5 (cos 2 pi (i-1)/3, sin 2 pi (i-1)/3) m.
+#: Default wheel positions l_i = 0.5 (cos 2 pi (i-1)/3, sin 2 pi (i-1)/3) m: the project's
+#: choice for the scooter-helix scenario (the paper does not give Scooter's l_i).
 DEFAULT_WHEEL_POSITIONS = [(0.5 * math.cos(2 * math.pi * i / 3), 0.5 * math.sin(2 * math.pi * i / 3))
                            for i in range(3)]
 

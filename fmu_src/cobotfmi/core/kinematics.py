@@ -32,15 +32,18 @@ from .transforms import orient, task_tangent_from_couplings
 DOMAIN_TOLERANCE = 1e-12
 
 
-def make_cvt(spec):
-    """Build a CVT object from a generated specification tuple."""
+def make_cvt(spec, parameters=()):
+    """Build a CVT object from a generated specification tuple (a tangent map's
+    functions take the architecture's parameter values as their second argument)."""
     kind, name = spec[0], spec[1]
     if kind == "wheel":
         return Wheel(name=name)
     if kind == "tetrahedral":
         return TetrahedralCVT(name=name)
     if kind == "tangent_map":
-        return TangentMapCVT(spec[3], spec[4], name=name, coupling_unit=spec[2])
+        tangent, derivative = spec[3], spec[4]
+        return TangentMapCVT(lambda phi: tangent(phi, parameters),
+                             lambda phi: derivative(phi, parameters), name=name, coupling_unit=spec[2])
     raise ArchitectureError(f"unknown CVT kind {kind!r}; expected 'wheel', 'tetrahedral' "
                             "or 'tangent_map'")
 
@@ -55,8 +58,9 @@ class TangentEstimate:
     disagreement : float
         Smallest singular value of the stacked constraints (0 unless redundant).
     margin : float
-        Next-smallest singular value (near zero: the CVTs leave more than one
-        direction free).
+        The smallest singular value of A that is not the disagreement: the
+        (n-1)-th, with unit t_i (near zero: the CVTs leave more than one direction
+        free).
     """
 
     __slots__ = ("T", "disagreement", "margin")
@@ -89,11 +93,11 @@ class CobotKinematics:
         self.name = maps.NAME
         self.n = maps.TASK_DIMENSION
         self.N = maps.JOINT_DIMENSION
-        self.cvts = [make_cvt(spec) for spec in maps.CVTS]
-        self.p = len(self.cvts)
-        self.redundant = self.p >= self.n
         self.parameter_names = tuple(spec[0] for spec in maps.PARAMETERS)
         self.parameters = self._parameter_tuple(parameters or {})
+        self.cvts = [make_cvt(spec, self.parameters) for spec in maps.CVTS]
+        self.p = len(self.cvts)
+        self.redundant = self.p >= self.n
         self._coupling_jacobians = maps.coupling_jacobians
         self._coupling_second_terms = maps.coupling_second_terms
         self._unit_tangent_maps = all(isinstance(c, Wheel) for c in self.cvts)
@@ -226,24 +230,28 @@ class CobotKinematics:
 
         The constraint rows a_i = (W t_i)^T J_i (eqs. 27-29) have the cofactor vector
         of eq. (30) as null vector: (a_12, -a_11) for n = 2 and the cross product
-        a_1 x a_2 for n = 3. The margin is |Lambda|/|a_1| (the smaller singular value
-        for n = 2; for n = 3, |a_1||a_2| sin(angle)/|a_1|).
+        a_1 x a_2 for n = 3. The margin is the smallest singular value of A (with unit
+        t_i), as for the SVD route.
         """
         rows = []
         first = None
         for cvt, angle, (row_x, row_y) in zip(self.cvts, phi, J):
             t1, t2 = cvt._tangent(angle)
+            length = math.hypot(t1, t2)
+            t1, t2 = t1 / length, t2 / length
             rows.append([t1 * gy - t2 * gx for gx, gy in zip(row_x, row_y)])
             if first is None:
                 first = (t1, t2, row_x, row_y)
         if self.n == 2:
             (a0, a1), = rows
             lam = (a1, -a0)
-            scale = math.hypot(a0, a1)
+            margin = math.hypot(a0, a1)  # the singular value of the 1 x 2 matrix A
         else:
             (a0, a1, a2), (b0, b1, b2) = rows
             lam = (a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0)
-            scale = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+            aa, bb, ab = a0 * a0 + a1 * a1 + a2 * a2, b0 * b0 + b1 * b1 + b2 * b2, a0 * b0 + a1 * b1 + a2 * b2
+            # smaller singular value of the 2 x 3 matrix A: eigenvalues of [[aa, ab], [ab, bb]]
+            margin = math.sqrt(max(0.5 * (aa + bb - math.hypot(aa - bb, 2.0 * ab)), 0.0))
         norm = math.sqrt(sum(c * c for c in lam))
         if not norm > 1e-300:
             raise SingularConfigurationError(
@@ -253,7 +261,7 @@ class CobotKinematics:
         if reference is None:
             t1, t2, row_x, row_y = first
             reference = np.array([t1 * gx + t2 * gy for gx, gy in zip(row_x, row_y)])
-        return TangentEstimate(orient(T, reference), 0.0, norm / scale if scale > 0.0 else 0.0)
+        return TangentEstimate(orient(T, reference), 0.0, margin)
 
     def _task_tangent_adjugate(self, J, phi, reference):
         """:meth:`task_tangent` for three CVTs in a 3-D task space (Scooter), in scalars.
@@ -265,7 +273,9 @@ class CobotKinematics:
         power iteration on it converges to n by the factor (sigma_3/sigma_2)^2 per step
         (one step suffices when the CVTs agree to 1e-4), from v, the sum of the rows'
         pairwise cross products (each exactly n when the CVTs agree). The disagreement sigma_3 is
-        |A n|; the margin sigma_2 follows from the invariants of S.
+        |A n|; the margin sigma_2 follows from the invariants of S. Where the iteration
+        does not converge (CVTs far from agreeing, or a degenerate set-up) the SVD of
+        :func:`~cobotfmi.core.transforms.task_tangent_from_couplings` decides.
         """
         rows = []
         for cvt, angle, (row_x, row_y) in zip(self.cvts, phi, J):
@@ -292,18 +302,25 @@ class CobotKinematics:
                [S[1][0] * S[2][1] - S[1][1] * S[2][0], S[0][1] * S[2][0] - S[0][0] * S[2][1],
                 S[0][0] * S[1][1] - S[0][1] * S[1][0]]]
         x = v
+        change = math.inf
         for _ in range(8):  # power iteration on adj(S): error ratio (sigma_3/sigma_2)^2 each
             y = [adj[i][0] * x[0] + adj[i][1] * x[1] + adj[i][2] * x[2] for i in range(3)]
             norm = math.sqrt(y[0] * y[0] + y[1] * y[1] + y[2] * y[2])
             if not norm > 1e-300:
-                raise SingularConfigurationError(
-                    f"{self.name}: the CVT constraints leave more than one direction free at "
-                    f"steering angles {list(map(float, phi))} (e.g. coincident wheel axes)")
+                break
             y = [c / norm for c in y]
-            change = abs(y[0] - x[0]) + abs(y[1] - x[1]) + abs(y[2] - x[2]) if x is not v else 1.0
+            change = abs(y[0] - x[0]) + abs(y[1] - x[1]) + abs(y[2] - x[2]) if x is not v else math.inf
             x = y
             if change < 1e-15:
                 break
+        if not change < 1e-12:
+            # The CVTs disagree so much (or leave so much free) that the iteration has
+            # not converged: take the SVD's answer.
+            J = np.array(J)
+            T, disagreement, margin = task_tangent_from_couplings(self.coupling_tangents(phi), J)
+            if reference is None:
+                reference = J[0].T @ self.coupling_tangents(phi)[0]
+            return TangentEstimate(orient(T, reference), disagreement, margin)
         T = np.array(x)
         residual = [r[0] * T[0] + r[1] * T[1] + r[2] * T[2] for r in rows]
         disagreement = math.sqrt(sum(r * r for r in residual))
@@ -365,9 +382,10 @@ class CobotKinematics:
         T : ndarray, shape (n,)
             Unit allowed direction, oriented so that R_dot = T s_dot.
         kN : ndarray, shape (n,)
-            Desired curvature vector, perpendicular to T (1/m).
+            Desired curvature vector, perpendicular to T (1/length unit; the
+            architecture's ``LENGTH_UNIT``, m for the paper's cobots).
         s_dot : float
-            Path speed (m/s).
+            Path speed (length unit/s).
         phi : ndarray, shape (p,)
             Current steering angles (rad).
         """
