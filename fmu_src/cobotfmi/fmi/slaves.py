@@ -253,7 +253,7 @@ class ControllerSlave(_ArchitectureSlave):
                          "start s_p at the path point closest to R(0)", start=True)
         self.s_p_prime_start = 1.0
         self.add_real("s_p_prime_start", "parameter", "fixed", "1",
-                      "initial s_p' = d s_p / d s (used unless s_p_prime_start_from_tangent)", start=1.0)
+                      "initial d s_p / d s_T (used unless s_p_prime_start_from_tangent)", start=1.0)
         self.s_p_prime_start_from_tangent = True
         self.add_boolean("s_p_prime_start_from_tangent", "parameter", "fixed",
                          "start with s_p' = T(0) . T_p(s_p(0))", start=True)
@@ -306,7 +306,9 @@ class ControllerSlave(_ArchitectureSlave):
                           getter=lambda k=k: float(out().T[k]), depends_on=phi_in + R_in)
         self.add_real("s_p", "output", "continuous", length, "reference path length s_p",
                       getter=lambda: self._state_value("s_p"), depends_on=())
-        self.add_real("s_p_prime", "output", "continuous", "1", "s_p' = d s_p / d s",
+        self.add_real("s_p_prime", "output", "continuous", "1",
+                      "d s_p / d s_T along the signed path length of R_dot = T s_dot "
+                      "(s_p' while the operator pushes forward)",
                       getter=lambda: self._state_value("s_p_prime"), depends_on=())
         self.add_real("path_distance", "output", "continuous", length,
                       "distance from R to the closest point of the path", getter=self._path_distance,
