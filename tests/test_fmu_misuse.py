@@ -239,15 +239,15 @@ def test_out_of_range_parameter_message_states_the_range_and_unit(fmus, tmp_path
     assert "'rho' = -1.0 is outside [min, max] = [1e-09, None] m/rad" in message, message
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "pythonfmu 0.7.0: fmi2Instantiate with an unusable fmuResourceLocation crashes the host "
-    "before any code of the FMU runs: a location that is not a directory of the FMU "
-    "(resources/slavemodule.txt unreadable) ends in PyObject_Call(NULL) inside "
-    "PySlaveInstance::PySlaveInstance (SIGSEGV); a NULL location throws std::logic_error "
-    "(basic_string from null) through the C interface (std::terminate, SIGABRT). Measured "
-    "with gdb; cannot be caught by the slave's Python code."))
-@pytest.mark.parametrize("location", ["file:///nonexistent/cobotfmi/resources", None],
-                         ids=["nonexistent-directory", "null"])
+@pytest.mark.parametrize("location", ["file:///nonexistent/cobotfmi/resources", None, "", "http://example/x"],
+                         ids=["nonexistent-directory", "null", "empty", "not-a-file-uri"])
 def test_unusable_resource_location_fails_instantiation_without_crashing(fmus, tmp_path, location):
+    """pythonfmu 0.7.0 itself crashes the host here (PyObject_Call(NULL) in
+    PySlaveInstance for a wrong directory, std::logic_error through the C interface for
+    NULL), before any Python of the FMU runs; the FMUs' front library
+    (fmu_src/cobotfmi/fmi/instantiate_guard.c) rejects the location first."""
     reports = drive(fmus, tmp_path, "Operator.fmu", [["instantiate_at", location]])
     assert reports[0]["value"] is False, "fmi2Instantiate did not return NULL"
+    messages = errors_in(reports[0])
+    assert len(messages) == 1 and "fmuResourceLocation" in messages[0], reports[0]["log"]
+    assert "expected" in messages[0] or "resources directory" in messages[0], messages[0]

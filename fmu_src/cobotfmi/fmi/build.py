@@ -11,10 +11,14 @@ and FMUs built from different sources never see each other's modules.
 
 import hashlib
 import shutil
+import subprocess
+import sys
 import tempfile
+import warnings
+import zipfile
 from pathlib import Path
 
-from .packaging import build_fmu
+from .packaging import build_fmu, check_model_description
 
 PACKAGE = Path(__file__).resolve().parents[1]  # fmu_src/cobotfmi
 
@@ -74,6 +78,60 @@ def stage_runtime(directory, architectures=()):
     return name, root, {arch: module for arch, (module, _) in generated.items()}
 
 
+GUARD_SOURCE = Path(__file__).with_name("instantiate_guard.c")
+INNER_LIBRARY = "pythonfmu_export.so"
+
+
+def _compile_guard(directory):
+    """Compile instantiate_guard.c against fmpy's FMI 2.0 headers; None without gcc."""
+    import fmpy
+    headers = Path(fmpy.__file__).parent / "c-code"
+    output = Path(directory) / "instantiate_guard.so"
+    command = ["gcc", "-std=c99", "-O2", "-shared", "-fPIC", f"-I{headers}", "-o", str(output),
+               str(GUARD_SOURCE), "-ldl"]
+    try:
+        subprocess.run(command, check=True, capture_output=True, text=True)
+    except (OSError, subprocess.CalledProcessError) as error:
+        detail = getattr(error, "stderr", "") or str(error)
+        warnings.warn(f"cannot compile the fmi2Instantiate guard ({detail.strip()}); the FMUs are "
+                      "built without it, and a host passing an unusable resource location to "
+                      "fmi2Instantiate will crash in pythonfmu", RuntimeWarning, stacklevel=3)
+        return None
+    return output
+
+
+def install_instantiate_guard(fmu, guard):
+    """Put the compiled guard in front of pythonfmu's linux64 binary inside ``fmu``.
+
+    The FMU's ``binaries/linux64/<model>.so`` becomes the guard (see
+    instantiate_guard.c: it rejects an unusable fmuResourceLocation through the
+    logger, as FMI 2.0 prescribes, and forwards every call), and pythonfmu's library
+    moves beside it as ``pythonfmu_export.so``.
+    """
+    fmu = Path(fmu)
+    with zipfile.ZipFile(fmu) as archive:
+        entries = [(info, archive.read(info)) for info in archive.infolist()]
+    libraries = [info.filename for info, _ in entries
+                 if info.filename.startswith("binaries/linux64/") and info.filename.endswith(".so")]
+    if len(libraries) != 1:
+        raise RuntimeError(f"{fmu.name}: expected one linux64 binary, found {libraries}")
+    library = libraries[0]
+    inner = f"binaries/linux64/{INNER_LIBRARY}"
+    staged = fmu.with_suffix(".guarded")
+    with zipfile.ZipFile(staged, "w", zipfile.ZIP_DEFLATED) as archive:
+        for info, data in entries:
+            if info.filename == library:
+                archive.writestr(inner, data)
+                archive.write(guard, library)
+            else:
+                archive.writestr(info, data)
+    staged.replace(fmu)
+    problems = check_model_description(fmu)
+    if problems:
+        raise RuntimeError(f"{fmu.name} is invalid after installing the guard: {problems}")
+    return fmu
+
+
 def documentation(cls_name, title, doc, architecture=None):
     """The FMU's documentation/index.html: what it computes and where from."""
     parts = [f"<h1>{cls_name}</h1>", f"<p>{title} of the cobotfmi project, after Gillespie, "
@@ -95,6 +153,7 @@ def build_architecture_fmus(architecture, out_dir, timeout=300.0):
     built = []
     with tempfile.TemporaryDirectory(prefix="cobotfmi-build-") as tmp:
         tmp = Path(tmp)
+        guard = _compile_guard(tmp) if sys.platform.startswith("linux") else None
         runtime, root, modules = stage_runtime(tmp / "runtime", [architecture])
         suffix = runtime.rsplit("_", 1)[1]
         for role, (base, cls_suffix, title) in ROLES.items():
@@ -104,10 +163,13 @@ def build_architecture_fmus(architecture, out_dir, timeout=300.0):
             script.write_text(SCRIPT.format(title=f"{architecture.name} {title}", runtime=runtime,
                                             base=base, maps=modules[architecture.name], cls=cls,
                                             doc=f"{architecture.name} {title}: " + doc.splitlines()[0]))
-            built.append(build_fmu(script, out_dir, packages={runtime: root},
-                                   documentation=documentation(cls, f"The {architecture.name} {title}",
-                                                               doc, architecture),
-                                   timeout=timeout))
+            fmu = build_fmu(script, out_dir, packages={runtime: root},
+                            documentation=documentation(cls, f"The {architecture.name} {title}",
+                                                        doc, architecture),
+                            timeout=timeout)
+            if guard is not None:
+                install_instantiate_guard(fmu, guard)
+            built.append(fmu)
     return built
 
 
@@ -123,10 +185,14 @@ def build_operator_fmu(out_dir, timeout=300.0):
                           f"from {runtime}.fmi.slaves import OperatorSlave\n\n\n"
                           f"class Operator(OperatorSlave):\n"
                           f'    """Human operator: the path speed s_dot(t)."""\n')
-        return build_fmu(script, out_dir, packages={runtime: root},
-                         documentation=documentation("Operator", "The human operator model",
-                                                     slaves.OperatorSlave.__doc__.strip()),
-                         timeout=timeout)
+        fmu = build_fmu(script, out_dir, packages={runtime: root},
+                        documentation=documentation("Operator", "The human operator model",
+                                                    slaves.OperatorSlave.__doc__.strip()),
+                        timeout=timeout)
+        guard = _compile_guard(tmp) if sys.platform.startswith("linux") else None
+        if guard is not None:
+            install_instantiate_guard(fmu, guard)
+        return fmu
 
 
 def build_all(out_dir="models", architectures=None, progress=print):
