@@ -1,7 +1,6 @@
 """Shared fixtures: every declared cobot, and random configurations and motions."""
 
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -61,3 +60,9 @@ def models(tmp_path_factory):
     directory = tmp_path_factory.mktemp("models")
     build_all(directory, list(ARCHITECTURES.values()) + [CART], progress=None)
     return directory
+
+
+@pytest.fixture(scope="session")
+def fmus(models):
+    """The project's FMUs (the same session build as ``models``)."""
+    return models

@@ -1,7 +1,5 @@
 """Bad input gives a clear error naming what was wrong and what was expected."""
 
-import math
-
 import numpy as np
 import pytest
 

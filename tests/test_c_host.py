@@ -21,7 +21,6 @@ import pytest
 from fmpy import read_model_description
 
 from cobotfmi.cosim import scenario_system
-from cobotfmi.fmi.build import build_all
 from cobotfmi.master import System, run_system
 from cobotfmi.scenarios import SCENARIOS
 
@@ -38,15 +37,6 @@ def python_shared_library():
     return path if path.exists() else None
 
 
-@pytest.fixture(scope="session")
-def fmus(tmp_path_factory):
-    """The project's FMUs, built once per session (shared with the other issue-5 test files)."""
-    directory = tmp_path_factory.getbasetemp() / "issue5-fmus"
-    if not (directory / ".complete").exists():
-        shutil.rmtree(directory, ignore_errors=True)
-        build_all(directory, progress=None)
-        (directory / ".complete").touch()
-    return directory
 
 
 @pytest.fixture(scope="module")

@@ -14,13 +14,11 @@ terminated and freed.
 """
 
 import json
-import shutil
 import subprocess
 import sys
 
 import pytest
 
-from cobotfmi.fmi.build import build_all
 
 OK, DISCARD, ERROR = 0, 2, 3
 
@@ -100,15 +98,6 @@ INITIALIZE = [["instantiate"], ["setup"], ["enter"], ["exit"]]
 END = [["terminate"], ["free"]]
 
 
-@pytest.fixture(scope="session")
-def fmus(tmp_path_factory):
-    """The project's FMUs, built once per session (shared with the other issue-5 test files)."""
-    directory = tmp_path_factory.getbasetemp() / "issue5-fmus"
-    if not (directory / ".complete").exists():
-        shutil.rmtree(directory, ignore_errors=True)
-        build_all(directory, progress=None)
-        (directory / ".complete").touch()
-    return directory
 
 
 def drive(fmus, tmp_path, fmu, actions):

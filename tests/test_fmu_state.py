@@ -9,14 +9,12 @@ identical to :func:`cobotfmi.master.run_system`) over shortened scenarios.
 
 import dataclasses
 import json
-import shutil
 
 import numpy as np
 import pytest
 from fmpy import read_model_description
 
 from cobotfmi.cosim import RECORDED, scenario_system
-from cobotfmi.fmi.build import build_all
 from cobotfmi.master import run_system
 from cobotfmi.scenarios import SCENARIOS
 from cobotfmi.ssp import SteppedSystem
@@ -30,15 +28,6 @@ SAVE_STEPS = 600
 REPEAT_STEPS = 400
 
 
-@pytest.fixture(scope="session")
-def fmus(tmp_path_factory):
-    """The project's FMUs, built once per session (shared with the other issue-5 test files)."""
-    directory = tmp_path_factory.getbasetemp() / "issue5-fmus"
-    if not (directory / ".complete").exists():
-        shutil.rmtree(directory, ignore_errors=True)
-        build_all(directory, progress=None)
-        (directory / ".complete").touch()
-    return directory
 
 
 def description(fmus, name, stop_time=None):

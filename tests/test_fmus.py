@@ -14,11 +14,10 @@ from fmpy.validation import validate_fmu
 
 from cobotfmi.cli import main
 from cobotfmi.cosim import simulate_fmi, system_toml
-from cobotfmi.fmi.build import build_all
 from cobotfmi.scenarios import PAPER_SCENARIOS, SCENARIOS
 from cobotfmi.simulate import simulate_reference
 
-from conftest import CART, ROOT
+from conftest import ROOT
 
 FROZEN = json.loads((Path(__file__).parent / "data" / "value_references.json").read_text())
 FMU_NAMES = sorted(FROZEN)
@@ -76,7 +75,6 @@ def test_slave_scripts_differ_between_fmus(models):
 
 def _outputs(fmu):
     md = read_model_description(fmu)
-    names = {i + 1: v.name for i, v in enumerate(md.modelVariables)}
     return {u.variable.name: sorted(d.name for d in u.dependencies) for u in md.outputs}
 
 

@@ -14,7 +14,6 @@ it by 10x on jib-circle).
 import dataclasses
 import importlib.util
 import json
-import shutil
 import subprocess
 import sys
 import zipfile
@@ -27,7 +26,6 @@ from fmpy.ssp.ssd import read_ssd
 
 from cobotfmi.cli import main
 from cobotfmi.cosim import RECORDED, scenario_system
-from cobotfmi.fmi.build import build_all
 from cobotfmi.master import run_system
 from cobotfmi.scenarios import PAPER_SCENARIOS, SCENARIOS
 from cobotfmi.simulate import simulate_reference
@@ -46,15 +44,6 @@ ENGINES = {"libcosim": run_ssp_libcosim, "fmpy-ssp": run_ssp_fmpy}
 ENGINE_PARAMS = [pytest.param("fmpy-ssp"), pytest.param("libcosim", marks=needs_libcosim)]
 
 
-@pytest.fixture(scope="session")
-def fmus(tmp_path_factory):
-    """The project's FMUs, built once per session (shared with the other issue-5 test files)."""
-    directory = tmp_path_factory.getbasetemp() / "issue5-fmus"
-    if not (directory / ".complete").exists():
-        shutil.rmtree(directory, ignore_errors=True)
-        build_all(directory, progress=None)
-        (directory / ".complete").touch()
-    return directory
 
 
 @pytest.fixture(scope="module")

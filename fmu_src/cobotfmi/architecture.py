@@ -26,7 +26,6 @@ Example
 
 import hashlib
 import importlib.util
-import math
 import sys
 import types
 from dataclasses import dataclass, field
@@ -35,7 +34,7 @@ from pathlib import Path
 import sympy as sp
 from sympy.printing.pycode import PythonCodePrinter
 
-from .core.cvt import TangentMapCVT, TetrahedralCVT, Wheel
+from .core.cvt import TetrahedralCVT, Wheel
 from .core.errors import ArchitectureError
 from .core.kinematics import CobotKinematics
 

@@ -19,7 +19,7 @@ import numpy as np
 
 from .fmi.slaves import format_numbers, format_points
 from .master import SystemDescription, run_system
-from .results import SimulationResult, vector_names
+from .results import SimulationResult
 
 RECORDED = ["plant.R", "plant.phi", "controller.s_p", "controller.path_distance",
             "controller.s_p_prime", "plant.path_length", "operator.operator_speed",

@@ -31,7 +31,6 @@ Units: poles and decay rates are per unit path length (1/m), k_p in 1/m^2, k_d i
 imported by an FMU).
 """
 
-import cmath
 import math
 import warnings
 from dataclasses import dataclass

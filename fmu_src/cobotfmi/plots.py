@@ -4,8 +4,6 @@ Reference points chosen by the controller are drawn as circles, the cobot's
 positions at the same instants as asterisks; every axis is labelled with its unit.
 """
 
-import math
-
 import matplotlib
 
 matplotlib.use("Agg")

@@ -11,7 +11,6 @@ Solved with DOP853 at tight tolerances (rtol 1e-10 by default): the ground truth
 for the co-simulation of the FMUs.
 """
 
-import math
 import time as _time
 
 import numpy as np
