@@ -109,8 +109,9 @@ def coupling_figure(built, result, path):
         ax.plot(r[:, i, 0], r[:, i, 1], color=f"C{i}", lw=0.8)
         ax.plot(r[idx, i, 0], r[idx, i, 1], "*", color=f"C{i}", ms=4,
                 label=f"$\\Sigma_{i + 1}$: {cvt.name}")
-    ax.set_xlabel(f"first coupling coordinate ({unit})")
-    ax.set_ylabel(f"second coupling coordinate ({unit})")
+    names = ("$x_i$", "$y_i$") if unit == "m" else ("$\\theta_1$", "$\\theta_2$")  # eqs. (42), (47)
+    ax.set_xlabel(f"{names[0]}, first coordinate of $\\Sigma_i$ ({unit})")
+    ax.set_ylabel(f"{names[1]}, second coordinate of $\\Sigma_i$ ({unit})")
     ax.set_aspect("equal", adjustable="datalim")
     ax.grid(True, lw=0.3)
     return _finish(fig, ax, f"{result.scenario_name}: path following in the coupling spaces", path)
