@@ -22,7 +22,6 @@ import tempfile
 import time
 from pathlib import Path
 
-from cobotfmi.core.components import ControllerComponent, OperatorComponent, PlantComponent
 from cobotfmi.cosim import simulate_fmi
 from cobotfmi.fmi.build import build_all
 from cobotfmi.scenarios import PAPER_SCENARIOS, SCENARIOS
@@ -32,11 +31,7 @@ from cobotfmi.simulate import simulate_reference
 def in_process_step_time(scenario, h):
     """Seconds per step of the controller + plant + operator components called directly."""
     built = scenario.build()
-    controller = ControllerComponent(built.steering, built.s_p0, built.s_p_prime0)
-    plant = PlantComponent(built.kinematics, built.R0, built.phi0)
-    operator = OperatorComponent(built.operator)
-    controller.set_inputs(plant.R, plant.phi, operator.speed)
-    controller.initialize()
+    controller, plant, operator = built.components()
     steps = round(scenario.duration / h)
     started = time.perf_counter()
     for _ in range(steps):

@@ -4,7 +4,6 @@ prediction for masters that step all components in parallel (Jacobi)."""
 import numpy as np
 import pytest
 
-from cobotfmi.core.components import ControllerComponent, OperatorComponent, PlantComponent
 from cobotfmi.scenarios import SCENARIOS
 from cobotfmi.simulate import simulate_reference
 
@@ -18,11 +17,7 @@ def co_simulate(scenario, h, scheme, predict=True):
     its step uses the predicted state unless ``predict`` is False.
     """
     built = scenario.build()
-    controller = ControllerComponent(built.steering, built.s_p0, built.s_p_prime0)
-    plant = PlantComponent(built.kinematics, built.R0, built.phi0)
-    operator = OperatorComponent(built.operator)
-    controller.set_inputs(plant.R, plant.phi, operator.speed)
-    controller.initialize()
+    controller, plant, operator = built.components()
     rates = controller.output.steering_rates
     R = [plant.R.copy()]
     for _ in range(round(scenario.duration / h)):

@@ -118,3 +118,14 @@ class BuiltScenario:
     T0: np.ndarray
     s_p0: float
     s_p_prime0: float
+
+    def components(self):
+        """Controller, plant and operator co-simulation components, initialised at t = 0
+        (what the FMUs wrap; for running the loop in-process without FMI)."""
+        from .core.components import ControllerComponent, OperatorComponent, PlantComponent
+        controller = ControllerComponent(self.steering, self.s_p0, self.s_p_prime0)
+        plant = PlantComponent(self.kinematics, self.R0, self.phi0)
+        operator = OperatorComponent(self.operator)
+        controller.set_inputs(plant.R, plant.phi, operator.speed)
+        controller.initialize()
+        return controller, plant, operator

@@ -146,7 +146,6 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import dataclasses
-import math
 import os
 import shutil
 import sys
@@ -160,6 +159,8 @@ from typing import Any
 from xml.etree import ElementTree as ET
 
 import numpy as np
+
+from .fmi.slavebase import format_real
 
 __all__ = [
     "SSP_NAMESPACES",
@@ -208,15 +209,6 @@ class SspError(ValueError):
 # ---------------------------------------------------------------------------
 
 
-def _format_real(value: float) -> str:
-    value = float(value)
-    if math.isnan(value):
-        return "NaN"
-    if math.isinf(value):
-        return "INF" if value > 0 else "-INF"
-    return repr(value)
-
-
 def _scalar_parameters(component, model) -> list[tuple[Any, Any]]:
     """(model variable, value) for every scalar parameter value of a component description."""
     by_name = {v.name: v for v in model.modelVariables}
@@ -238,7 +230,7 @@ def _scalar_parameters(component, model) -> list[tuple[Any, Any]]:
 def _value_element(parent: ET.Element, namespace: str, variable, value) -> ET.Element:
     kind = variable.type
     if kind == "Real":
-        attrib = {"value": _format_real(value)}
+        attrib = {"value": format_real(value)}
         if getattr(variable, "unit", None):
             attrib["unit"] = variable.unit
         return ET.SubElement(parent, namespace + "Real", attrib)
@@ -267,9 +259,9 @@ def _units_element(namespace: str, names: Sequence[str], models: Sequence[Any]) 
         if base is not None:
             attrib = {a: str(getattr(base, a)) for a in _BASE_UNIT_ATTRIBUTES if getattr(base, a)}
             if base.factor != 1.0:
-                attrib["factor"] = _format_real(base.factor)
+                attrib["factor"] = format_real(base.factor)
             if base.offset != 0.0:
-                attrib["offset"] = _format_real(base.offset)
+                attrib["offset"] = format_real(base.offset)
         ET.SubElement(unit, _SSC + "BaseUnit", attrib)
     return units
 
@@ -428,8 +420,8 @@ def system_ssd(description, models_dir=None, connectors="all", input_start_value
     if units is not None:
         root.append(units)
     experiment = ET.SubElement(root, _SSD + "DefaultExperiment", {
-        "startTime": _format_real(description.start_time),
-        "stopTime": _format_real(description.stop_time)})
+        "startTime": format_real(description.start_time),
+        "stopTime": format_real(description.stop_time)})
     annotations = ET.SubElement(experiment, _SSD + "Annotations")
     annotation = ET.SubElement(annotations, _SSC + "Annotation", {"type": OSP_ANNOTATION})
     algorithm = ET.SubElement(annotation, _OSP + "Algorithm")
@@ -437,7 +429,7 @@ def system_ssd(description, models_dir=None, connectors="all", input_start_value
     # turns on the GIL anyway, and libcosim's idle workers spin (std::this_thread::yield),
     # which made a run 3x slower on 2 cores (measured: jib-line 4.0 s -> 1.4 s).
     ET.SubElement(algorithm, _OSP + "FixedStepAlgorithm",
-                  {"baseStepSize": _format_real(description.step_size), "numWorkerThreads": "0"})
+                  {"baseStepSize": format_real(description.step_size), "numWorkerThreads": "0"})
     return _xml_bytes(root), resources
 
 

@@ -115,8 +115,10 @@ class ControllerComponent:
         self.s_p_prime += s_p_ddot * ds
         self.T_reference = out.T
         rates = out.steering_rates if applied_rates is None else applied_rates
-        self._prediction = {"R": self.R.copy(), "phi": self.phi.copy(), "T": out.T.copy(),
-                            "rates": np.array(rates, dtype=float), "s_dot": self.s_dot, "h": h}
+        # R and phi may be the master-facing input arrays, written in place: copy them;
+        # T and the rates are fresh arrays of this evaluation.
+        self._prediction = {"R": self.R.copy(), "phi": self.phi.copy(), "T": out.T,
+                            "rates": rates, "s_dot": self.s_dot, "h": h}
         self._output = None
 
     def predict_inputs(self):

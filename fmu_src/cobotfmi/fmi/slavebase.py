@@ -320,7 +320,7 @@ def unit_definitions_element(units: Iterable[str]) -> Element:
         exponents, factor = base
         attrib = {d: str(exponents[d]) for d in BASE_UNIT_EXPONENTS if d in exponents}
         if factor != 1.0:
-            attrib["factor"] = _format_real(factor)
+            attrib["factor"] = format_real(factor)
         SubElement(unit_el, "BaseUnit", attrib)
     return root
 
@@ -369,14 +369,16 @@ InitialArg = Union[str, Fmi2Initial, None]
 Names = Optional[Iterable[str]]
 
 
-def _format_real(value: float) -> str:
-    """Format a float for the XML (xs:double lexical space, 16 digits)."""
+def format_real(value: float) -> str:
+    """Format a float for FMI and SSP XML (xs:double lexical space): the shortest text
+    that reads back as the same double, without a trailing ".0" (``-100``, ``0.25``)."""
     value = float(value)
     if math.isnan(value):
         return "NaN"
     if math.isinf(value):
         return "INF" if value > 0 else "-INF"
-    return f"{value:.16g}"
+    text = repr(value)
+    return text[:-2] if text.endswith(".0") else text
 
 
 def _enum_name(value: Any, enum_type: type, what: str) -> str:
@@ -1195,7 +1197,7 @@ class CobotSlave(Fmi2Slave):
             typed = el.find(info.kind)
             start = getattr(var, "start", None)
             if start is not None and info.kind == "Real":
-                typed.set("start", _format_real(start))
+                typed.set("start", format_real(start))
             if start is not None and info.kind in ("Real", "Integer"):
                 if (info.min is not None and start < info.min) or (info.max is not None and start > info.max):
                     raise ValueError(
@@ -1203,7 +1205,7 @@ class CobotSlave(Fmi2Slave):
                     )
             if info.kind == "Real":
                 typed.set("unit", info.unit)
-            fmt = _format_real if info.kind == "Real" else (lambda v: str(int(v)))
+            fmt = format_real if info.kind == "Real" else (lambda v: str(int(v)))
             for attr_name, value in (("min", info.min), ("max", info.max), ("nominal", info.nominal)):
                 if value is not None:
                     typed.set(attr_name, fmt(value))
