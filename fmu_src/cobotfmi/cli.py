@@ -71,25 +71,9 @@ def _architectures(files):
 
 def ensure_fmus(scenarios, models):
     """Build the FMUs the scenarios need into ``models`` if any is missing or stale."""
-    from .cosim import fmu_names
-    from .fmi.build import build_all
-    models = Path(models)
-    needed = {}
-    for scenario in scenarios:
-        needed[scenario.architecture.name] = scenario.architecture
-    sources = sorted((Path(__file__).parent / "core").glob("*.py")) + sorted(
-        (Path(__file__).parent / "fmi").glob("*.py"))
-    newest_source = max(p.stat().st_mtime for p in sources)
-    missing = []
-    for architecture in needed.values():
-        for name in (*fmu_names(architecture), "Operator.fmu"):
-            fmu = models / name
-            if not fmu.is_file() or fmu.stat().st_mtime < newest_source:
-                missing.append(architecture)
-                break
-    if missing:
-        print(f"cobot-fmi: building FMUs into {models} for {[a.name for a in missing]}", file=sys.stderr)
-        build_all(models, missing, progress=None)
+    from .fmi.build import ensure_fmus as build_if_stale
+    build_if_stale([s.architecture for s in scenarios], models,
+                   progress=lambda message: print(f"cobot-fmi: {message}", file=sys.stderr))
 
 
 def command_build(args):

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .fmi.slaves import format_numbers, format_points
+from .core import parameters as fmu_parameters
 from .master import SystemDescription, run_system
 from .results import SimulationResult
 
@@ -37,56 +37,14 @@ def fmu_names(architecture):
 
 def controller_parameters(scenario, built):
     """The Controller FMU's parameter values for a scenario."""
-    kin = built.kinematics
-    n = kin.n
-    params = dict(zip(kin.parameter_names, kin.parameters))
-    path = dict(scenario.path)
-    kind = path["type"]
-    params["path_type"] = kind
-    if kind == "line":
-        params["path_point"] = [float(x) for x in path["point"]]
-        params["path_direction"] = [float(x) for x in path["direction"]]
-    elif kind in ("circle", "helix"):
-        params["path_center"] = [float(x) for x in path["center"]]
-        params["path_radius"] = float(path["radius"])
-        if kind == "helix":
-            params["path_rise_per_radian"] = float(path["rise_per_radian"])
-        for k in (1, 2, 3):
-            if f"axis{k}" in path:
-                params[f"path_axis{k}"] = [float(x) for x in path[f"axis{k}"]]
-    elif kind == "spline":
-        params["path_waypoints"] = format_points(path["waypoints"])
-        params["path_closed"] = bool(path.get("closed", False))
-    poles = [complex(p) for p in scenario.poles]
-    for i, pole in enumerate(poles, start=1):
-        params[f"pole_{i}_real"] = pole.real
-        params[f"pole_{i}_imag"] = pole.imag
-    params["s_p_start_closest"] = scenario.s_p0 is None
-    params["s_p_start"] = float(built.s_p0)
-    params["s_p_prime_start_from_tangent"] = scenario.s_p_prime0 is None
-    params["s_p_prime_start"] = float(built.s_p_prime0)
-    params["agreement_gain"] = float(scenario.agreement_gain)
-    params["steering_rate_limit"] = (0.0 if math.isinf(scenario.steering_rate_limit)
-                                     else float(scenario.steering_rate_limit))
-    params["singularity_threshold"] = float(scenario.singularity_threshold)
-    assert n == len(params.get("path_point", params.get("path_center", [0] * n)))
-    return params
+    return fmu_parameters.controller_parameters(
+        fmu_parameters.architecture_parameters(built.kinematics), scenario.controller_settings(),
+        (built.s_p0, built.s_p_prime0))
 
 
 def operator_parameters(spec):
     """The Operator FMU's parameter values for an operator specification."""
-    spec = dict(spec)
-    kind = spec.pop("type")
-    if kind == "constant":
-        return {"profile": "constant", "speed": float(spec.get("speed", 1.0))}
-    if kind == "ramp":
-        names = {"low": "ramp_low", "high": "ramp_high", "peak_time": "ramp_peak_time",
-                 "end_time": "ramp_end_time"}
-        return {"profile": "ramp", **{names[k]: float(v) for k, v in spec.items()}}
-    if kind == "table":
-        return {"profile": "table", "table_times": format_numbers(spec["times"]),
-                "table_speeds": format_numbers(spec["speeds"])}
-    raise ValueError(f"unknown operator type {kind!r}")
+    return fmu_parameters.operator_parameters(spec)
 
 
 def scenario_system(scenario, step_size=0.001, output_interval=None, models_dir=None):

@@ -10,12 +10,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .core.controller import PathFollowingController
+from .core.components import ControllerComponent, OperatorComponent, PlantComponent
 from .core.errors import CobotValueError
 from .core.geometry import check_unit_tangent
-from .core.loop import SteeringController
-from .core.operator import make_operator
-from .core.paths import make_path
+from .core.parameters import ControllerSettings, operator_model, steering_controller
 
 
 @dataclass
@@ -94,14 +92,19 @@ class Scenario:
         if not (self.duration > 0.0 and math.isfinite(self.duration)):
             raise CobotValueError(f"{self.name}: duration must be positive, got {self.duration}")
         T0 = kinematics.task_tangent(R0, phi0).T
-        path = make_path(self.path, kinematics.n)
-        controller = PathFollowingController(path, poles=self.poles,
-                                             singularity_threshold=self.singularity_threshold)
-        s_p0, s_p_prime0 = controller.initial_state(R0, T0, self.s_p0, self.s_p_prime0)
-        steering = SteeringController(kinematics, controller, self.agreement_gain,
-                                      self.steering_rate_limit)
-        return BuiltScenario(self, kinematics, path, make_operator(self.operator), steering,
-                             R0, phi0, T0, s_p0, s_p_prime0)
+        steering = steering_controller(kinematics, self.controller_settings())
+        s_p0, s_p_prime0 = steering.controller.initial_state(R0, T0, self.s_p0, self.s_p_prime0)
+        return BuiltScenario(self, kinematics, steering.controller.path,
+                             operator_model(self.operator), steering, R0, phi0, T0, s_p0,
+                             s_p_prime0)
+
+    def controller_settings(self):
+        """What this scenario tells its path-following controller (the settings the
+        Controller FMU's parameters carry, see :mod:`cobotfmi.core.parameters`)."""
+        return ControllerSettings(path=dict(self.path), poles=tuple(self.poles), s_p0=self.s_p0,
+                                  s_p_prime0=self.s_p_prime0, agreement_gain=self.agreement_gain,
+                                  steering_rate_limit=self.steering_rate_limit,
+                                  singularity_threshold=self.singularity_threshold)
 
 
 @dataclass
@@ -122,7 +125,6 @@ class BuiltScenario:
     def components(self):
         """Controller, plant and operator co-simulation components, initialised at t = 0
         (what the FMUs wrap; for running the loop in-process without FMI)."""
-        from .core.components import ControllerComponent, OperatorComponent, PlantComponent
         controller = ControllerComponent(self.steering, self.s_p0, self.s_p_prime0)
         plant = PlantComponent(self.kinematics, self.R0, self.phi0)
         operator = OperatorComponent(self.operator)

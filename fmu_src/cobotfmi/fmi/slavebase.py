@@ -528,6 +528,9 @@ class CobotSlave(Fmi2Slave):
         self._cobot_error: Optional[str] = None
         self._cobot_phase = "instantiated"
         self._cobot_strict = False
+        #: counts the parameter values set through FMI (fmi2Set*): slaves compare it to
+        #: rebuild their core objects only when a parameter changed since they built them
+        self.parameter_revision = 0
         self.start_time: Optional[float] = None
         self.stop_time: Optional[float] = None
         self.tolerance: Optional[float] = None
@@ -986,6 +989,18 @@ class CobotSlave(Fmi2Slave):
         self._cobot_vectors[name] = names
         return names
 
+    def values_of(self, names: Iterable[str]) -> dict[str, Any]:
+        """The current values of the registered variables and vectors called ``names``
+        (vectors as float arrays); names not registered are left out."""
+        values = {}
+        for name in names:
+            if name in self._cobot_vectors:
+                values[name] = np.array([self._cobot_info[self._cobot_names[element]].var.getter()
+                                         for element in self._cobot_vectors[name]], dtype=float)
+            elif name in self._cobot_names:
+                values[name] = self._cobot_info[self._cobot_names[name]].var.getter()
+        return values
+
     def set_dependencies(self, name: str, *, depends_on: Names = _UNSET, initial_depends_on: Names = _UNSET) -> None:
         """Change the declared dependencies of a variable or of every element of a vector.
 
@@ -1375,6 +1390,8 @@ class CobotSlave(Fmi2Slave):
                 if problem:
                     raise SlaveError(problem)
                 info.var.setter(value)
+                if info.causality == "parameter":
+                    self.parameter_revision += 1
             except BaseException as exc:
                 name = self._cobot_info[vr].var.name if vr in self._cobot_info else "?"
                 self._report_exception(f"fmi2Set{kind}(vr={vr}, {name!r})", exc)

@@ -1,0 +1,121 @@
+"""The Cobot FMU's slave: the cobot plant in steering space."""
+
+from ..core.components import PlantComponent
+from ..core.errors import CobotValueError
+from ..core.parameters import plant_start
+from .architecture_slave import ArchitectureSlave
+
+
+class CobotPlantSlave(ArchitectureSlave):
+    """Cobot model in steering space (paper Fig. 7, right).
+
+    Integrates the steering angles from the steering rates and the configuration from
+    R_dot = T(R, phi) s_dot (eq. 2), by fourth-order Runge-Kutta over each
+    communication step with the inputs held constant. No output depends directly on
+    an input.
+    """
+
+    fmu_state_attributes = ()
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self._register_architecture_parameters()
+        self._register_parameters()
+        self._register_inputs()
+        self._register_outputs()
+        self.component = None
+        #: parameter revision the component was built with (None: not built)
+        self._built_revision = None
+
+    def _register_parameters(self):
+        n, p = self.MAPS.TASK_DIMENSION, len(self.MAPS.CVTS)
+        task = self.MAPS.TASK_COORDINATES
+        self.add_real_vector("R_start", "parameter", "fixed", self.task_units,
+                             [f"initial {d} ({c})" for c, _, d in task],
+                             start=[1.0] + [0.0] * (n - 1))
+        self.add_real_vector("phi_start", "parameter", "fixed", "rad",
+                             [f"initial steering angle of {c}" for c in self.cvt_names],
+                             start=[0.0] * p)
+        self.substeps = 1
+        self.add_integer("substeps", "parameter", "fixed",
+                         "Runge-Kutta steps per communication step", start=1, min=1, max=1000)
+
+    def _register_inputs(self):
+        p = len(self.MAPS.CVTS)
+        self.add_real_vector("steering_rate", "input", "continuous", "rad/s",
+                             [f"steering rate phi_dot of {c}" for c in self.cvt_names],
+                             start=[0.0] * p)
+        self.operator_speed = 0.0
+        self.add_real("operator_speed", "input", "continuous", f"{self.MAPS.LENGTH_UNIT}/s",
+                      "path speed s_dot along the allowed direction T, set by the operator",
+                      start=0.0)
+
+    def _register_outputs(self):
+        maps = self.MAPS
+        n, N, p = maps.TASK_DIMENSION, maps.JOINT_DIMENSION, len(maps.CVTS)
+        task = maps.TASK_COORDINATES
+        self.add_real_vector("R", "output", "continuous", self.task_units,
+                             [f"configuration: {d} ({c})" for c, _, d in task], size=n)
+        self.add_real_vector("phi", "output", "continuous", "rad",
+                             [f"steering angle of {c} (fixed-frame heading for a wheel)"
+                              for c in self.cvt_names], size=p)
+        self.add_real_vector("T", "output", "continuous", "1",
+                             "allowed direction: unit tangent in task space (eq. 2)", size=n)
+        self.add_real_vector("q", "output", "continuous",
+                             [unit for _, unit, _ in maps.JOINT_COORDINATES],
+                             [f"joint coordinate {c}: {d}" for c, _, d in maps.JOINT_COORDINATES],
+                             size=N)
+        self.add_real_vector("u", "output", "continuous", [f"{spec[2]}/s" for spec in maps.CVTS],
+                             [f"coupling-space speed u of {c} over the last step (positive along "
+                              f"t(phi))" for c in self.cvt_names], size=p)
+        self.wheel_disagreement = 0.0
+        self.add_real("wheel_disagreement", "output", "continuous", "1",
+                      "smallest singular value of the stacked CVT constraints (0 when the CVTs "
+                      "agree on one allowed direction; always 0 for a non-redundant cobot)")
+        self.path_length = 0.0
+        self.add_real("path_length", "output", "continuous", maps.LENGTH_UNIT,
+                      "path length travelled, integral of |s_dot| dt")
+
+    def _build(self):
+        R0, phi0 = plant_start(self.values_of(("R_start", "phi_start")))
+        self.component = PlantComponent(self._kinematics(), R0, phi0, int(self.substeps))
+        self._built_revision = self.parameter_revision
+        self._publish()
+
+    def _publish(self):
+        c = self.component
+        self.R[:] = c.R
+        self.phi[:] = c.phi
+        self.T[:] = c.T
+        self.q[:] = c.q
+        self.u[:] = c.u
+        self.wheel_disagreement = float(c.disagreement)
+
+    def on_enter_initialization_mode(self):
+        self._try(self._build)  # the outputs at the start, readable in initialisation mode
+
+    def on_exit_initialization_mode(self):
+        self.path_length = 0.0
+        if self._built_revision != self.parameter_revision:  # parameters set meanwhile
+            self._try(self._build)
+
+    def step(self, current_time, step_size):
+        try:
+            self.component.set_inputs(self.steering_rate, self.operator_speed)
+            self.component.advance(step_size)
+        except CobotValueError as error:
+            return self.report_error(f"{type(self).__name__} at t = {current_time:.6g} s: {error}")
+        self.path_length += abs(self.operator_speed) * step_size
+        self._publish()
+        return True
+
+    def get_internal_state(self):
+        return {"component": self.component.get_state() if self.component else None}
+
+    def set_internal_state(self, state):
+        if state["component"] is not None:
+            # rebuild from the parameter values just restored (the instance may have been
+            # initialised with others, or not at all), then restore the dynamic state
+            self._build()
+            self.component.set_state(state["component"])
+            self._publish()  # _build() published the start values over the restored outputs
