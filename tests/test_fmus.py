@@ -13,6 +13,9 @@ from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
 from cobotfmi.cli import main
+from cobotfmi.cobots import JIB
+from cobotfmi.core.components import PlantComponent
+from cobotfmi.fmi import plant_slave
 from cobotfmi.cosim import simulate_fmi, system_toml
 from cobotfmi.scenarios import PAPER_SCENARIOS, SCENARIOS
 from cobotfmi.simulate import simulate_reference
@@ -188,3 +191,48 @@ def test_cosimulation_through_an_operator_reversal(models):
     # in h (2.2e-3 at 2 ms, 5.6e-4 at 0.5 ms), so this run is held to 2e-3.
     assert np.abs(fmi.vector("R") - reference.vector("R")).max() < 2e-3
     assert fmi["path_distance"][-1] < 1e-5
+
+
+class _JibPlant(plant_slave.CobotPlantSlave):
+    """The Jib plant slave, in-process (no FMI)."""
+
+    MAPS = JIB.maps()
+
+
+def _vr(slave, name):
+    return next(v.value_reference for v in slave.vars.values() if v.name == name)
+
+
+def test_plant_builds_its_core_objects_once_per_initialisation(monkeypatch):
+    built = []
+
+    def counting(*args):
+        built.append(args)
+        return PlantComponent(*args)
+
+    monkeypatch.setattr(plant_slave, "PlantComponent", counting)
+    slave = _JibPlant(instance_name="plant")
+    slave.set_real([_vr(slave, "R_start[1]"), _vr(slave, "R_start[2]")], [1.5, 0.5])
+    slave.setup_experiment(0.0, 1.0, None)
+    slave.enter_initialization_mode()
+    slave.exit_initialization_mode()
+    assert len(built) == 1 and slave.error_message is None
+    np.testing.assert_array_equal(slave.R, [1.5, 0.5])
+
+
+def test_plant_rebuilds_for_a_parameter_set_in_initialisation_mode(monkeypatch):
+    built = []
+
+    def counting(*args):
+        built.append(args)
+        return PlantComponent(*args)
+
+    monkeypatch.setattr(plant_slave, "PlantComponent", counting)
+    slave = _JibPlant(instance_name="plant")
+    slave.setup_experiment(0.0, 1.0, None)
+    slave.enter_initialization_mode()
+    np.testing.assert_array_equal(slave.R, [1.0, 0.0])  # the default start, readable now
+    slave.set_real([_vr(slave, "R_start[1]")], [2.0])
+    slave.exit_initialization_mode()
+    assert len(built) == 2 and slave.error_message is None
+    np.testing.assert_array_equal(slave.R, [2.0, 0.0])

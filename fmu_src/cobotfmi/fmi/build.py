@@ -57,11 +57,12 @@ class Operator(OperatorSlave):
 '''
 
 
-def runtime_sources():
+def runtime_sources(package=PACKAGE):
     """The project files copied into every FMU's runtime package: core/ and the
-    FMU-side modules of fmi/."""
-    return sorted((PACKAGE / "core").glob("*.py")) + sorted(
-        path for path in FMI.glob("*.py") if path.name not in BUILD_ONLY)
+    FMU-side modules of fmi/ (of the cobotfmi source tree ``package``)."""
+    package = Path(package)
+    return sorted((package / "core").glob("*.py")) + sorted(
+        path for path in (package / "fmi").glob("*.py") if path.name not in BUILD_ONLY)
 
 
 def _tree_digest(paths):
@@ -262,35 +263,38 @@ def declaring_files(architecture):
     return sorted(files)
 
 
-def fmu_sources(architecture=None):
+def fmu_sources(architecture=None, package=PACKAGE):
     """Every file that goes into the FMUs (of ``architecture``, if given, besides the
-    Operator's): the runtime package's sources, the build code, the C guard, the
-    architecture generator, cobots/ and the architecture's declaring files."""
-    sources = set(runtime_sources()) | set(FMI.glob("*.py")) | set(FMI.glob("*.c"))
+    Operator's): the runtime package's sources, the build code and the C guard in
+    fmi/, the architecture generator, cobots/ and the architecture's declaring files
+    (``package``: the cobotfmi source tree)."""
+    package = Path(package)
+    sources = {*runtime_sources(package), *(package / "fmi").glob("*.py"),
+               *(package / "fmi").glob("*.c")}
     if architecture is not None:
-        sources |= {PACKAGE / "architecture.py", *(PACKAGE / "cobots").glob("*.py"),
+        sources |= {package / "architecture.py", *(package / "cobots").glob("*.py"),
                     *declaring_files(architecture)}
     return sorted(sources)
 
 
-def stale_architectures(architectures, models):
+def stale_architectures(architectures, models, package=PACKAGE):
     """The architectures whose FMUs in ``models`` (or the Operator's) are missing or
     older than a source that goes into them (see :func:`fmu_sources`)."""
     models = Path(models)
     stale = []
     for architecture in architectures:
-        newest = max(path.stat().st_mtime for path in fmu_sources(architecture))
+        newest = max(path.stat().st_mtime for path in fmu_sources(architecture, package))
         fmus = [models / name for name in (*fmu_names(architecture), "Operator.fmu")]
         if any(not fmu.is_file() or fmu.stat().st_mtime < newest for fmu in fmus):
             stale.append(architecture)
     return stale
 
 
-def ensure_fmus(architectures, models, progress=None):
-    """Build the FMUs of ``architectures`` into ``models`` if any is missing or stale;
-    return the architectures rebuilt."""
+def ensure_fmus(architectures, models, progress=None, package=PACKAGE):
+    """Build the FMUs of ``architectures`` into ``models`` if any is missing or stale
+    (see :func:`stale_architectures`); return the architectures rebuilt."""
     unique = list({architecture.name: architecture for architecture in architectures}.values())
-    stale = stale_architectures(unique, models)
+    stale = stale_architectures(unique, models, package)
     if stale:
         if progress:
             progress(f"building FMUs into {models} for {[a.name for a in stale]}")
