@@ -1,12 +1,9 @@
-"""Build the project's FMUs: a plant and a controller per architecture, and the operator.
+"""Build the project's FMUs (a plant and a controller per architecture, and the
+operator) and tell when they are stale.
 
-Every FMU carries a *runtime package*: a copy of :mod:`cobotfmi.core`, the slave
-base class and slaves, and the architecture's generated kinematic maps, under a
-top-level name that includes a hash of its contents (``cobotfmi_rt_<hash>``). Its
-slave script has a unique name too (``cobotfmi_<arch>_<role>_<hash>.py``). pythonfmu
-runs all FMUs of a process in one interpreter where modules are shared by name, so
-two FMUs built from the same sources share their runtime (harmless: identical code)
-and FMUs built from different sources never see each other's modules.
+Every FMU carries a runtime package (core/, the FMU-side modules of fmi/, the
+architecture's generated maps) under a name unique to its contents; see
+``docs/fmi.md``, "Runtime package and unique names".
 """
 
 import hashlib
@@ -59,16 +56,18 @@ class Operator(OperatorSlave):
 
 def runtime_sources(package=PACKAGE):
     """The project files copied into every FMU's runtime package: core/ and the
-    FMU-side modules of fmi/ (of the cobotfmi source tree ``package``)."""
+    FMU-side modules of fmi/ with the slave framework fmi/slavebase/ (of the cobotfmi
+    source tree ``package``)."""
     package = Path(package)
     return sorted((package / "core").glob("*.py")) + sorted(
-        path for path in (package / "fmi").glob("*.py") if path.name not in BUILD_ONLY)
+        path for path in (package / "fmi").rglob("*.py")
+        if path.relative_to(package / "fmi").as_posix() not in BUILD_ONLY)
 
 
-def _tree_digest(paths):
+def _tree_digest(paths, package=PACKAGE):
     digest = hashlib.sha256()
     for path in sorted(paths):
-        digest.update(path.name.encode())
+        digest.update(path.relative_to(package).as_posix().encode())
         digest.update(path.read_bytes())
     return digest
 
@@ -89,13 +88,13 @@ def stage_runtime(directory, architectures=()):
         digest.update(source.encode())
     name = f"cobotfmi_rt_{digest.hexdigest()[:12]}"
     root = Path(directory) / "runtime_stage"  # vendored under ``name`` by build_fmu
-    for sub in ("core", "fmi", "generated"):
+    for sub in ("core", "fmi/slavebase", "generated"):
         (root / sub).mkdir(parents=True)
     (root / "__init__.py").write_text('"""cobotfmi runtime for FMUs (numpy only)."""\n')
     (root / "fmi" / "__init__.py").write_text('"""FMU slaves."""\n')
     (root / "generated" / "__init__.py").write_text('"""Generated kinematic maps."""\n')
     for source in sources:
-        shutil.copyfile(source, root / source.parent.name / source.name)
+        shutil.copyfile(source, root / source.relative_to(PACKAGE))
     for module, source in generated.values():
         (root / "generated" / f"{module}.py").write_text(source)
     return name, root, {arch: module for arch, (module, _) in generated.items()}
@@ -269,7 +268,7 @@ def fmu_sources(architecture=None, package=PACKAGE):
     fmi/, the architecture generator, cobots/ and the architecture's declaring files
     (``package``: the cobotfmi source tree)."""
     package = Path(package)
-    sources = {*runtime_sources(package), *(package / "fmi").glob("*.py"),
+    sources = {*runtime_sources(package), *(package / "fmi").rglob("*.py"),
                *(package / "fmi").glob("*.c")}
     if architecture is not None:
         sources |= {package / "architecture.py", *(package / "cobots").glob("*.py"),

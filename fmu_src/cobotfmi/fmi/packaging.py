@@ -13,21 +13,10 @@ Typical use for one FMU::
     )
 
 where the slave script imports the *vendored* name, e.g.
-``from cobotfmi_rt_1a2b3c.fmi.slavebase import CobotSlave`` (this is what
-:mod:`cobotfmi.fmi.build` generates).  All pythonfmu FMUs of a process share
-one Python interpreter and modules are shared by name (see
-:mod:`cobotfmi.fmi.slavebase`), so the script stem and every shipped package
-name must be unique to the FMU's sources.  A shipped package must be
-self-contained: relative imports only, none above its root.  Do not vendor the
-whole ``cobotfmi``: importing anything below a copy of it runs its
-``__init__``, which imports ``.architecture`` and thereby sympy; ship a
-runtime root holding copies of ``core/`` and the needed ``fmi/`` modules
-instead.
-
-The build itself runs pythonfmu in a subprocess: pythonfmu imports the slave
-module by its file stem and leaves the script directory on ``sys.path``,
-which inside the calling process would shadow or be shadowed by modules of
-other builds and of FMUs loaded later.
+``from cobotfmi_rt_1a2b3c.fmi.slavebase import CobotSlave`` (what
+:mod:`cobotfmi.fmi.build` generates). The script stem and every shipped package name
+must be unique to the FMU's sources, and a shipped package self-contained (relative
+imports only); why, and why the build runs in a subprocess: ``docs/fmi.md``.
 """
 
 from __future__ import annotations
