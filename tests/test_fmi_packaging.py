@@ -1,4 +1,5 @@
-"""Tests of the FMI packaging layer: cobotfmi.fmi.slavebase and cobotfmi.fmi.packaging.
+"""Tests of the FMI packaging layer: the cobotfmi.fmi.slavebase framework and
+cobotfmi.fmi.packaging.
 
 The demo FMU (tests/fmu_fixtures/cobotfmi_test_demo_integrator.py) is built once
 per module.  Scenarios that could crash the interpreter (error paths) run in
@@ -47,15 +48,17 @@ FMI2_DISCARD, FMI2_ERROR = 2, 3
 
 @pytest.fixture(scope="module")
 def fmi_runtime(tmp_path_factory) -> Path:
-    """A package with just the packaging layer's runtime part (``__init__`` and ``slavebase``).
+    """A package with just the packaging layer's runtime part (``__init__`` and the
+    ``slavebase`` framework).
 
     The real fmi/ directory also holds the project's slaves, which import ``..core`` and
     therefore only work inside a runtime package that also contains core/.
     """
     root = tmp_path_factory.mktemp("runtime") / "fmi"
     root.mkdir()
-    for name in ("__init__.py", "slavebase.py"):
-        shutil.copy2(FMI_PACKAGE / name, root / name)
+    shutil.copy2(FMI_PACKAGE / "__init__.py", root / "__init__.py")
+    shutil.copytree(FMI_PACKAGE / "slavebase", root / "slavebase",
+                    ignore=shutil.ignore_patterns("__pycache__"))
     return root
 
 
@@ -107,7 +110,7 @@ def test_fmu_contents(demo_fmu):
         index_html = zf.read("documentation/index.html").decode("utf-8")
     assert f"resources/{DEMO_SCRIPT.stem}.py" in names
     assert f"resources/{VENDORED}/__init__.py" in names
-    assert f"resources/{VENDORED}/slavebase.py" in names
+    assert f"resources/{VENDORED}/slavebase/slave.py" in names
     assert not any("__pycache__" in n for n in names)
     assert "x = x0 + integral of u dt" in index_html and index_html.lstrip().startswith("<!DOCTYPE html>")
 
@@ -742,7 +745,8 @@ def test_runtime_root_with_core_and_fmi_can_be_vendored(tmp_path):
     (root / "__init__.py").write_text("")
     (root / "fmi" / "__init__.py").write_text("")
     (root / "fmi" / "uses_core.py").write_text("from ..core import errors\nfrom .slavebase import CobotSlave\n")
-    shutil.copy2(FMI_PACKAGE / "slavebase.py", root / "fmi" / "slavebase.py")
+    shutil.copytree(FMI_PACKAGE / "slavebase", root / "fmi" / "slavebase",
+                    ignore=shutil.ignore_patterns("__pycache__"))
     dest = vendor_package(root, "cobotfmi_test_runtime_copy", tmp_path / "out")
     check = ("import sys; sys.path.insert(0, sys.argv[1]); import cobotfmi_test_runtime_copy.fmi.uses_core as m; "
              "print(m.errors.__name__, sorted(k for k in sys.modules if k.split('.')[0] in ('sympy', 'scipy')))")

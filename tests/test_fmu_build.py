@@ -17,7 +17,8 @@ from cobotfmi.fmi import build
 from conftest import EXAMPLES
 
 SOURCES = ["architecture.py", "cobots/jib.py", "cobots/scooter.py", "core/paths.py",
-           "core/parameters.py", "fmi/slavebase.py", "fmi/controller_slave.py",
+           "core/parameters.py", "fmi/slavebase/slave.py", "fmi/slavebase/units.py",
+           "fmi/controller_slave.py",
            "fmi/plant_slave.py", "fmi/instantiate_guard.c", "fmi/build.py", "fmi/packaging.py"]
 OLD, BUILT, NEW = 1_000_000_000, 1_000_000_100, 1_000_000_200
 

@@ -6,7 +6,7 @@ pytest.  The harness runs a list of actions, records for each the FMI status the
 master saw (0 OK, 2 discard, ...), the value read, and the log messages delivered
 during the call (logging is on), and prints one JSON line per action.
 
-What a master sees with pythonfmu 0.7.0 (see :mod:`cobotfmi.fmi.slavebase`): setters,
+What a master sees with pythonfmu 0.7.0 (see docs/fmi.md): setters,
 getters and the initialisation functions can only return fmi2OK; an error found
 there is logged with status fmi2Error (3) during that call and the next fmi2DoStep
 returns fmi2Discard (2), as does every later one.  The instance can still be

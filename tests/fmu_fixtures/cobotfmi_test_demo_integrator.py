@@ -3,7 +3,7 @@
 The module name is unique on purpose (pythonfmu FMUs share one interpreter and
 modules by name).  It imports the slave base class under the vendored name
 ``cobotfmi_test_demo_fmi``: the test ships a copy of ``cobotfmi/fmi/__init__.py``
-and ``slavebase.py`` with ``build_fmu(..., packages={"cobotfmi_test_demo_fmi": copy})``.
+and the ``slavebase`` framework with ``build_fmu(..., packages={"cobotfmi_test_demo_fmi": copy})``.
 """
 
 import numpy as np
