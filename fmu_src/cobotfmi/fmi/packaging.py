@@ -36,6 +36,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Mapping, Optional, Sequence, Union
 
+from fmpy import read_model_description, simulate_fmu
+from fmpy.validation import validate_fmu
+
 PathLike = Union[str, os.PathLike]
 
 __all__ = [
@@ -154,6 +157,22 @@ def vendor_package(
         absolutely or relatively above its root.
     """
     src = Path(src_package_dir).resolve()
+    _check_vendoring(src, new_name, ignore)
+    dest = Path(dest_dir) / new_name
+    if dest.exists():
+        if not overwrite:
+            raise VendoringError(f"{dest} already exists (pass overwrite=True to replace it)")
+        shutil.rmtree(dest)
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    shutil.copytree(src, dest, ignore=shutil.ignore_patterns(*_VENDOR_IGNORE, *ignore))
+    init = dest / "__init__.py"
+    if not init.exists():
+        init.write_text(f'"""Vendored copy of {src.name!r} (namespace package made regular)."""\n', encoding="utf-8")
+    return dest
+
+
+def _check_vendoring(src: Path, new_name: str, ignore: Iterable[str]) -> None:
+    """Raise :class:`VendoringError` unless ``src`` can be copied as ``new_name``."""
     if not src.is_dir():
         raise VendoringError(f"package directory {src} does not exist or is not a directory")
     if not any(src.glob("*.py")) and not (src / "__init__.py").exists():
@@ -176,17 +195,6 @@ def vendor_package(
             "the original package, and relative imports above the package root would fail. "
             f"Use relative imports inside the package only:\n{listing}"
         )
-    dest = Path(dest_dir) / new_name
-    if dest.exists():
-        if not overwrite:
-            raise VendoringError(f"{dest} already exists (pass overwrite=True to replace it)")
-        shutil.rmtree(dest)
-    dest.parent.mkdir(parents=True, exist_ok=True)
-    shutil.copytree(src, dest, ignore=shutil.ignore_patterns(*_VENDOR_IGNORE, *ignore))
-    init = dest / "__init__.py"
-    if not init.exists():
-        init.write_text(f'"""Vendored copy of {src.name!r} (namespace package made regular)."""\n', encoding="utf-8")
-    return dest
 
 
 def _absolute_self_imports(src: Path, package: str, ignore: Iterable[str]) -> list[str]:
@@ -325,6 +333,35 @@ def build_fmu(
         reports problems; the invalid FMU is not written to ``dest_dir``.
     """
     script = Path(slave_script).resolve()
+    packages = dict(packages or {})
+    extra = [Path(p).resolve() for p in project_files]
+    _check_build_arguments(script, extra, packages)
+    with tempfile.TemporaryDirectory(prefix="cobotfmi_build_") as tmp:
+        stage = Path(tmp) / "stage"
+        staged_files = _stage_sources(stage, script, packages, extra)
+        doc_dir = _stage_documentation(documentation, Path(tmp) / "documentation")
+        out_dir = Path(tmp) / "out"
+        out_dir.mkdir()
+        args = {
+            "script": str(stage / script.name),
+            "dest": str(out_dir),
+            "project_files": [str(p) for p in staged_files],
+            "documentation": None if doc_dir is None else str(doc_dir),
+            "options": {k: bool(v) for k, v in (fmu_options or {}).items()},
+        }
+        fmu = _run_pythonfmu(args, script.name, tmp, timeout)
+        problems = _validate(fmu)
+        if problems:
+            raise FmuValidationError(fmu.name, problems)
+        dest = Path(dest_dir)
+        dest.mkdir(parents=True, exist_ok=True)
+        target = dest / fmu.name
+        shutil.move(str(fmu), str(target))
+    return target
+
+
+def _check_build_arguments(script: Path, extra: list[Path], packages: Mapping[str, PathLike]) -> None:
+    """Raise :class:`FmuBuildError` unless the script and every resource name are usable."""
     if not script.is_file() or script.suffix != ".py":
         raise FmuBuildError(f"slave script {script} does not exist or is not a .py file")
     module = script.stem
@@ -336,8 +373,6 @@ def build_fmu(
             f"slave module name {module!r} collides with an importable module ({origin}); FMUs share "
             "one interpreter and the first module loaded under a name wins. Rename the script."
         )
-    packages = dict(packages or {})
-    extra = [Path(p).resolve() for p in project_files]
     for p in extra:
         if not p.exists():
             raise FmuBuildError(f"project file {p} does not exist")
@@ -346,55 +381,44 @@ def build_fmu(
     if clashes:
         raise FmuBuildError(f"resource name clash in the FMU: {clashes} (names must be unique and not {sorted(_RESERVED_RESOURCE_NAMES)})")
 
-    with tempfile.TemporaryDirectory(prefix="cobotfmi_build_") as tmp:
-        stage = Path(tmp) / "stage"
-        stage.mkdir()
-        shutil.copy2(script, stage / script.name)
-        staged_files = []
-        for new_name, src in packages.items():
-            try:
-                staged_files.append(vendor_package(src, new_name, stage))
-            except VendoringError as exc:
-                raise FmuBuildError(f"cannot vendor package {src} as {new_name!r}: {exc}") from exc
-        for src in extra:  # next to the script, as in resources/, so build-time imports work
-            target = stage / src.name
-            if src.is_dir():
-                shutil.copytree(src, target, ignore=shutil.ignore_patterns(*_VENDOR_IGNORE))
-            else:
-                shutil.copy2(src, target)
-            staged_files.append(target)
-        doc_dir = _stage_documentation(documentation, Path(tmp) / "documentation")
-        out_dir = Path(tmp) / "out"
-        out_dir.mkdir()
-        args = {
-            "script": str(stage / script.name),
-            "dest": str(out_dir),
-            "project_files": [str(p) for p in staged_files],
-            "documentation": None if doc_dir is None else str(doc_dir),
-            "options": {k: bool(v) for k, v in (fmu_options or {}).items()},
-        }
+
+def _stage_sources(stage: Path, script: Path, packages: Mapping[str, PathLike], extra: list[Path]) -> list[Path]:
+    """Copy the script, the vendored packages and the project files into ``stage``;
+    return the staged resources (everything but the script)."""
+    stage.mkdir()
+    shutil.copy2(script, stage / script.name)
+    staged_files = []
+    for new_name, src in packages.items():
         try:
-            proc = subprocess.run(
-                [sys.executable, "-c", _BUILD_CODE, json.dumps(args)],
-                cwd=tmp, capture_output=True, text=True, timeout=timeout,
-            )
-        except subprocess.TimeoutExpired as exc:
-            raise FmuBuildError(f"pythonfmu build of {script.name} did not finish within {timeout} s") from exc
-        built = [line for line in proc.stdout.splitlines() if line.startswith("COBOTFMI_BUILT ")]
-        if proc.returncode != 0 or not built:
-            raise FmuBuildError(
-                f"pythonfmu failed to build {script.name} (exit code {proc.returncode}):\n"
-                f"{_tail(proc.stderr) or _tail(proc.stdout)}"
-            )
-        fmu = Path(json.loads(built[-1][len("COBOTFMI_BUILT "):]))
-        problems = _validate(fmu)
-        if problems:
-            raise FmuValidationError(fmu.name, problems)
-        dest = Path(dest_dir)
-        dest.mkdir(parents=True, exist_ok=True)
-        target = dest / fmu.name
-        shutil.move(str(fmu), str(target))
-    return target
+            staged_files.append(vendor_package(src, new_name, stage))
+        except VendoringError as exc:
+            raise FmuBuildError(f"cannot vendor package {src} as {new_name!r}: {exc}") from exc
+    for src in extra:  # next to the script, as in resources/, so build-time imports work
+        target = stage / src.name
+        if src.is_dir():
+            shutil.copytree(src, target, ignore=shutil.ignore_patterns(*_VENDOR_IGNORE))
+        else:
+            shutil.copy2(src, target)
+        staged_files.append(target)
+    return staged_files
+
+
+def _run_pythonfmu(args: dict, script_name: str, cwd: str, timeout: float) -> Path:
+    """Run pythonfmu's builder in a subprocess; return the FMU it wrote."""
+    try:
+        proc = subprocess.run(
+            [sys.executable, "-c", _BUILD_CODE, json.dumps(args)],
+            cwd=cwd, capture_output=True, text=True, timeout=timeout,
+        )
+    except subprocess.TimeoutExpired as exc:
+        raise FmuBuildError(f"pythonfmu build of {script_name} did not finish within {timeout} s") from exc
+    built = [line for line in proc.stdout.splitlines() if line.startswith("COBOTFMI_BUILT ")]
+    if proc.returncode != 0 or not built:
+        raise FmuBuildError(
+            f"pythonfmu failed to build {script_name} (exit code {proc.returncode}):\n"
+            f"{_tail(proc.stderr) or _tail(proc.stdout)}"
+        )
+    return Path(json.loads(built[-1][len("COBOTFMI_BUILT "):]))
 
 
 def _tail(text: str, lines: int = 40) -> str:
@@ -428,8 +452,6 @@ def _stage_documentation(documentation, target: Path) -> Optional[Path]:
 
 
 def _validate(fmu: Path) -> list[str]:
-    from fmpy.validation import validate_fmu
-
     problems = list(validate_fmu(str(fmu)))
     problems += check_model_description(fmu)
     return problems
@@ -682,8 +704,6 @@ def simulate_checked(fmu: PathLike, **kwargs):
         If a message with status ``fmi2Error`` or ``fmi2Fatal`` was logged, or
         the result ends before the stop time.
     """
-    from fmpy import read_model_description, simulate_fmu
-
     messages = []
     user_logger = kwargs.pop("logger", None)
 

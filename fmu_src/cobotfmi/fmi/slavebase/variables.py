@@ -58,6 +58,79 @@ def _enum_name(value: Any, enum_type: type, what: str) -> str:
     raise ValueError(f"{what} must be one of {allowed} (string or {enum_type.__name__}), got {value!r}")
 
 
+def _attributes(kind, name, causality, variability, initial) -> tuple[str, str, Optional[str]]:
+    """Causality, variability and initial of a declaration (FMI defaults filled in),
+    checked against the combinations FMI 2.0 allows."""
+    caus = _enum_name(causality, Fmi2Causality, f"variable {name!r}: causality")
+    if caus not in ("parameter", "calculatedParameter", "input", "output", "local"):
+        raise ValueError(f"variable {name!r}: causality {caus!r} is not supported by CobotSlave")
+    if variability is None:
+        if caus in ("parameter", "calculatedParameter"):
+            var_name = "fixed"
+        else:
+            var_name = "continuous" if kind == "Real" else "discrete"
+    else:
+        var_name = _enum_name(variability, Fmi2Variability, f"variable {name!r}: variability")
+    if kind != "Real" and var_name == "continuous":
+        raise ValueError(f"variable {name!r}: {kind} variables cannot have variability 'continuous' (use 'discrete')")
+    legal = _LEGAL_INITIAL.get((caus, var_name))
+    if legal is None:
+        raise ValueError(
+            f"variable {name!r}: causality={caus!r} with variability={var_name!r} is not allowed by FMI 2.0"
+        )
+    if initial is None:
+        return caus, var_name, legal[0]
+    init_name = _enum_name(initial, Fmi2Initial, f"variable {name!r}: initial")
+    if init_name not in legal:
+        allowed = "absent" if legal == (None,) else ", ".join(str(x) for x in legal)
+        raise ValueError(
+            f"variable {name!r}: initial={init_name!r} is illegal for causality={caus!r}, "
+            f"variability={var_name!r} (allowed: {allowed})"
+        )
+    return caus, var_name, init_name
+
+
+def _check_numbers(kind, name, unit, vmin, vmax, nominal) -> None:
+    """A Real needs a unit; min, max and nominal must be finite (32-bit for an Integer),
+    ordered and, for nominal, positive."""
+    if kind == "Real":
+        if not isinstance(unit, str) or not unit.strip():
+            raise ValueError(f"Real variable {name!r}: unit must be a non-empty string (use '1' if dimensionless)")
+    for label, bound in (("min", vmin), ("max", vmax), ("nominal", nominal)):
+        if bound is None:
+            continue
+        if kind == "Real" and not math.isfinite(float(bound)):
+            raise ValueError(f"variable {name!r}: {label} must be finite, got {bound!r}")
+        if kind == "Integer" and (int(bound) != bound or not _INT32_MIN <= int(bound) <= _INT32_MAX):
+            raise ValueError(f"variable {name!r}: {label} must be a 32-bit integer, got {bound!r}")
+    if vmin is not None and vmax is not None and vmin > vmax:
+        raise ValueError(f"variable {name!r}: min={vmin!r} is greater than max={vmax!r}")
+    if nominal is not None and float(nominal) <= 0.0:
+        raise ValueError(f"variable {name!r}: nominal must be > 0, got {nominal!r}")
+
+
+def _coerce_start(kind, name, start):
+    """The start value as the variable's Python type (None stays None)."""
+    if start is None:
+        return None
+    if kind == "Integer" and int(start) != start:
+        raise ValueError(f"Integer variable {name!r}: start must be an integer, got {start!r}")
+    if kind == "Boolean" and not isinstance(start, (bool, np.bool_)):
+        raise TypeError(f"Boolean variable {name!r}: start must be a bool, got {start!r}")
+    return {"Real": float, "Integer": int, "Boolean": bool, "String": str}[kind](start)
+
+
+def _per_element(name, value, what, n) -> list:
+    """One value per element of vector ``name``: a scalar (or None) repeated, or a
+    sequence of length ``n``."""
+    if value is None or isinstance(value, (str, int, float, np.number)):
+        return [value] * n
+    values = list(value)
+    if len(values) != n:
+        raise ValueError(f"vector {name!r}: {what} has {len(values)} entries, expected {n}")
+    return values
+
+
 class _VarInfo:
     """cobotfmi metadata of one registered variable."""
 
@@ -310,6 +383,31 @@ class VariableDeclarations:
         if name in self._cobot_vectors or name in self._cobot_names:
             raise ValueError(f"variable or vector name {name!r} is already registered")
         attr = name if attr is None else attr
+        n = self._vector_backing(name, attr, start, size).shape[0]
+        units = _per_element(name, unit, "unit", n)
+        if isinstance(description, str):
+            descriptions = [f"{description}, element {i + 1} of {n}" for i in range(n)]
+        else:
+            descriptions = _per_element(name, description, "description", n)
+        mins, maxs = _per_element(name, min, "min", n), _per_element(name, max, "max", n)
+        nominals = _per_element(name, nominal, "nominal", n)
+        names = []
+        for i in range(n):
+            element = f"{name}[{i + 1}]"
+            self._add(
+                "Real", element, causality, variability, descriptions[i], None,
+                (lambda i=i: float(getattr(self, attr)[i])),
+                (lambda v, i=i: getattr(self, attr).__setitem__(i, v)),
+                unit=units[i], vmin=mins[i], vmax=maxs[i], nominal=nominals[i], initial=initial,
+                depends_on=depends_on, initial_depends_on=initial_depends_on,
+            )
+            names.append(element)
+        self._cobot_vectors[name] = names
+        return names
+
+    def _vector_backing(self, name, attr, start, size) -> np.ndarray:
+        """The 1-D float64 array ``self.<attr>`` behind a vector: created from ``start``,
+        or the existing attribute, or zeros of ``size``."""
         if not isinstance(attr, str) or not attr.isidentifier():
             raise ValueError(f"attr must be an attribute name, got {attr!r}")
         if start is not None:
@@ -333,34 +431,7 @@ class VariableDeclarations:
         n = array.shape[0]
         if n == 0 or (size is not None and int(size) != n):
             raise ValueError(f"vector {name!r}: backing array has length {n}, expected {size if size else '>= 1'}")
-
-        def per_element(value, what, allow_none=True):
-            if value is None or isinstance(value, (str, int, float, np.number)):
-                return [value] * n
-            values = list(value)
-            if len(values) != n:
-                raise ValueError(f"vector {name!r}: {what} has {len(values)} entries, expected {n}")
-            return values
-
-        units = per_element(unit, "unit")
-        if isinstance(description, str):
-            descriptions = [f"{description}, element {i + 1} of {n}" for i in range(n)]
-        else:
-            descriptions = per_element(description, "description")
-        mins, maxs, nominals = per_element(min, "min"), per_element(max, "max"), per_element(nominal, "nominal")
-        names = []
-        for i in range(n):
-            element = f"{name}[{i + 1}]"
-            self._add(
-                "Real", element, causality, variability, descriptions[i], None,
-                (lambda i=i: float(getattr(self, attr)[i])),
-                (lambda v, i=i: getattr(self, attr).__setitem__(i, v)),
-                unit=units[i], vmin=mins[i], vmax=maxs[i], nominal=nominals[i], initial=initial,
-                depends_on=depends_on, initial_depends_on=initial_depends_on,
-            )
-            names.append(element)
-        self._cobot_vectors[name] = names
-        return names
+        return array
 
     def values_of(self, names: Iterable[str]) -> dict[str, Any]:
         """The current values of the registered variables and vectors called ``names``
@@ -433,6 +504,7 @@ class VariableDeclarations:
     def _add(self, kind, name, causality, variability, description, start, getter, setter, *,
              unit=None, vmin=None, vmax=None, nominal=None, initial=None, depends_on=(),
              initial_depends_on=None):
+        """Check a declaration against the FMI 2.0 rules and register the variable."""
         self._require_init()
         if not isinstance(name, str) or not name:
             raise ValueError(f"variable name must be a non-empty string, got {name!r}")
@@ -440,33 +512,7 @@ class VariableDeclarations:
             raise ValueError(f"variable name {name!r} is already registered")
         if not isinstance(description, str) or not description.strip():
             raise ValueError(f"variable {name!r}: description must be a non-empty string, got {description!r}")
-        caus = _enum_name(causality, Fmi2Causality, f"variable {name!r}: causality")
-        if caus not in ("parameter", "calculatedParameter", "input", "output", "local"):
-            raise ValueError(f"variable {name!r}: causality {caus!r} is not supported by CobotSlave")
-        if variability is None:
-            if caus in ("parameter", "calculatedParameter"):
-                var_name = "fixed"
-            else:
-                var_name = "continuous" if kind == "Real" else "discrete"
-        else:
-            var_name = _enum_name(variability, Fmi2Variability, f"variable {name!r}: variability")
-        if kind != "Real" and var_name == "continuous":
-            raise ValueError(f"variable {name!r}: {kind} variables cannot have variability 'continuous' (use 'discrete')")
-        legal = _LEGAL_INITIAL.get((caus, var_name))
-        if legal is None:
-            raise ValueError(
-                f"variable {name!r}: causality={caus!r} with variability={var_name!r} is not allowed by FMI 2.0"
-            )
-        if initial is None:
-            init_name = legal[0]
-        else:
-            init_name = _enum_name(initial, Fmi2Initial, f"variable {name!r}: initial")
-            if init_name not in legal:
-                allowed = "absent" if legal == (None,) else ", ".join(str(x) for x in legal)
-                raise ValueError(
-                    f"variable {name!r}: initial={init_name!r} is illegal for causality={caus!r}, "
-                    f"variability={var_name!r} (allowed: {allowed})"
-                )
+        caus, var_name, init_name = _attributes(kind, name, causality, variability, initial)
         needs_start = init_name in ("exact", "approx") or caus in ("input", "parameter") or var_name == "constant"
         if start is not None and not needs_start:
             raise ValueError(
@@ -474,43 +520,11 @@ class VariableDeclarations:
                 "if the start value is the value after initialization (or 'approx' for an iteration "
                 "start value), or drop start"
             )
-        if kind == "Real":
-            if not isinstance(unit, str) or not unit.strip():
-                raise ValueError(f"Real variable {name!r}: unit must be a non-empty string (use '1' if dimensionless)")
-        for label, bound in (("min", vmin), ("max", vmax), ("nominal", nominal)):
-            if bound is None:
-                continue
-            if kind == "Real" and not math.isfinite(float(bound)):
-                raise ValueError(f"variable {name!r}: {label} must be finite, got {bound!r}")
-            if kind == "Integer" and (int(bound) != bound or not _INT32_MIN <= int(bound) <= _INT32_MAX):
-                raise ValueError(f"variable {name!r}: {label} must be a 32-bit integer, got {bound!r}")
-        if vmin is not None and vmax is not None and vmin > vmax:
-            raise ValueError(f"variable {name!r}: min={vmin!r} is greater than max={vmax!r}")
-        if nominal is not None and float(nominal) <= 0.0:
-            raise ValueError(f"variable {name!r}: nominal must be > 0, got {nominal!r}")
+        _check_numbers(kind, name, unit, vmin, vmax, nominal)
         deps = self._check_dep_arg(name, caus, init_name, "depends_on", depends_on)
         initial_deps = self._check_dep_arg(name, caus, init_name, "initial_depends_on", initial_depends_on)
-        coerce = {"Real": float, "Integer": int, "Boolean": bool, "String": str}[kind]
-        if start is not None:
-            if kind == "Integer" and int(start) != start:
-                raise ValueError(f"Integer variable {name!r}: start must be an integer, got {start!r}")
-            if kind == "Boolean" and not isinstance(start, (bool, np.bool_)):
-                raise TypeError(f"Boolean variable {name!r}: start must be a bool, got {start!r}")
-            start = coerce(start)
-        if getter is None:
-            if not name.isidentifier():
-                raise ValueError(
-                    f"variable {name!r} is not an identifier: pass getter/setter, or use add_real_vector for arrays"
-                )
-            if start is not None:
-                setattr(self, name, start)
-            elif not hasattr(self, name):
-                raise ValueError(
-                    f"variable {name!r}: attribute self.{name} does not exist; set it before registering, "
-                    "or pass start=... or getter=..."
-                )
-        elif setter is None and caus in ("input", "parameter"):
-            raise ValueError(f"variable {name!r} ({caus}) has a getter but no setter; the master must be able to set it")
+        start = _coerce_start(kind, name, start)
+        self._check_access(name, caus, start, getter, setter)
         cls = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}[kind]
         var = cls(
             name,
@@ -526,6 +540,24 @@ class VariableDeclarations:
         self._cobot_info[var.value_reference] = info
         self._cobot_names[name] = var.value_reference
         return var
+
+    def _check_access(self, name, caus, start, getter, setter) -> None:
+        """Without a getter the value lives in ``self.<name>``: create it from ``start``
+        or require it; a settable variable with a getter needs a setter."""
+        if getter is None:
+            if not name.isidentifier():
+                raise ValueError(
+                    f"variable {name!r} is not an identifier: pass getter/setter, or use add_real_vector for arrays"
+                )
+            if start is not None:
+                setattr(self, name, start)
+            elif not hasattr(self, name):
+                raise ValueError(
+                    f"variable {name!r}: attribute self.{name} does not exist; set it before registering, "
+                    "or pass start=... or getter=..."
+                )
+        elif setter is None and caus in ("input", "parameter"):
+            raise ValueError(f"variable {name!r} ({caus}) has a getter but no setter; the master must be able to set it")
 
     # ------------------------------------------------------------------
     # modelDescription.xml
@@ -580,6 +612,22 @@ class VariableDeclarations:
         finally:
             self._cobot_strict = False
 
+        self._complete_variable_elements(root)
+        units = [info.unit for info in self._cobot_info.values() if info.kind == "Real"]
+        if units:
+            children = list(root)
+            position = next(i for i, child in enumerate(children) if child.tag == "CoSimulation") + 1
+            root.insert(position, unit_definitions_element(units))
+
+        old = root.find("ModelStructure")
+        position = list(root).index(old)
+        root.remove(old)
+        root.insert(position, self._model_structure())
+        return root
+
+    def _complete_variable_elements(self, root: Element) -> None:
+        """Add exact Real start values, units, min, max and nominal to the typed
+        elements pythonfmu wrote; a start value outside [min, max] is an error."""
         for el, (vr, var) in zip(root.find("ModelVariables"), self.vars.items()):
             info = self._cobot_info[vr]
             typed = el.find(info.kind)
@@ -597,18 +645,6 @@ class VariableDeclarations:
             for attr_name, value in (("min", info.min), ("max", info.max), ("nominal", info.nominal)):
                 if value is not None:
                     typed.set(attr_name, fmt(value))
-
-        units = [info.unit for info in self._cobot_info.values() if info.kind == "Real"]
-        if units:
-            children = list(root)
-            position = next(i for i, child in enumerate(children) if child.tag == "CoSimulation") + 1
-            root.insert(position, unit_definitions_element(units))
-
-        old = root.find("ModelStructure")
-        position = list(root).index(old)
-        root.remove(old)
-        root.insert(position, self._model_structure())
-        return root
 
     def _model_structure(self) -> Element:
         structure = Element("ModelStructure")
