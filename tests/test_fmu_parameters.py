@@ -86,22 +86,38 @@ def test_parameters_to_settings_to_parameters_is_the_identity(name):
     assert mapping.plant_parameters({k: plant[k] for k in names}, R0, phi0) == plant
 
 
-def test_every_path_type_and_operator_profile_round_trips():
-    paths = [{"type": "line", "point": [0.0, 1.0], "direction": [1.0, 1.0]},
-             {"type": "circle", "center": [0.0, 0.0], "radius": 2.0, "axis1": [0.0, 1.0],
-              "axis2": [-1.0, 0.0]},
-             {"type": "helix", "center": [0.0, 0.0, 1.0], "radius": 1.5, "rise_per_radian": 0.3,
-              "axis1": [1.0, 0.0, 0.0], "axis2": [0.0, 1.0, 0.0], "axis3": [0.0, 0.0, 1.0]},
-             {"type": "spline", "closed": True, "waypoints": [[2.0, 0.0], [0.1, 1.5], [-1.0, 0.3]]}]
-    for spec in paths:
-        params = mapping.path_parameters(spec)
-        assert mapping.path_spec(params, len(spec.get("center", spec.get("point", [0, 0])))) == spec
-        assert mapping.path_parameters(mapping.path_spec(params, 2 if "waypoints" in spec else 3)) \
-            == params
-    for spec in [{"type": "constant", "speed": 0.7}, {"type": "ramp"},
-                 {"type": "ramp", "low": 0.1, "high": 1.0, "peak_time": 2.0, "end_time": 5.0},
-                 {"type": "table", "times": [0.0, 1.0], "speeds": [1.0, 0.5]}]:
-        assert mapping.operator_spec(mapping.operator_parameters(spec)) == spec
+PATHS = {
+    "line": (2, {"type": "line", "point": [0.0, 1.0], "direction": [1.0, 1.0]}),
+    "circle": (2, {"type": "circle", "center": [0.0, 0.0], "radius": 2.0, "axis1": [0.0, 1.0],
+                   "axis2": [-1.0, 0.0]}),
+    "helix": (3, {"type": "helix", "center": [0.0, 0.0, 1.0], "radius": 1.5,
+                  "rise_per_radian": 0.3, "axis1": [1.0, 0.0, 0.0], "axis2": [0.0, 1.0, 0.0],
+                  "axis3": [0.0, 0.0, 1.0]}),
+    "spline": (2, {"type": "spline", "closed": True,
+                   "waypoints": [[2.0, 0.0], [0.1, 1.5], [-1.0, 0.3]]}),
+}
+OPERATORS = {
+    "constant": {"type": "constant", "speed": 0.7},
+    "paper-ramp": {"type": "ramp"},
+    "ramp": {"type": "ramp", "low": 0.1, "high": 1.0, "peak_time": 2.0, "end_time": 5.0},
+    "table": {"type": "table", "times": [0.0, 1.0], "speeds": [1.0, 0.5]},
+}
+
+
+@pytest.mark.parametrize("kind", sorted(PATHS), ids=sorted(PATHS))
+def test_every_path_type_round_trips(kind):
+    dimension, spec = PATHS[kind]
+    params = mapping.path_parameters(spec)
+    assert mapping.path_spec(params, dimension) == spec
+    assert mapping.path_parameters(mapping.path_spec(params, dimension)) == params
+
+
+@pytest.mark.parametrize("kind", sorted(OPERATORS), ids=sorted(OPERATORS))
+def test_every_operator_profile_round_trips(kind):
+    spec = OPERATORS[kind]
+    params = mapping.operator_parameters(spec)
+    assert mapping.operator_spec(params) == spec
+    assert mapping.operator_parameters(mapping.operator_spec(params)) == params
 
 
 def test_complex_poles_and_a_rate_limit_round_trip():
