@@ -294,43 +294,37 @@ def build_fmu(
     ----------
     slave_script : path-like
         Python file defining one concrete :class:`~cobotfmi.fmi.slavebase.CobotSlave`
-        subclass.  Its stem is the module name inside the FMU and must be
-        unique (it must not name a module importable in this environment).
+        subclass; its stem, the module name inside the FMU, must not name a module
+        importable here.
     dest_dir : path-like
-        Directory for ``<ClassName>.fmu`` (created if needed; an existing FMU
-        of that name is replaced).
+        Directory for ``<ClassName>.fmu`` (created if needed; an FMU of that name is
+        replaced).
     project_files : iterable of path-like, optional
-        Files or directories copied into ``resources/`` (directories keep
-        their name; caches are left out), i.e. importable by the slave script
-        at build time and at runtime.  Their names must be unique too.
+        Files or directories (unique names, caches left out) copied into
+        ``resources/``, importable by the script at build time and at runtime.
     documentation : str or os.PathLike, optional
-        ``str``: text (or an HTML document, if it starts with ``<``) written
-        to ``documentation/index.html``, the entry point FMI 2.0 defines.
-        ``pathlib.Path``: a directory with an ``index.html``, copied to
-        ``documentation/``.
+        ``str``: text (or HTML, if it starts with ``<``) for
+        ``documentation/index.html``; a path: a directory with an ``index.html``.
     packages : mapping of str to path-like, optional
-        ``{new_name: package_dir}``: packages vendored with
-        :func:`vendor_package` into ``resources/<new_name>`` (and importable
-        under that name while the script is imported at build time).
+        ``{new_name: package_dir}`` vendored with :func:`vendor_package` into
+        ``resources/<new_name>`` (importable under that name at build time too).
     fmu_options : mapping of str to bool, optional
-        pythonfmu ``CoSimulation`` flags (``canHandleVariableCommunicationStepSize``,
-        ...), applied after the slave's ``to_xml``.
+        pythonfmu ``CoSimulation`` flags, applied after the slave's ``to_xml``.
     timeout : float, optional
         Seconds allowed for the pythonfmu subprocess.
 
     Returns
     -------
     pathlib.Path
-        Path of the validated FMU.
+        The validated FMU.
 
     Raises
     ------
     FmuBuildError
-        If an argument is invalid or pythonfmu fails (the message contains
-        pythonfmu's error output, e.g. a ``ValueError`` from ``to_xml``).
+        An invalid argument, or pythonfmu failed (its error output is in the message).
     FmuValidationError
-        If ``fmpy.validation.validate_fmu`` or :func:`check_model_description`
-        reports problems; the invalid FMU is not written to ``dest_dir``.
+        fmpy's validation or :func:`check_model_description` found problems; the FMU
+        is not written to ``dest_dir``.
     """
     script = Path(slave_script).resolve()
     packages = dict(packages or {})
