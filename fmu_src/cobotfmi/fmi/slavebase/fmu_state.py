@@ -96,6 +96,7 @@ class FmuStateSupport:
                 raise SlaveError(problem)
             return {
                 _STATE_KEY: 1,
+                "model": type(self).__qualname__,
                 "variables": variables,
                 "internal": copy.deepcopy(dict(internal)),
                 "error": self._cobot_error,
@@ -112,6 +113,9 @@ class FmuStateSupport:
                 raise SlaveError("the FMU state was not produced by a CobotSlave")
             if _INVALID_KEY in state:
                 raise SlaveError(f"the FMU state is invalid: {state[_INVALID_KEY]}")
+            if state.get("model") != type(self).__qualname__:
+                raise SlaveError(f"the FMU state was saved by {state.get('model')!r}, not by "
+                                 f"{type(self).__qualname__!r}; refused")
             by_name = {var.name: var for var in self.vars.values()}
             unknown = sorted(set(state["variables"]) - set(by_name))
             if unknown:

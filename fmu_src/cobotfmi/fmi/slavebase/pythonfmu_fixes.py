@@ -3,6 +3,8 @@
 * :func:`pin_defining_globals`: ``findClass`` over-releases the slave module's dict.
 * :func:`guard_pythonfmu_exit`: the exit-time use-after-free of the interpreter's
   ``shared_ptr``.
+* :func:`drop_repeated_sys_path_entries`: every ``fmi2Instantiate`` inserts the
+  resources directory into ``sys.path`` once more.
 * :func:`guard_init`: an exception escaping a slave's ``__init__`` at FMU runtime
   takes pythonfmu's memory-unsafe fatal path.
 """
@@ -66,6 +68,27 @@ def guard_pythonfmu_exit(resources: Optional[str]) -> None:
             register.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
             register.restype = ctypes.c_int
             register(ctypes.cast(function, ctypes.c_void_p), None, None)
+    except Exception:  # the workaround must never break an instantiation
+        pass
+
+
+def drop_repeated_sys_path_entries() -> None:
+    """Remove the later copies of entries that occur more than once in ``sys.path``.
+
+    pythonfmu 0.7.0's ``PySlaveInstance`` inserts the FMU's resources directory at
+    the front of ``sys.path`` on every ``fmi2Instantiate`` and never removes it:
+    3,000 instantiate/free cycles left 3,006 entries. The first copy stays (the
+    slave's runtime package is imported from it). Never raises.
+    """
+    try:
+        seen: set = set()
+        kept = []
+        for entry in sys.path:
+            if entry not in seen:
+                seen.add(entry)
+                kept.append(entry)
+        if len(kept) != len(sys.path):
+            sys.path[:] = kept
     except Exception:  # the workaround must never break an instantiation
         pass
 

@@ -21,7 +21,8 @@ from pythonfmu.enums import Fmi2Status
 
 from .errors import SlaveError
 from .fmu_state import FmuStateSupport
-from .pythonfmu_fixes import guard_init, guard_pythonfmu_exit, pin_defining_globals
+from .pythonfmu_fixes import (drop_repeated_sys_path_entries, guard_init, guard_pythonfmu_exit,
+                              pin_defining_globals)
 from .variables import VariableDeclarations, _VarInfo
 
 _ENTRY_POINTS = (
@@ -123,6 +124,7 @@ class CobotSlave(VariableDeclarations, FmuStateSupport, Fmi2Slave):
         self.tolerance: Optional[float] = None
         if "logger" in kwargs:  # instantiated by fmi2Instantiate, not by the builder
             guard_pythonfmu_exit(kwargs.get("resources"))
+            drop_repeated_sys_path_entries()
 
     # ------------------------------------------------------------------
     # Hooks for subclasses
