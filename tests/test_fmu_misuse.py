@@ -6,11 +6,11 @@ pytest.  The harness runs a list of actions, records for each the FMI status the
 master saw (0 OK, 2 discard, ...), the value read, and the log messages delivered
 during the call (logging is on), and prints one JSON line per action.
 
-What a master sees with pythonfmu 0.7.0 (see docs/fmi.md): setters,
-getters and the initialisation functions can only return fmi2OK; an error found
-there is logged with status fmi2Error (3) during that call and the next fmi2DoStep
-returns fmi2Discard (2), as does every later one.  The instance can still be
-terminated and freed.
+What a master sees (see docs/fmi.md): an error found by a setter, a getter or an
+initialisation function is logged with status fmi2Error (3) during that call, which
+returns fmi2Error (the FMUs' front library, instantiate_guard.c, turns pythonfmu
+0.7.0's fmi2OK into it); every later fmi2DoStep is refused with fmi2Error and the
+first error's text.  The instance can still be terminated and freed.
 """
 
 import json
@@ -20,7 +20,7 @@ import sys
 import pytest
 
 
-OK, DISCARD, ERROR = 0, 2, 3
+OK, ERROR = 0, 3
 
 HARNESS = r'''
 import ctypes, json, sys
@@ -129,24 +129,27 @@ def errors_in(report):
     return [text for status, text in report["log"] if status == ERROR]
 
 
-def assert_error_then_discard(reports, where, fragments):
-    """Every call OK; an fmi2Error message at action ``where`` naming ``fragments``; doStep discarded."""
+def assert_error_then_refused(reports, where, fragments):
+    """fmi2Error and a message naming ``fragments`` from action ``where``, every other call
+    before the first step OK, and every step refused with fmi2Error."""
     statuses = {tuple(map(str, r["action"])): r["status"] for r in reports}
     first_step = next(i for i, r in enumerate(reports) if r["action"][0] == "step")
-    for report in reports[:first_step] + reports[first_step + 1:]:
-        if report["action"][0] != "step":
-            assert report["status"] == OK, f"{report['action']} returned {report['status']}: {statuses}"
     at = next(r for r in reports if r["action"][0] == where)
+    assert at["status"] == ERROR, f"{where} returned {at['status']}, expected fmi2Error (3): {statuses}"
+    before = reports[:reports.index(at)]
+    after = [r for r in reports[first_step + 1:] if r["action"][0] != "step"]
+    for report in before + after:  # between the error and the first step, calls may fail too
+        assert report["status"] == OK, f"{report['action']} returned {report['status']}: {statuses}"
     messages = errors_in(at)
     assert messages, f"no fmi2Error message during {where}; log: {[r['log'] for r in reports]}"
     for fragment in fragments:
         assert any(fragment in m for m in messages), f"{fragment!r} not in the {where} error: {messages}"
     step = reports[first_step]
-    assert step["status"] == DISCARD, f"doStep returned {step['status']}, expected fmi2Discard (2)"
+    assert step["status"] == ERROR, f"doStep returned {step['status']}, expected fmi2Error (3)"
     assert any("refused" in m and fragments[0] in m for m in errors_in(step)), step["log"]
     for report in reports[first_step + 1:]:
         if report["action"][0] == "step":
-            assert report["status"] == DISCARD
+            assert report["status"] == ERROR
 
 
 #: (FMU, parameter values, the call during which the error is reported, text it must contain)
@@ -173,37 +176,38 @@ def test_invalid_parameter_is_an_error_by_exit_initialization_mode(fmus, tmp_pat
     fmu, values, where, fragments = BAD_PARAMETERS[case]
     actions = ([["instantiate"], ["setup"]] + [["set", *v] for v in values]
                + [["enter"], ["exit"], ["step", 0.0, 0.001], ["step", 0.001, 0.001]] + END)
-    assert_error_then_discard(drive(fmus, tmp_path, fmu, actions), where, fragments)
+    assert_error_then_refused(drive(fmus, tmp_path, fmu, actions), where, fragments)
 
 
 @pytest.mark.parametrize("fmu, name, fragment", [
     ("JibCobot.fmu", "steering_rate[1]", "plant input steering_rate must be finite"),
     ("JibController.fmu", "R[1]", "controller input R must be finite"),
 ], ids=["plant-nan-steering-rate", "controller-nan-R"])
-def test_nan_input_discards_the_step(fmus, tmp_path, fmu, name, fragment):
+def test_nan_input_is_an_error_of_the_step(fmus, tmp_path, fmu, name, fragment):
     actions = INITIALIZE + [["step", 0.0, 0.001], ["set", name, "nan"], ["step", 0.001, 0.001],
                             ["step", 0.002, 0.001]] + END
     reports = drive(fmus, tmp_path, fmu, actions)
-    assert [r["status"] for r in reports] == [OK] * 6 + [DISCARD, DISCARD] + [OK] * 2
+    assert [r["status"] for r in reports] == [OK] * 6 + [ERROR, ERROR] + [OK] * 2
     assert any(fragment in m for m in errors_in(reports[6])), reports[6]["log"]
 
 
 def test_nan_input_read_through_an_output_gives_zero_and_an_error(fmus, tmp_path):
-    """Reading the controller's steering rate for a NaN R: 0, fmi2Error logged, next step discarded."""
+    """Reading the controller's steering rate for a NaN R: fmi2Error (fmpy then drops the
+    value, 0); the next step refused."""
     actions = INITIALIZE + [["set", "R[1]", "nan"], ["get", "steering_rate[1]"], ["step", 0.0, 0.001]] + END
     reports = drive(fmus, tmp_path, "JibController.fmu", actions)
     read = reports[5]
-    assert read["status"] == OK and read["value"] == 0.0
+    assert read["status"] == ERROR
     assert any("controller input R must be finite, got [nan" in m for m in errors_in(read)), read["log"]
-    assert reports[6]["status"] == DISCARD
+    assert reports[6]["status"] == ERROR
 
 
 @pytest.mark.parametrize("setup", [[["instantiate"], ["setup"]], [["instantiate"], ["setup"], ["enter"]]],
                          ids=["before-initialization", "in-initialization-mode"])
-def test_do_step_before_exit_initialization_mode_is_discarded(fmus, tmp_path, setup):
+def test_do_step_before_exit_initialization_mode_is_an_error(fmus, tmp_path, setup):
     reports = drive(fmus, tmp_path, "JibCobot.fmu", setup + [["step", 0.0, 0.001], ["free"]])
     step = reports[len(setup)]
-    assert step["status"] == DISCARD
+    assert step["status"] == ERROR
     phase = "instantiated" if len(setup) == 2 else "initialization"
     assert any(f"called in phase '{phase}'" in m for m in errors_in(step)), step["log"]
     assert reports[-1]["status"] == OK
@@ -211,15 +215,15 @@ def test_do_step_before_exit_initialization_mode_is_discarded(fmus, tmp_path, se
 
 def test_setting_a_fixed_parameter_after_initialization_is_an_error(fmus, tmp_path):
     actions = INITIALIZE + [["set", "rho", 2.0], ["step", 0.0, 0.001]] + END
-    assert_error_then_discard(drive(fmus, tmp_path, "JibCobot.fmu", actions), "set",
+    assert_error_then_refused(drive(fmus, tmp_path, "JibCobot.fmu", actions), "set",
                               ["'rho'", "cannot be set in phase 'step'", "value 2.0 ignored"])
 
 
 def test_unknown_value_reference_reads_nan_and_is_an_error(fmus, tmp_path):
     actions = INITIALIZE + [["get_vr", 9999], ["step", 0.0, 0.001]] + END
     reports = drive(fmus, tmp_path, "JibCobot.fmu", actions)
-    assert reports[4]["value"] == "nan" and reports[4]["status"] == OK
-    assert_error_then_discard(reports, "get_vr", ["unknown value reference 9999 (valid: 0.."])
+    assert reports[4]["status"] == ERROR  # the value (NaN) is dropped by fmpy
+    assert_error_then_refused(reports, "get_vr", ["unknown value reference 9999 (valid: 0.."])
 
 
 def test_out_of_range_parameter_message_states_the_range_and_unit(fmus, tmp_path):

@@ -9,6 +9,7 @@ identical to :func:`cobotfmi.master.run_system`) over shortened scenarios.
 
 import dataclasses
 import json
+import sys
 
 import numpy as np
 import pytest
@@ -70,6 +71,14 @@ def test_every_fmu_declares_fmu_state_support(fmus, name):
     assert co_simulation.canSerializeFMUstate, f"{name}: canSerializeFMUstate is not true"
 
 
+def slave_part(blob):
+    """The slave's JSON in a serialised state, after the front library's header (tag of
+    16 bytes, uint32 GUID length, GUID, phase, time_known, time: see instantiate_guard.c)."""
+    assert blob[:16] == b"cobotfmi-state1\0", blob[:16]
+    length = int.from_bytes(blob[16:20], sys.byteorder)
+    return blob[20 + length + 16:]
+
+
 def test_serialized_state_holds_the_whole_internal_state(fmus):
     """The state of each FMU kind holds its dynamic quantities, not only the FMI variables."""
     with SteppedSystem(description(fmus, "jib-line", 1.0)) as system:
@@ -77,7 +86,7 @@ def test_serialized_state_holds_the_whole_internal_state(fmus):
         state = system.get_state()
         blobs = system.serialize_state(state)["fmus"]
         system.free_state(state)
-    internal = {name: json.loads(blob.decode())["internal"] for name, blob in blobs.items()}
+    internal = {name: json.loads(slave_part(blob).decode())["internal"] for name, blob in blobs.items()}
     controller = internal["controller"]["component"]
     assert {"s_p", "s_p_prime", "T_reference", "R", "phi", "s_dot", "closest_s"} <= set(controller)
     assert {"inputs", "was_limited"} <= set(internal["controller"])
@@ -157,7 +166,7 @@ def test_restoring_a_state_saved_before_an_error_clears_the_error(fmus):
         state = system.get_state()
         plant = system.instances["plant"]
         plant.fmu.setReal([plant.variables["steering_rate[1]"].valueReference], [float("nan")])
-        with pytest.raises(Exception, match="fmi2Discard"):
+        with pytest.raises(Exception, match="fmi2Error"):
             system.step()
         system.set_state(state)
         system.free_state(state)

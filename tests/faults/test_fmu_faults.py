@@ -145,12 +145,12 @@ def test_fmu_state_into_an_existing_state_reuses_it(fmus, tmp_path):
 
 def test_instantiate_free_cycles_keep_memory_and_sys_path(fmus, tmp_path):
     """3,000 cycles grew the baseline by ~4 kB and one sys.path entry each; here 300
-    cycles (after 30 to warm up) add no sys.path entry and less than 0.6 MB."""
+    cycles (after 30 to warm up) add no sys.path entry and less than 0.3 MB."""
     code, reports, stderr = drive(fmus, tmp_path, {"a": "Operator.fmu"},
                                   [["repeat", "cycle", 30], ["repeat", "cycle", 300]])
     assert code == 0, stderr[-2000:]
     status, growth = reports[-1]["status"], reports[-1]["value"]
-    assert status == OK and growth["sys_path"] == 0 and growth["rss_kb"] < 600, growth
+    assert status == OK and growth["sys_path"] == 0 and growth["rss_kb"] < 300, growth
 
 
 def test_every_fmu_has_a_default_experiment_of_the_scenarios(fmus):

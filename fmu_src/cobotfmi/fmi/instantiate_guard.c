@@ -16,6 +16,8 @@
  *    freed; fmi2GetFMUstate into an existing state reuses it; a serialised state
  *    carries the FMU's GUID and is refused by another FMU.
  *  - NULL arrays, NULL or non-UTF-8 strings in fmi2SetString.
+ *  - fmi2FreeInstance keeps a few instances for reuse by the next fmi2Instantiate of
+ *    the same FMU (through pythonfmu's fmi2Reset), which would leak otherwise.
  *  - every call that logs a message with status fmi2Error returns fmi2Error (pythonfmu
  *    returns fmi2OK, or fmi2Discard from fmi2DoStep). Messages of status fmi2Error and
  *    above reach the host's logger even with logging off.
@@ -26,6 +28,7 @@
 #define _GNU_SOURCE
 #include <dlfcn.h>
 #include <math.h>
+#include <pthread.h>
 #include <stdarg.h>
 #include <stdint.h>
 #include <stdio.h>
@@ -35,6 +38,8 @@
 #include "fmi2Functions.h"
 
 #define GUARD_MAGIC 0x436f4254u /* "CoBT" */
+#define POOLED_MAGIC 0x506f6f6cu
+#define POOL_SIZE 8
 #define STATE_MAGIC 0x53746154u
 #define MAX_CATEGORIES 16
 static const char SERIAL_TAG[16] = "cobotfmi-state1";
@@ -50,17 +55,23 @@ typedef struct guard_state {
     double time;
 } GuardState;
 
-typedef struct {
+typedef struct guard {
     unsigned magic;
     fmi2Component inner;
     fmi2CallbackFunctions host; /* the host's callbacks */
     fmi2CallbackFunctions own;  /* given to pythonfmu: our logger, environment = this */
-    char name[256], guid[128];
+    char name[256], guid[128], path[4096];
     int logging, error_logged, phase, time_known, setup_done, n_categories;
     char categories[MAX_CATEGORIES][64];
     double time, start;
     GuardState *states;
+    struct guard *pool_next;
 } Guard;
+
+/* Freed instances kept for reuse, see fmi2FreeInstance. */
+static Guard *pool = NULL;
+static int pooled = 0;
+static pthread_mutex_t pool_lock = PTHREAD_MUTEX_INITIALIZER;
 
 /* -- pythonfmu's library ------------------------------------------------------------ */
 
@@ -134,7 +145,8 @@ static void guard_logger(fmi2ComponentEnvironment environment, fmi2String name, 
     va_end(args);
     if (status >= fmi2Error) g->error_logged = 1;
     if (status >= fmi2Error || (g->logging && category_on(g, category)))
-        emit(&g->host, name ? name : g->name, status, category, text);
+        emit(&g->host, g->name, status, category, text);
+    (void)name; /* pythonfmu's copy of the name is the first instance's (see fmi2FreeInstance) */
 }
 
 /* Refuse a call: log why (status fmi2Error) and return fmi2Error. */
@@ -287,6 +299,59 @@ static const char *check_request(fmi2String name, fmi2Type type, fmi2String guid
     return NULL;
 }
 
+/* Set up ``g`` for a new instance (fresh or taken from the pool). */
+static void start_instance(Guard *g, const fmi2CallbackFunctions *functions, fmi2String name, const char *guid,
+                           const char *path, fmi2Boolean loggingOn)
+{
+    g->magic = GUARD_MAGIC;
+    g->host = *functions;
+    g->own = *functions; /* pythonfmu keeps a pointer to g->own: it stays where it is */
+    g->own.logger = guard_logger;
+    g->own.componentEnvironment = g;
+    snprintf(g->name, sizeof g->name, "%s", name);
+    snprintf(g->guid, sizeof g->guid, "%s", guid);
+    snprintf(g->path, sizeof g->path, "%s", path);
+    g->logging = loggingOn == fmi2True;
+    g->error_logged = g->n_categories = g->time_known = g->setup_done = 0;
+    g->phase = INSTANTIATED;
+    g->states = NULL;
+    g->pool_next = NULL;
+}
+
+static void free_inner_instance(Guard *g)
+{
+    INNER(fmi2FreeInstance)
+    if (f != NULL && g->inner != NULL) f(g->inner);
+    g->magic = 0;
+    free(g);
+}
+
+/* A pooled instance of the FMU unzipped at ``path``, reset (fmi2Reset creates a new
+ * slave object), or NULL. */
+static Guard *take_pooled(const char *path)
+{
+    Guard **link, *g = NULL;
+    INNER(fmi2Reset)
+    pthread_mutex_lock(&pool_lock);
+    for (link = &pool; *link != NULL; link = &(*link)->pool_next) {
+        if (strcmp((*link)->path, path) == 0) {
+            g = *link;
+            *link = g->pool_next;
+            pooled--;
+            break;
+        }
+    }
+    pthread_mutex_unlock(&pool_lock);
+    if (g == NULL) return NULL;
+    g->error_logged = 0;
+    g->host.logger = NULL; /* nothing of the reset reaches the new host */
+    if (f == NULL || f(g->inner) != fmi2OK || g->error_logged) {
+        free_inner_instance(g);
+        return NULL;
+    }
+    return g;
+}
+
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
                               fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
                               fmi2Boolean visible, fmi2Boolean loggingOn)
@@ -309,25 +374,16 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         report(functions, instanceName && is_utf8(instanceName) ? instanceName : "?", problem, detail);
         return NULL;
     }
-    g = (Guard *)calloc(1, sizeof *g);
-    if (g == NULL) return NULL;
-    g->magic = GUARD_MAGIC;
-    g->host = *functions;
-    g->own = *functions;
-    g->own.logger = guard_logger;
-    g->own.componentEnvironment = g;
-    snprintf(g->name, sizeof g->name, "%s", instanceName);
-    snprintf(g->guid, sizeof g->guid, "%s", guid);
-    g->logging = loggingOn == fmi2True;
+    if ((g = take_pooled(path)) != NULL) {
+        start_instance(g, functions, instanceName, guid, path, loggingOn);
+        return g;
+    }
+    if ((g = (Guard *)calloc(1, sizeof *g)) == NULL) return NULL;
+    start_instance(g, functions, instanceName, guid, path, loggingOn);
     snprintf(location, sizeof location, "file://%s", path);
     g->inner = f(instanceName, fmuType, fmuGUID, location, &g->own, visible, fmi2True);
     if (g->inner == NULL || g->error_logged) {
-        if (g->inner != NULL) {
-            INNER(fmi2FreeInstance)
-            if (f) f(g->inner);
-        }
-        g->magic = 0;
-        free(g);
+        free_inner_instance(g);
         return NULL;
     }
     return g;
@@ -558,7 +614,7 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component c)
         return wrong_phase(g, "fmi2EnterInitializationMode", "once, after fmi2Instantiate or fmi2Reset");
     if (f == NULL) return fmi2Fatal;
     status = outcome(g, f(g->inner));
-    if (status < fmi2Error) g->phase = INITIALIZATION;
+    if (status < fmi2Fatal) g->phase = INITIALIZATION; /* an error is latched by the slave */
     return status;
 }
 
@@ -572,7 +628,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c)
         return wrong_phase(g, "fmi2ExitInitializationMode", "after fmi2EnterInitializationMode");
     if (f == NULL) return fmi2Fatal;
     status = outcome(g, f(g->inner));
-    if (status < fmi2Error) {
+    if (status < fmi2Fatal) { /* an error is latched by the slave: its fmi2DoStep says which */
         g->phase = STEPPING;
         g->time_known = g->setup_done;
         g->time = g->start;
@@ -611,7 +667,7 @@ fmi2Status fmi2Terminate(fmi2Component c)
         return wrong_phase(g, "fmi2Terminate", "after fmi2ExitInitializationMode, once");
     if (f == NULL) return fmi2Fatal;
     status = outcome(g, f(g->inner));
-    if (status < fmi2Error) g->phase = TERMINATED;
+    if (status < fmi2Fatal) g->phase = TERMINATED;
     return status;
 }
 
@@ -628,10 +684,14 @@ fmi2Status fmi2Reset(fmi2Component c)
     return status;
 }
 
+/* Frees the instance's FMU states; keeps up to POOL_SIZE instances for the next
+ * fmi2Instantiate of the same unzipped FMU: pythonfmu 0.7.0's fmi2Instantiate leaks
+ * ~2 kB per call (findClass never releases the lists and strings it makes of the slave
+ * class's __mro__), its fmi2Reset nothing. */
 void fmi2FreeInstance(fmi2Component c)
 {
     Guard *g = guard_of(c);
-    INNER(fmi2FreeInstance)
+    int kept = 0;
     if (g == NULL) return;
     while (g->states != NULL) {
         GuardState *s = g->states;
@@ -640,9 +700,17 @@ void fmi2FreeInstance(fmi2Component c)
         s->magic = 0;
         free(s);
     }
-    if (f != NULL) f(g->inner);
-    g->magic = 0;
-    free(g);
+    g->magic = POOLED_MAGIC;
+    g->host.logger = NULL;
+    pthread_mutex_lock(&pool_lock);
+    if (pooled < POOL_SIZE) {
+        g->pool_next = pool;
+        pool = g;
+        pooled++;
+        kept = 1;
+    }
+    pthread_mutex_unlock(&pool_lock);
+    if (!kept) free_inner_instance(g);
 }
 
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t n, const fmi2String categories[])

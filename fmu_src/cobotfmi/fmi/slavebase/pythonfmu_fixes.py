@@ -18,12 +18,16 @@ import os
 import sys
 from typing import Callable, Optional
 
-# One reference to the globals of the module defining each CobotSlave subclass, per
-# class creation; never released.  Compensates pythonfmu's findClass, which
-# Py_DECREFs the *borrowed* PyModule_GetDict() of the slave module on every
-# fmi2Instantiate after re-executing the module (so after creating the class once
-# more).  See ``docs/fmi.md``, "Module sharing".
-_PINNED_MODULE_GLOBALS: list = []
+def keep_module_globals_alive(module_globals: dict) -> None:
+    """Add one reference, never released, to a slave module's globals dict.
+
+    Compensates pythonfmu's findClass, which Py_DECREFs the *borrowed*
+    PyModule_GetDict() of the slave module on every fmi2Instantiate after
+    re-executing the module. The generated slave scripts call it on each
+    re-execution; :func:`pin_defining_globals` on each class creation (scripts that
+    create their class anew each time). See ``docs/fmi.md``, "Module sharing".
+    """
+    ctypes.pythonapi.Py_IncRef(ctypes.py_object(module_globals))
 
 
 def pin_defining_globals(cls: type) -> None:
@@ -32,7 +36,7 @@ def pin_defining_globals(cls: type) -> None:
     while frame is not None and frame.f_globals.get("__name__") != cls.__module__:
         frame = frame.f_back
     if frame is not None:
-        _PINNED_MODULE_GLOBALS.append(frame.f_globals)
+        keep_module_globals_alive(frame.f_globals)
 
 
 #: Real paths of the FMU binaries whose exit-time use-after-free is guarded (this process).
