@@ -63,7 +63,8 @@ typedef struct guard {
     char name[256], guid[128], path[4096];
     int logging, error_logged, phase, time_known, setup_done, n_categories;
     char categories[MAX_CATEGORIES][64];
-    double time, start;
+    double time, start, last_successful;
+    int wants_to_terminate; /* since a failed fmi2DoStep, as pythonfmu answers */
     GuardState *states;
     struct guard *pool_next;
 } Guard;
@@ -314,6 +315,8 @@ static void start_instance(Guard *g, const fmi2CallbackFunctions *functions, fmi
     g->logging = loggingOn == fmi2True;
     g->error_logged = g->n_categories = g->time_known = g->setup_done = 0;
     g->phase = INSTANTIATED;
+    g->last_successful = NAN;
+    g->wants_to_terminate = 0;
     g->states = NULL;
     g->pool_next = NULL;
 }
@@ -654,6 +657,8 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet
     status = outcome(g, f(g->inner, t, h, noSetFMUStatePriorToCurrentPoint));
     g->time_known = status <= fmi2Warning;
     g->time = t + h;
+    g->last_successful = status <= fmi2Warning ? t + h : t;
+    if (status > fmi2Warning) g->wants_to_terminate = 1; /* as pythonfmu: until reset */
     return status;
 }
 
@@ -680,7 +685,8 @@ fmi2Status fmi2Reset(fmi2Component c)
     if (f == NULL) return fmi2Fatal;
     status = outcome(g, f(g->inner));
     g->phase = INSTANTIATED;
-    g->time_known = g->setup_done = 0;
+    g->time_known = g->setup_done = g->wants_to_terminate = 0;
+    g->last_successful = NAN;
     return status;
 }
 
@@ -800,7 +806,27 @@ FORWARD(fmi2GetRealOutputDerivatives,
         (g->inner, vr, n, order, v))
 FORWARD(fmi2CancelStep, (fmi2Component c), (g->inner))
 FORWARD(fmi2GetStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Status *v), (g->inner, k, v))
-FORWARD(fmi2GetRealStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Real *v), (g->inner, k, v))
 FORWARD(fmi2GetIntegerStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Integer *v), (g->inner, k, v))
-FORWARD(fmi2GetBooleanStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v), (g->inner, k, v))
+
+/* Answered here: pythonfmu's fmi2Reset keeps its values of the previous run, and
+ * freed instances are reused through it (fmi2FreeInstance). */
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind kind, fmi2Real *value)
+{
+    Guard *g = guard_of(c);
+    if (g == NULL) return fmi2Error;
+    if (value == NULL || kind != fmi2LastSuccessfulTime)
+        return refuse(g, "fmi2GetRealStatus", "expected fmi2LastSuccessfulTime and a value pointer");
+    *value = g->last_successful;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind kind, fmi2Boolean *value)
+{
+    Guard *g = guard_of(c);
+    if (g == NULL) return fmi2Error;
+    if (value == NULL || kind != fmi2Terminated)
+        return refuse(g, "fmi2GetBooleanStatus", "expected fmi2Terminated and a value pointer");
+    *value = g->wants_to_terminate ? fmi2True : fmi2False;
+    return fmi2OK;
+}
 FORWARD(fmi2GetStringStatus, (fmi2Component c, const fmi2StatusKind k, fmi2String *v), (g->inner, k, v))
