@@ -241,7 +241,7 @@ except Exception as error:
 
 @pytest.mark.parametrize("with_parameters, expected", [
     (True, "Unsupported type: String"),
-    (False, "fmi2DoStep failed with status 2 (discard)"),
+    (False, "fmi2DoStep failed with status 3 (error)"),
 ], ids=["with-the-bindings-as-parameter-set", "without-parameters"])
 def test_fmpy_simulate_ssp_as_shipped_cannot_run_the_system(ssp_files, with_parameters, expected):
     """Why run_ssp_fmpy corrects fmpy's simulator (see cobotfmi.ssp): strings, and inputs at 0."""

@@ -55,6 +55,7 @@ SIGNATURES = {
     "fmi2DoStep": (c_int, [c_void_p, c_double, c_double, c_int]),
     "fmi2GetReal": (c_int, [c_void_p, POINTER(c_uint), c_size_t, POINTER(c_double)]),
     "fmi2SetReal": (c_int, [c_void_p, POINTER(c_uint), c_size_t, POINTER(c_double)]),
+    "fmi2SetInteger": (c_int, [c_void_p, POINTER(c_uint), c_size_t, POINTER(c_int)]),
     "fmi2SetString": (c_int, [c_void_p, POINTER(c_uint), c_size_t, POINTER(c_char_p)]),
     "fmi2GetFMUstate": (c_int, [c_void_p, POINTER(c_void_p)]),
     "fmi2SetFMUstate": (c_int, [c_void_p, c_void_p]),
@@ -157,6 +158,11 @@ def act(fmus, current, states, blobs, kind, args):
         return lib.fmi2DoStep(c, float(args[0]), float(args[1]), 1), None
     if kind == "set":
         return lib.fmi2SetReal(c, _vrs(fmu, [args[0]]), 1, (c_double * 1)(float(args[1]))), None
+    if kind == "set_integer":
+        return lib.fmi2SetInteger(c, _vrs(fmu, [args[0]]), 1, (c_int * 1)(int(args[1]))), None
+    if kind == "steps":  # args: t0, h, count: contiguous steps; the worst status
+        t0, h, count = float(args[0]), float(args[1]), int(args[2])
+        return max(lib.fmi2DoStep(c, t0 + k * h, h, 1) for k in range(count)), None
     if kind == "get":
         value = (c_double * 1)()
         status = lib.fmi2GetReal(c, _vrs(fmu, [args[0]]), 1, value)

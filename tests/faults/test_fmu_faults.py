@@ -52,6 +52,9 @@ def runs_cleanly(reports):
     return all(r["status"] in (None, OK) and not errors(r) for r in reports)
 
 
+#: steering angle of the jib at R = (1.0005, 0) m whose allowed direction is T = (-1, 0)
+JIB_RADIALLY_INWARDS = -0.9553166181245093
+
 #: case -> (FMUs by key, actions, unzip subdirectories, check of the reports)
 CASES = {
     "resource-uri-file-single-slash": (
@@ -121,6 +124,25 @@ CASES = {
     "error-message-with-logging-off": (
         {"a": "JibCobot.fmu"}, [["instantiate", {"logging": 0}]] + RUN + [["set", "rho", 2.0]], None,
         lambda r: refused(r[6], "'rho'", "cannot be set")),
+    "steering-rate-1e9": (
+        {"a": "UnicycleCobot.fmu"}, [["instantiate"], ["set", "steering_rate[1]", 1e9],
+                                     ["set", "operator_speed", 1.0]] + RUN, None,
+        lambda r: refused(r[6], "steering rates up to 1e+09 rad/s", "more than 10000",
+                          "at most 1e-07 s")),
+    "operator-speed-1e6": (
+        {"a": "JibCobot.fmu"}, [["instantiate"], ["set", "operator_speed", 1e6]] + RUN, None,
+        lambda r: refused(r[5], "operator_speed = 1e+06 m/s", "Runge-Kutta substeps")),
+    "operator-speed-1e300": (
+        {"a": "JibCobot.fmu"}, [["instantiate"], ["set", "operator_speed", 1e300]] + RUN, None,
+        lambda r: refused(r[5], "operator_speed = 1e+300 m/s", "Runge-Kutta substeps")
+        and not any("dependent" in m for m in errors(r[5]))),
+    "jib-crosses-its-axis-between-samples": (
+        {"a": "JibCobot.fmu"}, [["instantiate"], ["set", "R_start[1]", 1.0005],
+                                ["set", "phi_start[1]", JIB_RADIALLY_INWARDS],
+                                ["set", "operator_speed", 1.0], ["setup"], ["enter"], ["exit"],
+                                ["steps", 0.0, 0.001, 1500], ["get", "R[1]"]], None,
+        lambda r: refused(r[7], "JibCobot at t = 1 s", "boom axis P (r = 0)")
+        and 0 < r[8]["value"] < 0.001),
 }
 
 
@@ -168,3 +190,23 @@ def test_every_fmu_has_a_default_experiment_of_the_scenarios(fmus):
             (s.architecture for s in SCENARIOS.values() if s.architecture.name == name), None))
         if name in durations:
             assert float(experiment.stopTime) >= durations[name], fmu.name
+
+
+@pytest.mark.parametrize("inputs", [(2.0, 1.0), (40.0, 0.3), (0.0, 5.0)],
+                         ids=["turning", "turning-fast", "straight-fast"])
+def test_plant_answer_does_not_depend_on_the_communication_step(fmus, tmp_path, inputs):
+    """The stated tolerance (CobotPlantSlave): R after 1 s differs between steps of 1 ms,
+    0.1 s and 0.25 s by less than 1e-6 m per metre travelled (the baseline: 1.8e-5 m at
+    2 rad/s and 1 m/s)."""
+    rate, speed = inputs
+    finals = []
+    for h, count in ((0.001, 1000), (0.1, 10), (0.25, 4)):
+        actions = [["instantiate"], ["set", "steering_rate[1]", rate],
+                   ["set", "operator_speed", speed], ["setup"], ["enter"], ["exit"],
+                   ["steps", 0.0, h, count], ["get", "R[1]"], ["get", "R[2]"]]
+        code, reports, stderr = drive(fmus, tmp_path / str(h), {"a": "UnicycleCobot.fmu"}, actions)
+        assert code == 0 and reports[6]["status"] == OK, (stderr[-2000:], reports[6])
+        finals.append((reports[7]["value"], reports[8]["value"]))
+    travelled = speed * 1.0
+    spread = max(abs(a - b) for final in finals[1:] for a, b in zip(final, finals[0]))
+    assert spread < 1e-6 * travelled, (finals, spread)

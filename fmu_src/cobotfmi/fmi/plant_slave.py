@@ -1,7 +1,12 @@
 """The Cobot FMU's slave: the cobot plant in steering space."""
 
+import math
+
+import numpy as np
+
 from ..core.components import PlantComponent
 from ..core.errors import CobotValueError
+from ..core.kinematics import DOMAIN_TOLERANCE
 from ..core.parameters import plant_start
 from .architecture_slave import ArchitectureSlave
 
@@ -13,6 +18,16 @@ class CobotPlantSlave(ArchitectureSlave):
     R_dot = T(R, phi) s_dot (eq. 2), by fourth-order Runge-Kutta over each
     communication step with the inputs held constant. No output depends directly on
     an input.
+
+    The Runge-Kutta substeps are chosen from the motion of each step: at least
+    ``substeps``, and enough that none turns the steering by more than
+    MAX_TURN_PER_SUBSTEP = 0.01 rad nor travels more than MAX_TRAVEL_PER_SUBSTEP =
+    0.01 length units; so the answer does not depend on the communication step
+    beyond 1e-6 length units per length unit travelled (measured in
+    tests/faults/test_fmu_faults.py). A step that would need more than
+    MAX_SUBSTEPS = 10000 substeps is refused with fmi2Error and the largest usable
+    step. A substep whose straight chord reaches the edge of the kinematics' domain
+    (the jib's boom axis r = 0) is an error, even when both its ends lie inside.
     """
 
     fmu_state_attributes = ()
@@ -78,7 +93,8 @@ class CobotPlantSlave(ArchitectureSlave):
 
     def _build(self):
         R0, phi0 = plant_start(self.values_of(("R_start", "phi_start")))
-        self.component = PlantComponent(self._kinematics(), R0, phi0, int(self.substeps))
+        # one Runge-Kutta step per advance: _advance chooses how many per communication step
+        self.component = PlantComponent(self._kinematics(), R0, phi0, 1)
         self._built_revision = self.parameter_revision
         self._publish()
 
@@ -102,12 +118,46 @@ class CobotPlantSlave(ArchitectureSlave):
     def step(self, current_time, step_size):
         try:
             self.component.set_inputs(self.steering_rate, self.operator_speed)
-            self.component.advance(step_size)
+            self._advance(step_size, self._substeps_for(step_size))
         except CobotValueError as error:
             return self.report_error(f"{type(self).__name__} at t = {current_time:.6g} s: {error}")
         self.path_length += abs(self.operator_speed) * step_size
         self._publish()
         return True
+
+    def _substeps_for(self, h):
+        """Runge-Kutta substeps for a step of ``h`` s with the inputs just set (see the
+        class docstring); raises CobotValueError beyond MAX_SUBSTEPS."""
+        c = self.component
+        turn = float(np.max(np.abs(c.steering_rates), initial=0.0)) * h / MAX_TURN_PER_SUBSTEP
+        travel = abs(c.s_dot) * h / MAX_TRAVEL_PER_SUBSTEP
+        needed = max(turn, travel, float(self.substeps))
+        if not needed <= MAX_SUBSTEPS:
+            unit = self.MAPS.LENGTH_UNIT
+            usable = h * MAX_SUBSTEPS / needed
+            raise CobotValueError(
+                f"operator_speed = {c.s_dot:g} {unit}/s and steering rates up to "
+                f"{turn * MAX_TURN_PER_SUBSTEP / h:g} rad/s over a step of {h:g} s need {needed:.3g} "
+                f"Runge-Kutta substeps (each at most {MAX_TURN_PER_SUBSTEP} rad of steering and "
+                f"{MAX_TRAVEL_PER_SUBSTEP} {unit} of travel), more than {MAX_SUBSTEPS}; expected a "
+                f"communication step of at most {usable:.3g} s or slower inputs")
+        return max(int(math.ceil(needed)), 1)
+
+    def _advance(self, h, substeps):
+        """``substeps`` Runge-Kutta steps of h/substeps, each checked against the domain
+        along its chord (bit-identical to one PlantComponent step of that many)."""
+        c, dt = self.component, h / substeps
+        kinematics = c.kinematics
+        for _ in range(substeps):
+            start = c.R.copy()
+            c.advance(dt)
+            closest = closest_to_domain_edge(kinematics, start, c.R)
+            if closest is not None:
+                point, margin, message = closest
+                raise CobotValueError(
+                    f"the motion reached the edge of the domain within the step (closest "
+                    f"R = {np.round(point, 9).tolist()}, margin {margin:.3g} between R = "
+                    f"{start.tolist()} and {c.R.tolist()}): {message}")
 
     def get_internal_state(self):
         return {"component": self.component.get_state() if self.component else None}
@@ -119,3 +169,37 @@ class CobotPlantSlave(ArchitectureSlave):
             self._build()
             self.component.set_state(state["component"])
             self._publish()  # _build() published the start values over the restored outputs
+
+
+#: substep bounds of the plant's integration (see CobotPlantSlave)
+MAX_TURN_PER_SUBSTEP = 0.01  # rad
+MAX_TRAVEL_PER_SUBSTEP = 0.01  # length units of the architecture
+MAX_SUBSTEPS = 10000
+
+
+def closest_to_domain_edge(kinematics, start, end, iterations=40):
+    """Where the chord from ``start`` to ``end`` comes closest to the edge of the
+    kinematics' domain, if it reaches it: (R, margin, message), else None.
+
+    Each domain margin (positive inside) is evaluated at the chord's midpoint; one that
+    is smaller there than at both ends has its minimum along the chord found by golden
+    section, and a minimum at or below DOMAIN_TOLERANCE is reported.
+    """
+    maps, parameters = kinematics.maps, kinematics.parameters
+    def margins(lam):
+        return np.asarray(maps.domain_margins(start + lam * (end - start), parameters))
+    at_start, at_end, middle = margins(0.0), margins(1.0), margins(0.5)
+    for index in np.flatnonzero(middle < np.minimum(at_start, at_end)):
+        low, high = 0.0, 1.0
+        golden = (math.sqrt(5.0) - 1.0) / 2.0
+        for _ in range(iterations):
+            a, b = high - golden * (high - low), low + golden * (high - low)
+            if margins(a)[index] < margins(b)[index]:
+                high = b
+            else:
+                low = a
+        lam = 0.5 * (low + high)
+        margin = float(margins(lam)[index])
+        if not margin > DOMAIN_TOLERANCE:
+            return start + lam * (end - start), margin, maps.DOMAIN[index]
+    return None
