@@ -158,6 +158,10 @@ def act(fmus, current, states, blobs, kind, args):
         return lib.fmi2DoStep(c, float(args[0]), float(args[1]), 1), None
     if kind == "set":
         return lib.fmi2SetReal(c, _vrs(fmu, [args[0]]), 1, (c_double * 1)(float(args[1]))), None
+    if kind == "step_null_component":
+        return lib.fmi2DoStep(None, 0.0, 0.001, 1), None
+    if kind == "set_null_array":
+        return lib.fmi2SetReal(c, None, 1, None), None
     if kind == "set_integer":
         return lib.fmi2SetInteger(c, _vrs(fmu, [args[0]]), 1, (c_int * 1)(int(args[1]))), None
     if kind == "steps":  # args: t0, h, count: contiguous steps; the worst status

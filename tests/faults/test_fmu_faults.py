@@ -124,6 +124,12 @@ CASES = {
     "error-message-with-logging-off": (
         {"a": "JibCobot.fmu"}, [["instantiate", {"logging": 0}]] + RUN + [["set", "rho", 2.0]], None,
         lambda r: refused(r[6], "'rho'", "cannot be set")),
+    "null-component": (
+        {"a": "JibCobot.fmu"}, START + [["step_null_component"], ["step", 0.002, 0.001]], None,
+        lambda r: r[6]["status"] == ERROR and r[7]["status"] == OK),
+    "null-value-arrays": (
+        {"a": "JibCobot.fmu"}, START + [["set_null_array"], ["step", 0.002, 0.001]], None,
+        lambda r: refused(r[6], "fmi2SetReal", "NULL") and r[7]["status"] == OK),
     "steering-rate-1e9": (
         {"a": "UnicycleCobot.fmu"}, [["instantiate"], ["set", "steering_rate[1]", 1e9],
                                      ["set", "operator_speed", 1.0]] + RUN, None,

@@ -121,7 +121,8 @@ static void emit(const fmi2CallbackFunctions *host, const char *name, fmi2Status
 static void report(const fmi2CallbackFunctions *host, const char *name, const char *what, const char *detail)
 {
     char text[4096];
-    snprintf(text, sizeof text, "%s: %s", what, detail ? detail : "(NULL)");
+    if (detail != NULL && detail[0] == '\0') snprintf(text, sizeof text, "%s", what);
+    else snprintf(text, sizeof text, "%s: %s", what, detail ? detail : "(NULL)");
     emit(host, name, fmi2Error, "logStatusError", text);
 }
 
