@@ -138,9 +138,8 @@ def _compile_guard(directory):
     """Compile instantiate_guard.c against fmpy's FMI 2.0 headers; None without gcc."""
     headers = Path(fmpy.__file__).parent / "c-code"
     output = Path(directory) / "instantiate_guard.so"
-    # nodelete: the pool of freed instances (see fmi2FreeInstance) outlives a dlclose
-    command = ["gcc", "-std=c99", "-O2", "-shared", "-fPIC", "-pthread", "-Wl,-z,nodelete",
-               f"-I{headers}", "-o", str(output), str(GUARD_SOURCE), "-ldl", "-lm"]
+    command = ["gcc", "-std=c99", "-O2", "-shared", "-fPIC", "-pthread", f"-I{headers}", "-o",
+               str(output), str(GUARD_SOURCE), "-ldl", "-lm"]
     try:
         subprocess.run(command, check=True, capture_output=True, text=True)
     except (OSError, subprocess.CalledProcessError) as error:

@@ -17,7 +17,8 @@
  *    carries the FMU's GUID and is refused by another FMU.
  *  - NULL arrays, NULL or non-UTF-8 strings in fmi2SetString.
  *  - fmi2FreeInstance keeps a few instances for reuse by the next fmi2Instantiate of
- *    the same FMU (through pythonfmu's fmi2Reset), which would leak otherwise.
+ *    the same FMU (through pythonfmu's fmi2Reset), which would leak otherwise; from
+ *    the second instantiation on, this library stays loaded for that.
  *  - every call that logs a message with status fmi2Error returns fmi2Error (pythonfmu
  *    returns fmi2OK, or fmi2Discard from fmi2DoStep). Messages of status fmi2Error and
  *    above reach the host's logger even with logging off.
@@ -72,6 +73,10 @@ typedef struct guard {
 /* Freed instances kept for reuse, see fmi2FreeInstance. */
 static Guard *pool = NULL;
 static int pooled = 0;
+/* fmi2Instantiate calls through this copy of the library: each copy belongs to one
+ * unzipped FMU, and a host that instantiates it once (a master unzipping into a fresh
+ * directory per run) gets nothing pooled, which it would never reuse. */
+static long instantiations = 0;
 static pthread_mutex_t pool_lock = PTHREAD_MUTEX_INITIALIZER;
 
 /* -- pythonfmu's library ------------------------------------------------------------ */
@@ -330,6 +335,15 @@ static void free_inner_instance(Guard *g)
     free(g);
 }
 
+/* Make this copy of the library stay loaded after the host's dlclose, so that the pool
+ * (fmi2FreeInstance) serves hosts that load the FMU for each instance (fmpy). */
+static void keep_loaded(void)
+{
+    Dl_info info;
+    if (dladdr((void *)&keep_loaded, &info) != 0 && info.dli_fname != NULL)
+        dlopen(info.dli_fname, RTLD_NOW | RTLD_NOLOAD | RTLD_NODELETE);
+}
+
 /* A pooled instance of the FMU unzipped at ``path``, reset (fmi2Reset creates a new
  * slave object), or NULL. */
 static Guard *take_pooled(const char *path)
@@ -378,6 +392,9 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         report(functions, instanceName && is_utf8(instanceName) ? instanceName : "?", problem, detail);
         return NULL;
     }
+    pthread_mutex_lock(&pool_lock);
+    if (++instantiations == 2) keep_loaded();
+    pthread_mutex_unlock(&pool_lock);
     if ((g = take_pooled(path)) != NULL) {
         start_instance(g, functions, instanceName, guid, path, loggingOn);
         return g;
@@ -691,8 +708,8 @@ fmi2Status fmi2Reset(fmi2Component c)
     return status;
 }
 
-/* Frees the instance's FMU states; keeps up to POOL_SIZE instances for the next
- * fmi2Instantiate of the same unzipped FMU: pythonfmu 0.7.0's fmi2Instantiate leaks
+/* Frees the instance's FMU states; keeps up to POOL_SIZE instances (once this FMU was
+ * instantiated twice) for the next fmi2Instantiate of it: pythonfmu 0.7.0's fmi2Instantiate leaks
  * ~2 kB per call (findClass never releases the lists and strings it makes of the slave
  * class's __mro__), its fmi2Reset nothing. */
 void fmi2FreeInstance(fmi2Component c)
@@ -710,7 +727,7 @@ void fmi2FreeInstance(fmi2Component c)
     g->magic = POOLED_MAGIC;
     g->host.logger = NULL;
     pthread_mutex_lock(&pool_lock);
-    if (pooled < POOL_SIZE) {
+    if (pooled < POOL_SIZE && instantiations >= 2) {
         g->pool_next = pool;
         pool = g;
         pooled++;
