@@ -246,12 +246,13 @@ def build_operator_fmu(out_dir, timeout=300.0):
         tmp = Path(tmp)
         runtime, root, _ = stage_runtime(tmp / "runtime")
         suffix = runtime.rsplit("_", 1)[1]
+        script = OPERATOR_SCRIPT.format(title="Operator", cls="Operator", runtime=runtime,
+                                        stop_time=default_stop_time(),
+                                        step_size=DEFAULT_STEP_SIZE)
         return _build_role_fmu(
-            tmp, f"cobotfmi_operator_{suffix}.py", OPERATOR_SCRIPT.format(title="Operator", cls="Operator", runtime=runtime,
-                                                            stop_time=default_stop_time(),
-                                                            step_size=DEFAULT_STEP_SIZE),
-            runtime, root, documentation("Operator", "The human operator model",
-                                         OperatorSlave.__doc__.strip()), out_dir, timeout)
+            tmp, f"cobotfmi_operator_{suffix}.py", script, runtime, root,
+            documentation("Operator", "The human operator model", OperatorSlave.__doc__.strip()),
+            out_dir, timeout)
 
 
 def build_all(out_dir="models", architectures=None, progress=print):

@@ -205,7 +205,8 @@ static const char *uri_to_path(const char *uri, char *path, size_t size)
     if (strncmp(p, "//", 2) == 0) {
         p += 2;
         if (strncmp(p, "localhost/", 10) == 0) p += 9;
-        else if (*p != '/') return "names a remote host; expected file:///path or file://localhost/path";
+        else if (*p != '/')
+            return "names a remote host (only file:///path and file://localhost/path are local)";
     }
     if (*p != '/') return "is not an absolute file: URI";
     while (*p) {
@@ -742,7 +743,8 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t n,
     Guard *g = guard_of(c);
     size_t i;
     if (g == NULL) return fmi2Error;
-    if (n > 0 && categories == NULL) return refuse(g, "fmi2SetDebugLogging", "categories is NULL for %zu categories", n);
+    if (n > 0 && categories == NULL)
+        return refuse(g, "fmi2SetDebugLogging", "categories is NULL for %zu categories", n);
     if (n > MAX_CATEGORIES) return refuse(g, "fmi2SetDebugLogging", "%zu categories; at most %d", n, MAX_CATEGORIES);
     for (i = 0; i < n; i++)
         if (categories[i] == NULL) return refuse(g, "fmi2SetDebugLogging", "category %zu is NULL", i);
