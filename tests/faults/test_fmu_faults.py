@@ -12,6 +12,7 @@ base class (``fmi/slavebase``) everything about values.
 """
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -216,3 +217,26 @@ def test_plant_answer_does_not_depend_on_the_communication_step(fmus, tmp_path, 
     travelled = speed * 1.0
     spread = max(abs(a - b) for final in finals[1:] for a, b in zip(final, finals[0]))
     assert spread < 1e-6 * travelled, (finals, spread)
+
+
+MASTER_RUN = r'''
+import dataclasses, sys, tempfile
+from cobotfmi.cosim import scenario_system
+from cobotfmi.master import run_system
+from cobotfmi.scenarios import SCENARIOS
+print("unzipping under", tempfile.gettempdir())
+system = scenario_system(SCENARIOS["jib-line"], 0.001, 0.01, sys.argv[1])
+result = run_system(dataclasses.replace(system, stop_time=0.05))
+print("rows", len(result))
+'''
+
+
+def test_project_master_runs_with_a_non_ascii_temporary_directory(fmus, tmp_path):
+    """The baseline's master died with SIGSEGV (exit 139), without a message, when
+    TMPDIR held a non-ASCII character or a %: pythonfmu got the percent-encoded URI."""
+    temporary = tmp_path / "José 100%"
+    temporary.mkdir()
+    done = subprocess.run([sys.executable, "-c", MASTER_RUN, str(fmus)], capture_output=True,
+                          text=True, timeout=300, env={**os.environ, "TMPDIR": str(temporary)})
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "José 100%" in done.stdout and "rows 6" in done.stdout, done.stdout
