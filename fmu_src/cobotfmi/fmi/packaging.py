@@ -672,8 +672,9 @@ def probe_runtime_imports(
 def simulate_checked(fmu: PathLike, **kwargs):
     """Run ``fmpy.simulate_fmu`` and raise if the FMU failed.
 
-    pythonfmu 0.7.0 FMUs (and :class:`~cobotfmi.fmi.slavebase.CobotSlave`)
-    report errors as ``fmi2Discard`` plus an ``fmi2Error`` log message; after
+    pythonfmu 0.7.0 FMUs (and :class:`~cobotfmi.fmi.slavebase.CobotSlave`
+    without the project's front library) report errors as ``fmi2Discard`` plus
+    an ``fmi2Error`` log message; after
     a discard pythonfmu reports ``fmi2Terminated = true`` and
     ``simulate_fmu`` quietly returns a result that ends at the last
     successful time.  This wrapper enables the FMU's logging, collects the

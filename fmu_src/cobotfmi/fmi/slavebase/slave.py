@@ -3,7 +3,9 @@
 :class:`CobotSlave` implements pythonfmu's entry points so that no exception escapes
 into pythonfmu (whose error path is memory-unsafe): failures are logged with status
 fmi2Error and latch the instance into an error state, after which fmi2DoStep returns
-fmi2Discard. Subclasses declare their variables (:mod:`.variables`), implement
+fmi2Discard (pythonfmu's status for a falsy ``do_step``; the front library of the
+project's FMUs, ``fmi/instantiate_guard.c``, turns every call that logged an error into
+fmi2Error). Subclasses declare their variables (:mod:`.variables`), implement
 :meth:`CobotSlave.step` and the ``on_*`` hooks, and may support FMU state
 (:mod:`.fmu_state`). Design notes and measured pythonfmu 0.7.0 behaviour:
 ``docs/fmi.md``.
@@ -203,7 +205,8 @@ class CobotSlave(VariableDeclarations, FmuStateSupport, Fmi2Slave):
         The message is logged with status ``fmi2Error``.  The first error is
         kept (:attr:`error_message`); from then on every ``fmi2DoStep``
         returns ``fmi2Discard`` with an error log message (including the one
-        in progress, if called from :meth:`step`).  Restoring an FMU state
+        in progress, if called from :meth:`step`), which the front library
+        turns into ``fmi2Error``, as it does for the call that reported it.  Restoring an FMU state
         saved before the error clears it; ``fmi2Reset`` creates a new
         instance.
 
