@@ -573,7 +573,7 @@ def measure_step(scenario, models_dir, step_size, path_length=8.0):
     StepMeasurement
     """
     from .cosim import simulate_fmi
-    from .master import SimulationError
+    from .cosim import SimulationError
 
     if scenario.operator.get("type") != "constant":
         raise CobotValueError(f"{scenario.name}: measure_step needs a constant-speed operator, "
@@ -1156,7 +1156,7 @@ def _fmus_present(models_dir, architecture):
 def command_analyze(args):
     """``cobot-fmi analyze``: write SCENARIO-analysis.md and figures for each scenario."""
     from .cli import resolve_scenarios
-    from .master import SimulationError
+    from .cosim import SimulationError
 
     scenarios = resolve_scenarios(args.scenarios)
     models = Path(args.models)

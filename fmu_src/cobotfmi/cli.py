@@ -8,25 +8,30 @@ run SCENARIO ...     run scenarios (names, ``all``, or ``FILE.py:NAME`` for a sc
                      declared in a file of your own) through the FMUs (or, with
                      ``--engine reference``, the reference simulator) and write CSV
                      results and figures
-run-system FILE      run a system described in a TOML file with the project's master
+run-system FILE      run a system described in a TOML file with the project's engine
 export-system        write the scenarios' system descriptions (TOML) into a directory
+export-ssp           write the scenarios as SSP 1.0 archives
+run-ssp FILE.ssp     run an SSP archive with libcosim or fmpy's SSP simulator
+analyze SCENARIO ... check the outer-loop design against simulations
 """
 
 import argparse
 import sys
 from pathlib import Path
 
+from .analysis import analyze_scenario, write_report
+from .architecture import load_architecture
+from .cobots import ARCHITECTURES
 from .core.errors import CobotValueError
-
-
-#: Modules that add sub-commands through a ``register_cli(subparsers)`` function.
-OPTIONAL_COMMANDS = ("analysis", "ssp")
-
+from .cosim import RECORDED, SimulationError, ensure_fmus, run_system, simulate_fmi, system_toml
+from .fmi.build import build_all
+from .plots import scenario_figures
+from .scenarios import SCENARIOS, get_scenario
+from .simulate import simulate_reference
+from .ssp import SspError, export_ssp, run_ssp_fmpy, run_ssp_libcosim, validate_ssp
 
 def resolve_scenarios(names):
     """Scenario objects for names, ``all`` or ``file.py:name``."""
-    from .architecture import load_architecture
-    from .scenarios import SCENARIOS, get_scenario
 
     chosen = []
     for name in names:
@@ -48,8 +53,6 @@ def resolve_scenarios(names):
 
 
 def command_list(args):
-    from .cobots import ARCHITECTURES
-    from .scenarios import SCENARIOS
     print("Scenarios:")
     for name, scenario in SCENARIOS.items():
         print(f"  {name:18s} {scenario.description}")
@@ -60,8 +63,6 @@ def command_list(args):
 
 
 def _architectures(files):
-    from .architecture import load_architecture
-    from .cobots import ARCHITECTURES
     architectures = dict(ARCHITECTURES)
     for file in files or ():
         architecture, _ = load_architecture(file)
@@ -69,31 +70,7 @@ def _architectures(files):
     return list(architectures.values())
 
 
-def ensure_fmus(scenarios, models):
-    """Build the FMUs the scenarios need into ``models`` if any is missing or stale."""
-    from .cosim import fmu_names
-    from .fmi.build import build_all
-    models = Path(models)
-    needed = {}
-    for scenario in scenarios:
-        needed[scenario.architecture.name] = scenario.architecture
-    sources = sorted((Path(__file__).parent / "core").glob("*.py")) + sorted(
-        (Path(__file__).parent / "fmi").glob("*.py"))
-    newest_source = max(p.stat().st_mtime for p in sources)
-    missing = []
-    for architecture in needed.values():
-        for name in (*fmu_names(architecture), "Operator.fmu"):
-            fmu = models / name
-            if not fmu.is_file() or fmu.stat().st_mtime < newest_source:
-                missing.append(architecture)
-                break
-    if missing:
-        print(f"cobot-fmi: building FMUs into {models} for {[a.name for a in missing]}", file=sys.stderr)
-        build_all(models, missing, progress=None)
-
-
 def command_build(args):
-    from .fmi.build import build_all
     fmus = build_all(args.out, _architectures(args.architecture), progress=None)
     for fmu in fmus:
         print(f"built {fmu}")
@@ -101,7 +78,6 @@ def command_build(args):
 
 
 def command_export_system(args):
-    from .cosim import system_toml
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     for scenario in resolve_scenarios(args.scenarios):
@@ -112,7 +88,6 @@ def command_export_system(args):
 
 
 def command_run_system(args):
-    from .master import run_system
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     csv = out / f"{Path(args.system).stem}.csv"
@@ -123,22 +98,20 @@ def command_run_system(args):
 
 
 def command_run(args):
-    from .plots import scenario_figures
-    from .simulate import simulate_reference
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     scenarios = resolve_scenarios(args.scenarios)
     if args.engine == "fmi":
-        from .cosim import simulate_fmi
         ensure_fmus(scenarios, args.models)
     for scenario in scenarios:
         built = scenario.build()
-        if args.engine == "fmi":
-            result = simulate_fmi(scenario, args.models, step_size=args.step, quiet=args.quiet)
+        csv = out / f"{scenario.name}.csv"
+        if args.engine == "fmi":  # the engine writes the CSV file while it steps
+            result = simulate_fmi(scenario, args.models, step_size=args.step, out_csv=csv, quiet=args.quiet)
         else:
             result = simulate_reference(scenario)
-        csv = result.write_csv(out / f"{scenario.name}.csv")
+            result.write_csv(csv)
         figures = [] if args.no_figures else scenario_figures(built, result, out)
         distance = result["path_distance"]
         print(f"{scenario.name}: {result.engine} engine, {result.time[-1]:g} s simulated in "
@@ -147,32 +120,72 @@ def command_run(args):
     return 0
 
 
-def build_parser():
-    parser = argparse.ArgumentParser(
-        prog="cobot-fmi",
-        description="Cobot path-following control (Gillespie, Colgate & Peshkin 2001) as FMI components.")
-    sub = parser.add_subparsers(dest="command", required=True)
-    p = sub.add_parser("list", help="list the built-in scenarios and cobots")
-    p.set_defaults(func=command_list)
-    p = sub.add_parser("build", help="build the FMUs")
-    p.add_argument("--out", default="models", help="output directory (default: models)")
-    p.add_argument("--architecture", action="append", metavar="FILE.py",
-                   help="also build the FMUs of the ARCHITECTURE declared in FILE.py (repeatable)")
-    p.set_defaults(func=command_build)
+def command_export_ssp(args):
+    """``cobot-fmi export-ssp``: write and validate SCENARIO.ssp for each scenario."""
+    out = Path(args.out)
+    for scenario in resolve_scenarios(args.scenarios):
+        path = export_ssp(scenario, out, models_dir=args.models, step_size=args.step)
+        problems = validate_ssp(path)
+        if problems:
+            raise SspError(f"{path} is not valid:\n" + "\n".join(problems))
+        print(f"wrote {path}")
+    return 0
+
+
+def command_run_ssp(args):
+    """``cobot-fmi run-ssp``: run an SSP archive with libcosim or fmpy's SSP simulator."""
+    runner = {"fmpy": run_ssp_fmpy, "libcosim": run_ssp_libcosim}[args.engine]
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    result = runner(args.ssp, step_size=args.step, stop_time=args.stop, output_interval=args.output_interval,
+                    record=RECORDED)
+    csv = result.write_csv(out / f"{Path(args.ssp).stem}-{args.engine}.csv")
+    print(f"{Path(args.ssp).name}: {args.engine}, {result.time[-1]:g} s simulated in "
+          f"{result.wall_time:.2f} s; wrote {csv}")
+    return 0
+
+
+def command_analyze(args):
+    """``cobot-fmi analyze``: write SCENARIO-analysis.md and figures for each scenario."""
+    scenarios = resolve_scenarios(args.scenarios)
+    ensure_fmus(scenarios, args.models)
+    progress = (lambda message: print(message, file=sys.stderr)) if args.verbose else None
+    for scenario in scenarios:
+        try:
+            analysis = analyze_scenario(scenario, Path(args.models), step_size=args.step, progress=progress)
+        except SimulationError as error:
+            print(f"cobot-fmi: error: {scenario.name}: {error}", file=sys.stderr)
+            return 1
+        report = write_report(analysis, args.out)
+        prediction = analysis.prediction
+        fmi = analysis.checks[1]
+        print(f"{scenario.name}: wrote {report}; FMI (h = {args.step:g} s) max |dR - linear| = "
+              f"{fmi.max_deviation:.3g} m, decay rate {fmi.fit.decay_rate:.4g} vs "
+              f"{fmi.fit.design_decay_rate:.4g} 1/m designed; stable for Delta s < "
+              f"{prediction.governing_limit:.3g} m ({prediction.governing_loop})")
+    return 0
+
+
+_SCENARIOS_HELP = "a scenario name, 'all', or FILE.py:NAME"
+_MODELS_HELP = "directory of the FMUs; missing or stale ones are built (default: models)"
+
+
+def _add_run(sub):
     p = sub.add_parser("run", help="run scenarios and write CSV results and figures")
-    p.add_argument("scenarios", nargs="+", metavar="SCENARIO",
-                   help="a scenario name, 'all', or FILE.py:NAME")
+    p.add_argument("scenarios", nargs="+", metavar="SCENARIO", help=_SCENARIOS_HELP)
     p.add_argument("--out", default="results", help="output directory (default: results)")
     p.add_argument("--engine", choices=("fmi", "reference"), default="fmi",
-                   help="fmi: co-simulate the FMUs with the project's master (default); "
+                   help="fmi: co-simulate the FMUs with the project's engine (default); "
                         "reference: the scipy reference simulator")
-    p.add_argument("--models", default="models",
-                   help="directory of the FMUs; missing or stale ones are built (default: models)")
+    p.add_argument("--models", default="models", help=_MODELS_HELP)
     p.add_argument("--step", type=float, default=0.001,
                    help="communication step of the co-simulation in s (default: 0.001)")
     p.add_argument("--quiet", action="store_true", help="no progress line")
     p.add_argument("--no-figures", action="store_true", help="write CSV only")
     p.set_defaults(func=command_run)
+
+
+def _add_systems(sub):
     p = sub.add_parser("run-system", help="run a system described in a TOML file")
     p.add_argument("system", metavar="FILE.toml")
     p.add_argument("--models", default="models", help="directory of the FMUs (default: models)")
@@ -184,12 +197,61 @@ def build_parser():
     p.add_argument("--out", default="scenarios", help="output directory (default: scenarios)")
     p.add_argument("--step", type=float, default=0.001, help="communication step in s")
     p.set_defaults(func=command_export_system)
-    for module in OPTIONAL_COMMANDS:
-        try:
-            register = __import__(f"cobotfmi.{module}", fromlist=["register_cli"]).register_cli
-        except (ImportError, AttributeError):
-            continue
-        register(sub)
+
+
+def _add_ssp(sub):
+    p = sub.add_parser("export-ssp", help="write scenarios as SSP 1.0 archives (SCENARIO.ssp)")
+    p.add_argument("scenarios", nargs="+", metavar="SCENARIO", help=_SCENARIOS_HELP)
+    p.add_argument("--out", default="ssp", help="output directory (default: ssp)")
+    p.add_argument("--models", default="models", help=_MODELS_HELP)
+    p.add_argument("--step", type=float, default=0.001, help="communication step in s (default: 0.001)")
+    p.set_defaults(func=command_export_ssp)
+    p = sub.add_parser("run-ssp", help="run an SSP archive with fmpy's SSP simulator or libcosim")
+    p.add_argument("ssp", metavar="FILE.ssp")
+    p.add_argument("--engine", choices=("fmpy", "libcosim"), default="libcosim",
+                   help="libcosim (libcosimpy, default) or fmpy's SSP simulator; both step all "
+                        "FMUs in parallel (Jacobi), see docs/engine.md")
+    p.add_argument("--step", type=float, default=None, help="communication step in s (default: the SSP's)")
+    p.add_argument("--stop", type=float, default=None, help="stop time in s (default: the SSP's)")
+    p.add_argument("--output-interval", type=float, default=0.01, help="recording interval in s (default 0.01)")
+    p.add_argument("--out", default="results", help="output directory (default: results)")
+    p.set_defaults(func=command_run_ssp)
+
+
+def _add_analyze(sub):
+    p = sub.add_parser(
+        "analyze", help="check the outer-loop design against simulations (python-control)",
+        description="Design the outer loop with python-control, compare the reference simulator "
+                    "and the FMU co-simulation with the linear prediction, and predict and measure "
+                    "the effect of the communication step. Writes DIR/SCENARIO-analysis.md and PNG "
+                    "figures.")
+    p.add_argument("scenarios", nargs="+", metavar="SCENARIO", help=_SCENARIOS_HELP)
+    p.add_argument("--out", default="results", help="output directory (default: results)")
+    p.add_argument("--models", default="models",
+                   help="directory with the FMUs; built there if missing (default: models)")
+    p.add_argument("--step", type=float, default=0.001,
+                   help="communication step h (s) of the co-simulation (default: 0.001)")
+    p.add_argument("--verbose", action="store_true", help="report progress on stderr")
+    p.set_defaults(func=command_analyze)
+
+
+def build_parser():
+    """The ``cobot-fmi`` argument parser with every sub-command."""
+    parser = argparse.ArgumentParser(
+        prog="cobot-fmi",
+        description="Cobot path-following control (Gillespie, Colgate & Peshkin 2001) as FMI components.")
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("list", help="list the built-in scenarios and cobots")
+    p.set_defaults(func=command_list)
+    p = sub.add_parser("build", help="build the FMUs")
+    p.add_argument("--out", default="models", help="output directory (default: models)")
+    p.add_argument("--architecture", action="append", metavar="FILE.py",
+                   help="also build the FMUs of the ARCHITECTURE declared in FILE.py (repeatable)")
+    p.set_defaults(func=command_build)
+    _add_run(sub)
+    _add_systems(sub)
+    _add_ssp(sub)
+    _add_analyze(sub)
     return parser
 
 

@@ -1,21 +1,110 @@
-"""Simulation results: one table with named columns, written as CSV.
+"""Simulation results: one table type, one column schema, one CSV format.
 
-The columns, in order: ``time`` (s), ``R[1]`` .. ``R[n]`` (task units),
-``phi[1]`` .. ``phi[p]`` (rad), ``s_p`` (m), ``path_distance`` (m), then
-``s_p_prime`` (1), ``s`` (travelled path length, m), ``operator_speed`` (m/s),
-``R_p[k]``, ``dR[k]``, ``T[k]``, ``wheel_disagreement`` (1) and
-``singularity_margin`` (T . T_p, 1).
+Every simulator returns a :class:`SimulationResult`: the reference simulator
+(:mod:`cobotfmi.simulate`), the co-simulation engine (:mod:`cobotfmi.cosim`)
+and the SSP runners (:mod:`cobotfmi.ssp`).  A scenario's columns are given once,
+in :data:`SCENARIO_COLUMNS`; the CSV files are written by :class:`CsvWriter`
+(header row of column names, one row per recorded point, values in their
+shortest exact decimal form) and read by :meth:`SimulationResult.read_csv`.
 """
 
+from __future__ import annotations
+
 import csv
+import math
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+
+__all__ = ["CsvWriter", "FMU_ONLY_VARIABLES", "SCENARIO_COLUMNS", "SimulationResult",
+           "recorded_variables", "renamed_columns", "scenario_columns", "vector_names"]
+
+#: The columns of a scenario's result after ``time`` (s), in order:
+#: (column or vector base, the FMU variable recorded for it, unit, size).
+#: Size "n" is the configuration dimension, "p" the number of steering angles,
+#: 1 a scalar.
+SCENARIO_COLUMNS = (
+    ("R", "plant.R", "task units", "n"),
+    ("phi", "plant.phi", "rad", "p"),
+    ("s_p", "controller.s_p", "m", 1),
+    ("path_distance", "controller.path_distance", "m", 1),
+    ("s_p_prime", "controller.s_p_prime", "1", 1),
+    ("s", "plant.path_length", "m", 1),
+    ("operator_speed", "operator.operator_speed", "m/s", 1),
+    ("R_p", "controller.R_p", "task units", "n"),
+    ("dR", "controller.dR", "task units", "n"),
+    ("T", "plant.T", "task units per m", "n"),
+    ("wheel_disagreement", "plant.wheel_disagreement", "1", 1),
+    ("singularity_margin", "controller.singularity_margin", "1", 1),
+)
+#: Variables the FMU system records after the scenario columns (no reference counterpart).
+FMU_ONLY_VARIABLES = ("controller.steering_rate", "plant.u", "plant.q")
 
 
 def vector_names(base, count):
     """``base[1]``, ..., ``base[count]`` (FMI-style 1-based element names)."""
     return [f"{base}[{i}]" for i in range(1, count + 1)]
+
+
+def scenario_columns(n, p):
+    """The reference columns of a scenario with n configuration and p steering coordinates."""
+    sizes = {"n": n, "p": p}
+    columns = ["time"]
+    for base, _, _, size in SCENARIO_COLUMNS:
+        columns += [base] if size == 1 else vector_names(base, sizes[size])
+    return columns
+
+
+def recorded_variables():
+    """``component.variable`` names a scenario's FMU system records, in column order."""
+    return [variable for _, variable, _, _ in SCENARIO_COLUMNS] + list(FMU_ONLY_VARIABLES)
+
+
+def renamed_columns():
+    """Recorded variable -> column name, for the scenario columns named differently."""
+    return {variable: base for base, variable, _, _ in SCENARIO_COLUMNS
+            if variable.split(".", 1)[1] != base}
+
+
+class CsvWriter:
+    """A results CSV file written row block by row block (the one CSV format).
+
+    The header row holds the column names; every value is written with
+    ``repr`` of a Python float (the shortest string that reads back exactly).
+    """
+
+    def __init__(self, path, columns: Sequence[str]):
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.file = self.path.open("w", newline="", encoding="utf-8")
+        csv.writer(self.file, lineterminator="\n").writerow(list(columns))
+        self.row_format = ",".join(["%r"] * len(columns)) + "\n"
+        self.file.flush()
+
+    def write_rows(self, rows: np.ndarray) -> None:
+        """Append rows (2-D array, one column per name) and flush."""
+        self.file.write("".join([self.row_format % tuple(row) for row in rows.tolist()]))
+        self.file.flush()
+
+    def position(self) -> int:
+        """The current end of the file (for :meth:`truncate`)."""
+        return self.file.tell()
+
+    def truncate(self, position: int) -> None:
+        """Drop everything written after `position`."""
+        self.file.seek(position)
+        self.file.truncate()
+
+    def close(self) -> None:
+        self.file.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+        return False
 
 
 class SimulationResult:
@@ -24,23 +113,51 @@ class SimulationResult:
     Attributes
     ----------
     columns : list of str
+        ``"time"`` followed by the recorded column names (as in the CSV).
     data : ndarray, shape (samples, columns)
     engine : str
-        "reference" or "fmi".
+        Which simulator produced it: "reference", "fmi", "fmpy-ssp", "libcosim", ...
+    scenario_name : str
+        Name of the scenario or system.
+    units : dict of str to str
+        Column -> unit, where known.
+    variables : dict of str to str
+        Column -> ``"component.variable"`` for results recorded from FMUs.
+    csv_path : pathlib.Path or None
+        The CSV file written while simulating, if any.
+    n_steps : int or None
+        Communication steps completed (co-simulation).
+    step_size : float or None
+        Communication step in s (co-simulation).
     wall_time : float
-        Seconds of wall-clock time the simulation took.
+        Seconds of wall-clock time the whole simulation took (nan if unknown).
+    stepping_wall_time : float
+        Seconds spent stepping (co-simulation; nan if unknown).
+    log_messages : dict of str to list of str
+        Captured FMU log messages per component.
     """
 
-    def __init__(self, columns, data, engine, scenario_name="", units=None):
+    def __init__(self, columns, data, engine, scenario_name="", units=None, *, variables=None,
+                 csv_path=None, n_steps=None, step_size=None, wall_time=math.nan,
+                 stepping_wall_time=math.nan, log_messages=None):
         self.columns = list(columns)
-        self.data = np.asarray(data, dtype=float)
+        self.data = np.asarray(data, dtype=float).reshape(-1, len(self.columns))
         self.engine = engine
         self.scenario_name = scenario_name
         self.units = dict(units or {})
-        self.wall_time = float("nan")
+        self.variables = dict(variables or {})
+        self.csv_path = csv_path
+        self.n_steps = n_steps
+        self.step_size = step_size
+        self.wall_time = wall_time
+        self.stepping_wall_time = stepping_wall_time
+        self.log_messages = {k: list(v) for k, v in (log_messages or {}).items()}
         self._index = {c: i for i, c in enumerate(self.columns)}
+        for column, qualified in self.variables.items():
+            self._index.setdefault(qualified, self._index[column])
 
     def __getitem__(self, name):
+        """Column by name, or by ``"component.variable"``."""
         try:
             return self.data[:, self._index[name]]
         except KeyError:
@@ -49,6 +166,9 @@ class SimulationResult:
     def __contains__(self, name):
         return name in self._index
 
+    def __len__(self):
+        return self.data.shape[0]
+
     def vector(self, base):
         """All columns ``base[1]``, ``base[2]``, ... as an array of shape (samples, k)."""
         names = [c for c in self.columns if c.startswith(base + "[")]
@@ -56,24 +176,38 @@ class SimulationResult:
 
     @property
     def time(self):
+        """Recorded points in s."""
         return self["time"]
+
+    @property
+    def simulated_time(self) -> float:
+        """Simulated duration in s (steps completed times step size)."""
+        return self.n_steps * self.step_size
+
+    @property
+    def real_time_factor(self) -> float:
+        """Simulated time over stepping wall time (> 1: faster than real time)."""
+        if not self.stepping_wall_time > 0:
+            return math.inf
+        return self.simulated_time / self.stepping_wall_time
 
     def at(self, name, t):
         """Value of column ``name`` at the sample closest to time ``t``."""
         return float(self[name][int(np.argmin(np.abs(self.time - t)))])
 
+    def as_dict(self) -> dict[str, np.ndarray]:
+        """Columns as a dict of 1-D arrays (views into :attr:`data`)."""
+        return {name: self.data[:, i] for i, name in enumerate(self.columns)}
+
     def write_csv(self, path):
-        """Write the table to ``path`` (header row of column names)."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with path.open("w", newline="") as handle:
-            writer = csv.writer(handle)
-            writer.writerow(self.columns)
-            writer.writerows(np.char.mod("%.12g", self.data).tolist())
-        return path
+        """Write the table to ``path`` with :class:`CsvWriter`; return the path."""
+        with CsvWriter(path, self.columns) as writer:
+            writer.write_rows(self.data)
+        return writer.path
 
     @classmethod
     def read_csv(cls, path, engine="csv"):
+        """Read a CSV file written by :class:`CsvWriter`."""
         path = Path(path)
         with path.open() as handle:
             columns = next(csv.reader(handle))
@@ -85,10 +219,7 @@ class SimulationResult:
         """Derive every output column from the ODE states [R, phi, s_p, s_p', s]."""
         kin, path, steering = built.kinematics, built.path, built.steering
         n, p = kin.n, kin.p
-        columns = (["time"] + vector_names("R", n) + vector_names("phi", p)
-                   + ["s_p", "path_distance", "s_p_prime", "s", "operator_speed"]
-                   + vector_names("R_p", n) + vector_names("dR", n) + vector_names("T", n)
-                   + ["wheel_disagreement", "singularity_margin"])
+        columns = scenario_columns(n, p)
         rows = np.empty((len(time), len(columns)))
         T = built.T0
         s_closest = None
@@ -104,3 +235,7 @@ class SimulationResult:
                 command.R_p, command.dR, T, [estimate.disagreement, command.margin]])
         units = {"time": "s", "s_p": built.kinematics.maps.LENGTH_UNIT}
         return cls(columns, rows, engine, built.scenario.name, units)
+
+    def __repr__(self) -> str:
+        return (f"SimulationResult({self.scenario_name!r}, {self.engine}, {len(self)} rows x "
+                f"{len(self.columns)} columns)")

@@ -1,4 +1,4 @@
-"""Run a scenario as a co-simulation of FMUs: Operator -> Cobot <-> Controller.
+"""A scenario as a system of FMUs: Operator -> Cobot <-> Controller.
 
 The system (Fig. 7 of the paper, split at its natural interfaces)::
 
@@ -6,33 +6,54 @@ The system (Fig. 7 of the paper, split at its natural interfaces)::
     Cobot.R, Cobot.phi      ──► Controller.R, Controller.phi
     Controller.steering_rate ──► Cobot.steering_rate
 
-:func:`scenario_system` turns a :class:`~cobotfmi.scenario.Scenario` into the
-master's system description (the same data the TOML files in ``scenarios/`` hold),
-:func:`system_toml` writes it as TOML, and :func:`simulate_fmi` runs it with the
-project's master and returns the same columns as the reference simulator.
+:func:`scenario_system` turns a :class:`~cobotfmi.scenario.Scenario` into a
+:class:`~cobotfmi.cosim.description.SystemDescription` (the data the TOML files
+in ``scenarios/`` hold), :func:`system_toml` writes it as TOML, and
+:func:`simulate_fmi` runs it with the engine, with the reference simulator's
+column names.  :func:`controller_parameters` and :func:`operator_parameters`
+map a scenario to FMU parameter values.
 """
 
 import math
+import sys
 from pathlib import Path
 
-import numpy as np
 
-from .fmi.slaves import format_numbers, format_points
-from .master import SystemDescription, run_system
-from .results import SimulationResult
+from ..core.errors import CobotValueError
+from ..fmi.build import build_all
+from ..fmi.slaves import format_numbers, format_points
+from ..results import recorded_variables, renamed_columns
+from .description import SystemDescription
+from .engine import run_system
 
-RECORDED = ["plant.R", "plant.phi", "controller.s_p", "controller.path_distance",
-            "controller.s_p_prime", "plant.path_length", "operator.operator_speed",
-            "controller.R_p", "controller.dR", "plant.T", "plant.wheel_disagreement",
-            "controller.singularity_margin", "controller.steering_rate", "plant.u", "plant.q"]
-
-#: master column -> SimulationResult column, for names that differ
-RENAMED = {"path_length": "s"}
+#: ``component.variable`` names a scenario's system records, in column order.
+RECORDED = recorded_variables()
 
 
 def fmu_names(architecture):
     """File names of an architecture's plant and controller FMUs."""
     return f"{architecture.name}Cobot.fmu", f"{architecture.name}Controller.fmu"
+
+
+def ensure_fmus(scenarios, models):
+    """Build the FMUs the scenarios need into ``models`` if any is missing or stale."""
+    models = Path(models)
+    needed = {}
+    for scenario in scenarios:
+        needed[scenario.architecture.name] = scenario.architecture
+    package = Path(__file__).resolve().parent.parent
+    sources = sorted((package / "core").glob("*.py")) + sorted((package / "fmi").glob("*.py"))
+    newest_source = max(p.stat().st_mtime for p in sources)
+    missing = []
+    for architecture in needed.values():
+        for name in (*fmu_names(architecture), "Operator.fmu"):
+            fmu = models / name
+            if not fmu.is_file() or fmu.stat().st_mtime < newest_source:
+                missing.append(architecture)
+                break
+    if missing:
+        print(f"cobot-fmi: building FMUs into {models} for {[a.name for a in missing]}", file=sys.stderr)
+        build_all(models, missing, progress=None)
 
 
 def controller_parameters(scenario, built):
@@ -69,7 +90,10 @@ def controller_parameters(scenario, built):
     params["steering_rate_limit"] = (0.0 if math.isinf(scenario.steering_rate_limit)
                                      else float(scenario.steering_rate_limit))
     params["singularity_threshold"] = float(scenario.singularity_threshold)
-    assert n == len(params.get("path_point", params.get("path_center", [0] * n)))
+    dimension = len(params.get("path_point", params.get("path_center", [0] * n)))
+    if dimension != n:
+        raise CobotValueError(f"{scenario.name}: the path has {dimension} coordinates; the "
+                              f"{scenario.architecture.name} cobot's configuration has {n}")
     return params
 
 
@@ -90,7 +114,7 @@ def operator_parameters(spec):
 
 
 def scenario_system(scenario, step_size=0.001, output_interval=None, models_dir=None):
-    """The master's :class:`~cobotfmi.master.SystemDescription` for a scenario.
+    """The :class:`~cobotfmi.cosim.description.SystemDescription` for a scenario.
 
     Parameters
     ----------
@@ -158,39 +182,18 @@ def system_toml(scenario, step_size=0.001, output_interval=None):
     return "\n".join(lines)
 
 
-def results_from_master(master_results, scenario_name):
-    """Convert the master's results to a :class:`SimulationResult` with the reference
-    simulator's column names (``path_length`` becomes ``s``)."""
-    columns = [RENAMED.get(c, c) for c in master_results.columns]
-    order = ["time", "R[", "phi[", "s_p", "path_distance", "s_p_prime", "s", "operator_speed",
-             "R_p[", "dR[", "T[", "wheel_disagreement", "singularity_margin"]
-
-    def rank(name):
-        for i, key in enumerate(order):
-            if name == key or (key.endswith("[") and name.startswith(key)):
-                return i
-        return len(order)
-
-    permutation = sorted(range(len(columns)), key=lambda i: (rank(columns[i]), i))
-    data = np.asarray(master_results.data)[:, permutation]
-    result = SimulationResult([columns[i] for i in permutation], data, "fmi", scenario_name)
-    result.wall_time = master_results.wall_time
-    result.master = master_results
-    return result
-
-
 def simulate_fmi(scenario, models_dir="models", step_size=0.001, output_interval=None,
                  out_csv=None, quiet=True):
-    """Run a scenario through the FMUs in ``models_dir`` with the project's master.
+    """Run a scenario through the FMUs in ``models_dir`` with the engine.
+
+    The CSV file ``out_csv`` (if given) is written while the engine steps.
 
     Returns
     -------
     SimulationResult
-        Columns as the reference simulator's (``s`` is the plant's ``path_length``).
+        Columns as the reference simulator's (``s`` is the plant's ``path_length``),
+        then the FMU-only variables of :data:`~cobotfmi.results.FMU_ONLY_VARIABLES`.
     """
     system = scenario_system(scenario, step_size, output_interval, models_dir)
-    master_results = run_system(system, out_csv=None, quiet=quiet, models_dir=models_dir)
-    result = results_from_master(master_results, scenario.name)
-    if out_csv is not None:
-        result.write_csv(out_csv)
-    return result
+    return run_system(system, out_csv=out_csv, quiet=quiet, models_dir=models_dir,
+                      column_names=renamed_columns())
