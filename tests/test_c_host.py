@@ -21,7 +21,7 @@ import pytest
 from fmpy import read_model_description
 
 from cobotfmi.cosim import scenario_system
-from cobotfmi.master import System, run_system
+from cobotfmi.cosim import System, run_system
 from cobotfmi.scenarios import SCENARIOS
 
 HOST_SOURCE = Path(__file__).parent / "c_host" / "host.c"

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from cobotfmi.cosim import scenario_system
-from cobotfmi.master import run_system
+from cobotfmi.cosim import run_system
 from cobotfmi.scenarios import SCENARIOS
 
 from conftest import ROOT

@@ -3,8 +3,8 @@
 Rollback, serialisation round trips and restoring into other instances must give
 bit-identical continuations; several instances of each FMU side by side, fmi2Reset
 and new instances after fmi2FreeInstance must not change any result.  Runs use
-:class:`cobotfmi.ssp.SteppedSystem` (the project master's Gauss-Seidel scheme,
-identical to :func:`cobotfmi.master.run_system`) over shortened scenarios.
+the engine step by step (:class:`cobotfmi.cosim.Engine`, the scheme of
+:func:`cobotfmi.cosim.run_system`) over shortened scenarios.
 """
 
 import dataclasses
@@ -14,10 +14,8 @@ import numpy as np
 import pytest
 from fmpy import read_model_description
 
-from cobotfmi.cosim import RECORDED, scenario_system
-from cobotfmi.master import run_system
+from cobotfmi.cosim import RECORDED, Engine, SimulationError, run_system, scenario_system
 from cobotfmi.scenarios import SCENARIOS
-from cobotfmi.ssp import SteppedSystem
 
 FMU_NAMES = ["Operator.fmu", "JibCobot.fmu", "JibController.fmu", "ScooterCobot.fmu",
              "ScooterController.fmu", "UnicycleCobot.fmu", "UnicycleController.fmu"]
@@ -48,18 +46,18 @@ def run(request, fmus):
 
 def rows_after(system, steps):
     """Step ``system`` and return the rows it recorded meanwhile."""
-    first = len(system.rows)
+    first = system.rows
     system.step(steps)
-    return np.array(system.rows[first:])
+    return system.recorded[first:].copy()
 
 
 def outputs_now(system):
     """Every output of every component, read now (name -> value)."""
     values = {}
-    for name, inst in system.instances.items():
-        for variable in inst.model.modelVariables:
+    for inst in system.instances:
+        for variable in inst.component.model.modelVariables:
             if variable.causality == "output" and variable.type == "Real":
-                values[f"{name}.{variable.name}"] = inst.fmu.getReal([variable.valueReference])[0]
+                values[f"{inst.name}.{variable.name}"] = inst.fmu.getReal([variable.valueReference])[0]
     return values
 
 
@@ -72,8 +70,8 @@ def test_every_fmu_declares_fmu_state_support(fmus, name):
 
 def test_serialized_state_holds_the_whole_internal_state(fmus):
     """The state of each FMU kind holds its dynamic quantities, not only the FMI variables."""
-    with SteppedSystem(description(fmus, "jib-line", 1.0)) as system:
-        system.start_run().step(100)
+    with Engine(description(fmus, "jib-line", 1.0)) as system:
+        system.initialize().step(100)
         state = system.get_state()
         blobs = system.serialize_state(state)["fmus"]
         system.free_state(state)
@@ -86,8 +84,8 @@ def test_serialized_state_holds_the_whole_internal_state(fmus):
 
 
 def test_rollback_repeats_the_same_steps_bit_for_bit(run):
-    with SteppedSystem(run) as system:
-        system.start_run().step(SAVE_STEPS)
+    with Engine(run) as system:
+        system.initialize().step(SAVE_STEPS)
         state = system.get_state()
         first = rows_after(system, REPEAT_STEPS)
         system.set_state(state)
@@ -98,8 +96,8 @@ def test_rollback_repeats_the_same_steps_bit_for_bit(run):
 
 
 def test_serialize_deserialize_round_trip_repeats_the_same_steps(run):
-    with SteppedSystem(run) as system:
-        system.start_run().step(SAVE_STEPS)
+    with Engine(run) as system:
+        system.initialize().step(SAVE_STEPS)
         state = system.get_state()
         serialized = system.serialize_state(state)
         system.free_state(state)
@@ -119,8 +117,8 @@ def test_state_restored_into_other_instances_continues_identically(fmus, run, ta
     ``initialized-instances``: initialised with the same parameters;
     ``other-parameters``: initialised for a different scenario of the same FMUs.
     """
-    with SteppedSystem(run, instance_prefix="source.") as source:
-        source.start_run().step(SAVE_STEPS)
+    with Engine(run, instance_prefix="source.") as source:
+        source.initialize().step(SAVE_STEPS)
         state = source.get_state()
         serialized = source.serialize_state(state)
         source.free_state(state)
@@ -136,7 +134,7 @@ def test_state_restored_into_other_instances_continues_identically(fmus, run, ta
                 plant, parameters={**plant.parameters, "R_start": [1.0, 0.5, 0.0]})
         else:
             other = description(fmus, other_name, run.stop_time)
-    with SteppedSystem(other, instance_prefix="target.") as target_system:
+    with Engine(other, instance_prefix="target.") as target_system:
         target_system.instantiate()
         if target != "fresh-instances":
             target_system.initialize().step(5)
@@ -152,12 +150,12 @@ def test_state_restored_into_other_instances_continues_identically(fmus, run, ta
 
 
 def test_restoring_a_state_saved_before_an_error_clears_the_error(fmus):
-    with SteppedSystem(description(fmus, "jib-line", 1.0)) as system:
-        system.start_run().step(100)
+    with Engine(description(fmus, "jib-line", 1.0)) as system:
+        system.initialize().step(100)
         state = system.get_state()
-        plant = system.instances["plant"]
-        plant.fmu.setReal([plant.variables["steering_rate[1]"].valueReference], [float("nan")])
-        with pytest.raises(Exception, match="fmi2Discard"):
+        plant = system.instance("plant")
+        plant.fmu.setReal([plant.component.variables["steering_rate[1]"].valueReference], [float("nan")])
+        with pytest.raises(SimulationError, match="fmi2Discard"):
             system.step()
         system.set_state(state)
         system.free_state(state)
@@ -170,7 +168,7 @@ def test_interleaved_instances_of_the_same_fmus_match_separate_runs(fmus):
     line = description(fmus, "jib-line", 2.0)
     circle = description(fmus, "jib-circle", 2.0)
     alone = {name: run_system(d, quiet=True).data for name, d in (("line", line), ("circle", circle))}
-    with SteppedSystem(line, instance_prefix="line.") as a, SteppedSystem(circle, instance_prefix="circle.") as b:
+    with Engine(line, instance_prefix="line.") as a, Engine(circle, instance_prefix="circle.") as b:
         a.instantiate()
         b.instantiate()
         a.initialize()
@@ -178,7 +176,7 @@ def test_interleaved_instances_of_the_same_fmus_match_separate_runs(fmus):
         while a.k < a.n_steps:
             a.step()
             b.step()
-        together = {"line": np.array(a.rows), "circle": np.array(b.rows)}
+        together = {"line": a.recorded.copy(), "circle": b.recorded.copy()}
     for name in ("line", "circle"):
         assert np.array_equal(together[name], alone[name]), (
             f"jib-{name} interleaved differs from its run alone by "
@@ -189,32 +187,32 @@ def test_interleaved_scenarios_of_different_cobots_do_not_interfere(fmus):
     jib = description(fmus, "jib-line", 1.0)
     scooter = description(fmus, "scooter-helix", 1.0)
     alone = {"jib": run_system(jib, quiet=True).data, "scooter": run_system(scooter, quiet=True).data}
-    with SteppedSystem(jib, instance_prefix="jib.") as a, SteppedSystem(scooter, instance_prefix="sc.") as b:
-        a.start_run()
-        b.start_run()
+    with Engine(jib, instance_prefix="jib.") as a, Engine(scooter, instance_prefix="sc.") as b:
+        a.initialize()
+        b.initialize()
         while a.k < a.n_steps:
             b.step()
             a.step()
-        together = {"jib": np.array(a.rows), "scooter": np.array(b.rows)}
+        together = {"jib": a.recorded.copy(), "scooter": b.recorded.copy()}
     for name in together:
         assert np.array_equal(together[name], alone[name]), f"{name} differs when interleaved"
 
 
 def test_reset_then_rerun_gives_identical_results(fmus):
-    with SteppedSystem(description(fmus, "jib-line", 1.0)) as system:
-        system.start_run().run_to_end()
-        first = np.array(system.rows)
+    with Engine(description(fmus, "jib-line", 1.0)) as system:
+        system.initialize().run_to_end()
+        first = system.recorded.copy()
         system.reset().run_to_end()
-        second = np.array(system.rows)
+        second = system.recorded.copy()
     assert np.array_equal(first, second), f"rerun after fmi2Reset differs by {np.abs(first - second).max():.3g}"
 
 
 def test_new_instances_after_free_give_identical_results(fmus):
     results = []
     for _ in range(2):
-        with SteppedSystem(description(fmus, "jib-line", 1.0)) as system:
-            system.start_run().run_to_end()
-            results.append(np.array(system.rows))
+        with Engine(description(fmus, "jib-line", 1.0)) as system:
+            system.initialize().run_to_end()
+            results.append(system.recorded.copy())
     assert np.array_equal(results[0], results[1])
 
 
@@ -226,12 +224,14 @@ def test_scenarios_run_one_after_another_do_not_interfere(fmus):
     assert np.array_equal(first, again)
 
 
-def test_stepped_system_reproduces_the_project_master(fmus):
-    """The harness itself: SteppedSystem's Gauss-Seidel scheme is the master's, exactly."""
+def test_stepping_one_step_at_a_time_reproduces_one_run(fmus):
+    """The harness itself: the engine stepped one step per call gives run_system's rows, exactly."""
     system = description(fmus, "scooter-helix", 1.0)
     assert system.output_variables == RECORDED
     master = run_system(system, quiet=True)
-    with SteppedSystem(system) as stepped:
-        stepped.start_run().run_to_end()
+    with Engine(system) as stepped:
+        stepped.initialize()
+        while stepped.k < stepped.n_steps:
+            stepped.step()
         assert stepped.columns == master.columns
-        assert np.array_equal(np.array(stepped.rows), master.data)
+        assert np.array_equal(stepped.recorded, master.data)

@@ -1,4 +1,4 @@
-"""Tests of the co-simulation master :mod:`cobotfmi.master`.
+"""Tests of the co-simulation engine :mod:`cobotfmi.cosim`.
 
 The FMUs are tiny pythonfmu slaves from ``tests/master_fixtures`` (an
 integrator without direct feedthrough, a gain with direct feedthrough, a
@@ -20,9 +20,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cobotfmi import master
-from cobotfmi.master import (
+from cobotfmi.cosim import (
     AlgebraicLoopError,
+    Connection,
     SimulationError,
     System,
     SystemDescription,
@@ -31,6 +31,8 @@ from cobotfmi.master import (
     load_system,
     run_system,
 )
+from cobotfmi.cosim.instance import LOG_SINKS
+from cobotfmi.cosim.wiring import direct_feedthrough
 
 FIXTURE_DIR = Path(__file__).parent / "master_fixtures"
 FIXTURE_SCRIPTS = {
@@ -103,7 +105,7 @@ def test_order_follows_direct_feedthrough_not_declaration(fmus):
     system.connect("integrator.x", "gain1.u")
     checked = System.from_description(system)
     assert checked.order == ["integrator", "gain1", "gain2"]
-    results = checked.run(quiet=True)
+    results = run_system(checked, quiet=True)
     x = results["x"]
     np.testing.assert_allclose(x, 0.5 + results.time, rtol=1e-12)
     np.testing.assert_allclose(results["gain1.y"], 2.0 * x, rtol=1e-12)
@@ -124,7 +126,7 @@ def test_missing_dependencies_attribute_means_feedthrough_from_all_inputs():
     model.outputs = [Unknown(variable=y_all, dependencies=None),
                      Unknown(variable=y_none, dependencies=[]),
                      Unknown(variable=y_u2, dependencies=[u2])]
-    assert master._direct_feedthrough(model) == {
+    assert direct_feedthrough(model) == {
         "y_all": {"u1", "u2"}, "y_none": set(), "y_u2": {"u2"}, "y_unlisted": {"u1", "u2"},
     }
 
@@ -181,7 +183,7 @@ def test_integer_and_boolean_signals_and_parameters(fmus):
     system.output_variables = ["logic.count_out", "logic.active", "integrator.steps"]
     checked = System.from_description(system)
     assert checked.order == ["integrator", "logic"]
-    results = checked.run(quiet=True)
+    results = run_system(checked, quiet=True)
     np.testing.assert_array_equal(results["count_out"], 10 + np.arange(6))
     np.testing.assert_array_equal(results["active"], np.ones(6))
     system.components["logic"].parameters["invert"] = 1
@@ -207,13 +209,13 @@ def wiring_problems(system: SystemDescription) -> list[str]:
     "change, expected",
     [
         (lambda s: s.connect("nothere.x", "gain.u"), r"unknown component 'nothere'"),
-        (lambda s: s.connections.__setitem__(0, master.Connection("integrator.nope", "gain.u")),
+        (lambda s: s.connections.__setitem__(0, Connection("integrator.nope", "gain.u")),
          r"'integrator.nope'.*no variable 'nope'"),
-        (lambda s: s.connections.__setitem__(0, master.Connection("gain.k", "gain.u")),
+        (lambda s: s.connections.__setitem__(0, Connection("gain.k", "gain.u")),
          r"'gain.k' is not an output"),
-        (lambda s: s.connections.__setitem__(1, master.Connection("gain.y", "integrator.x")),
+        (lambda s: s.connections.__setitem__(1, Connection("gain.y", "integrator.x")),
          r"'integrator.x' is not an input"),
-        (lambda s: s.connections.__setitem__(0, master.Connection("integrator.steps", "gain.u")),
+        (lambda s: s.connections.__setitem__(0, Connection("integrator.steps", "gain.u")),
          r"type mismatch: 'integrator.steps' is Integer but 'gain.u' is Real"),
         (lambda s: (s.add_component("other", s.components["integrator"].fmu, inputs={"u": 0.0}),
                     s.connect("other.x", "gain.u")),
@@ -307,10 +309,9 @@ def test_stop_time_off_the_output_grid_is_still_recorded(fmus):
 def test_results_accessors(fmus):
     results = run_system(feedback_loop(fmus, stop_time=0.01), quiet=True)
     assert set(results.as_dict()) == {"time", "x", "steps", "y"}
-    structured = results.as_structured_array()
-    np.testing.assert_array_equal(structured["y"], results["gain.y"])
+    np.testing.assert_array_equal(results.as_dict()["y"], results["gain.y"])
     assert "integrator.x" in results and "x" in results
-    with pytest.raises(KeyError, match="no recorded variable 'z'"):
+    with pytest.raises(KeyError, match="no column 'z'"):
         results["z"]
     assert results.n_steps == 10 and results.wall_time > 0
     assert results.real_time_factor > 0
@@ -354,7 +355,7 @@ def test_failing_fmu_raises_with_partial_csv_and_log(fmus, tmp_path):
     np.testing.assert_allclose(rows[:, 0], np.arange(12) * 1e-3, atol=1e-15)  # up to t = 0.011
     np.testing.assert_allclose(rows[-1, 3], 0.011, rtol=1e-12)
     np.testing.assert_array_equal(error.results.data, rows)
-    assert master._LOG_SINKS == {}  # all instances released
+    assert LOG_SINKS == {}  # all instances released
     # the healthy instance's log stayed separate
     assert not any("gives up" in m for m in error.results.log_messages["healthy"])
 
@@ -374,7 +375,7 @@ def test_runs_keep_working_after_a_fatal_fmu_error(fmus, fail_at_time):
             run_system(system, quiet=True)
         gc.collect()
     assert run_system(feedback_loop(fmus, stop_time=0.01), quiet=True).n_steps == 10
-    assert master._LOG_SINKS == {}
+    assert LOG_SINKS == {}
 
 
 # --------------------------------------------------------------------------
@@ -434,7 +435,7 @@ def test_toml_with_vector_shorthand_and_models_dir(fmus, tmp_path):
     assert system.connections == ["a.x[1] -> b.u[1]", "a.x[2] -> b.u[2]",
                                   "b.x[1] -> a.u[1]", "b.x[2] -> a.u[2]"]
     assert system.columns == ["time", "x[1]", "a.x[2]", "b.x[2]"]
-    results = system.run(quiet=True)
+    results = run_system(system, quiet=True)
     a, b = expected_rotation(100, 0.01)
     np.testing.assert_allclose(results["a.x[1]"], a[:, 0], rtol=1e-12)
     np.testing.assert_allclose(results["a.x[2]"], a[:, 1], rtol=1e-12)
@@ -446,7 +447,7 @@ def test_toml_fmu_paths_fall_back_to_the_toml_directory(fmus, tmp_path):
     scenario = tmp_path / "rotation.toml"
     scenario.write_text(textwrap.dedent(ROTATION_TOML.format(fmu="vector.fmu")))
     results = run_system(scenario, models_dir=tmp_path / "elsewhere", quiet=True)
-    assert results.system_name == "rotation" and len(results) == 101
+    assert results.scenario_name == "rotation" and len(results) == 101
 
 
 def test_toml_default_outputs_are_all_outputs(fmus, tmp_path):

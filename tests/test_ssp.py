@@ -1,9 +1,9 @@
 """SSP export of the scenario systems, and the same SSP in fmpy's SSP simulator and libcosim.
 
 Both engines step all FMUs in parallel and exchange afterwards (Jacobi; see
-:mod:`cobotfmi.ssp`), so they cannot reproduce the project master (Gauss-Seidel) to
-1e-9.  They are compared to 1e-9 with :class:`cobotfmi.ssp.SteppedSystem` in its
-``"jacobi"`` scheme, and their accuracy against the reference simulator is pinned
+docs/engine.md), so they cannot reproduce the project's engine (Gauss-Seidel) to
+1e-9.  They are compared to 1e-9 with the project's engine in its ``"jacobi"`` scheme
+(:func:`cobotfmi.ssp.run_ssp`), and their accuracy against the reference simulator is pinned
 to the measured values below.  The controller FMU answers a Jacobi master's read
 after a step with its outputs for the cobot's predicted state at the new time
 (:meth:`cobotfmi.core.components.ControllerComponent.predict_inputs`), so the
@@ -25,11 +25,10 @@ from fmpy import read_model_description
 from fmpy.ssp.ssd import read_ssd
 
 from cobotfmi.cli import main
-from cobotfmi.cosim import RECORDED, scenario_system
-from cobotfmi.master import run_system
+from cobotfmi.cosim import RECORDED, run_system, scenario_system
 from cobotfmi.scenarios import PAPER_SCENARIOS, SCENARIOS
 from cobotfmi.simulate import simulate_reference
-from cobotfmi.ssp import (SSP_NAMESPACES, export_ssp, run_ssp_fmpy, run_ssp_libcosim, run_stepped,
+from cobotfmi.ssp import (SSP_NAMESPACES, export_ssp, run_ssp, run_ssp_fmpy, run_ssp_libcosim,
                           ssp_experiment, ssp_system, validate_ssp)
 
 needs_libcosim = pytest.mark.skipif(importlib.util.find_spec("libcosimpy") is None,
@@ -75,9 +74,8 @@ def jib_line_runs(fmus, ssp_files):
     path = ssp_files["jib-line"]
     runs = {engine: run(path, output_interval=0.01, record=RECORDED) for engine, run in ENGINES.items()
             if engine != "libcosim" or importlib.util.find_spec("libcosimpy") is not None}
-    description = scenario_system(SCENARIOS["jib-line"], 0.001, 0.01, fmus)
-    runs["jacobi-loop"] = run_stepped(description, "jacobi")
-    runs["master"] = run_stepped(description, "gauss-seidel")
+    runs["jacobi-loop"] = run_ssp(path, "jacobi", output_interval=0.01, record=RECORDED)
+    runs["master"] = run_ssp(path, "gauss-seidel", output_interval=0.01, record=RECORDED)
     return runs
 
 

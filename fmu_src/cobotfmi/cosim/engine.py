@@ -591,7 +591,7 @@ class Engine:
         function = getattr(error, "function", None) if isinstance(error, FMICallException) else None
         status = getattr(error, "status", None) if isinstance(error, FMICallException) else None
         where = f"component '{failed.name}'" if failed is not None else "the master"
-        detail = (f"{function} returned status {status} ({status_label(status)})" if function
+        detail = (f"{function} returned fmi2{status_label(status).capitalize()} (status {status})" if function
                   else f"{type(error).__name__}: {error}")
         log = failed.messages if failed is not None else []
         lines = [f"simulation of system '{self.description.name}' failed during {phase}: {where} at "

@@ -308,7 +308,7 @@ def _load_components(
             fmu_path=path,
             model=model,
             variables={v.name: v for v in model.modelVariables},
-            feedthrough=_direct_feedthrough(model),
+            feedthrough=direct_feedthrough(model),
         )
     for path, names in users.items():
         model = models[path]
@@ -320,7 +320,7 @@ def _load_components(
     return components
 
 
-def _direct_feedthrough(model: ModelDescription) -> dict[str, frozenset[str]]:
+def direct_feedthrough(model: ModelDescription) -> dict[str, frozenset[str]]:
     """Output name -> names of the inputs it depends on directly.
 
     An output listed without ``dependencies`` or not listed in
