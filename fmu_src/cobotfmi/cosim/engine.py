@@ -44,6 +44,9 @@ SCHEMES = ("gauss-seidel", "jacobi")
 _PROGRESS_INTERVAL_S = 0.25
 _FLUSH_INTERVAL_S = 1.0
 _STEPS_BETWEEN_CLOCK_CHECKS = 64
+#: Inputs of one component and type fed from this many runs of consecutive buffer slots
+#: or fewer are set with one call per run straight from the buffer (no gather).
+_MAX_DIRECT_SETS = 2
 
 _SET_FUNCTIONS = {"Real": "fmi2SetReal", "Integer": "fmi2SetInteger",
                   "Enumeration": "fmi2SetInteger", "Boolean": "fmi2SetBoolean"}
@@ -60,6 +63,17 @@ class _Transfer:
         self.indices = np.asarray(source_indices, dtype=np.intp)
         self.buffer = np.zeros(len(source_indices), dtype=dtype)
         self.pointer = self.buffer.ctypes.data_as(ctypes.POINTER(ctype))
+
+
+def _contiguous_runs(indices: Sequence[int]) -> list[tuple[int, int]]:
+    """``(position, length)`` of the runs of consecutive values in `indices`."""
+    runs: list[tuple[int, int]] = []
+    for position, index in enumerate(indices):
+        if runs and indices[position - 1] == index - 1:
+            runs[-1] = (runs[-1][0], runs[-1][1] + 1)
+        else:
+            runs.append((position, 1))
+    return runs
 
 
 def _vr_array(variables: Sequence[ModelVariable]):
@@ -444,14 +458,25 @@ class Engine:
         for (target, fmi_type, is_back), links in grouped.items():
             inst = self.by_name[target]
             values, ctype = buffers[_BUFFER_KIND[fmi_type]]
-            transfer = _Transfer([slots[(link.source_component, link.source.name)][1] for link in links],
-                                 values.dtype, ctype)
-            vrs = _vr_array([link.target for link in links])
-            self._keep_alive += [transfer, vrs]
             function = fmi_function(inst.fmu, _SET_FUNCTIONS[fmi_type])
-            operation = (values.take, (transfer.indices, None, transfer.buffer, "clip"), function,
-                         (handles[inst.name], vrs, ctypes.c_size_t(len(links)), transfer.pointer), inst)
-            (backward if is_back else forward[target]).append(operation)
+            sources = [slots[(link.source_component, link.source.name)][1] for link in links]
+            runs = _contiguous_runs(sources)
+            if len(runs) <= _MAX_DIRECT_SETS:  # set straight from the shared buffer
+                operations = []
+                for first, count in runs:
+                    vrs = _vr_array([link.target for link in links[first:first + count]])
+                    pointer = ctypes.cast(values.ctypes.data + sources[first] * values.itemsize,
+                                          ctypes.POINTER(ctype))
+                    self._keep_alive += [vrs, pointer]
+                    operations.append((None, None, function,
+                                       (handles[inst.name], vrs, ctypes.c_size_t(count), pointer), inst))
+            else:  # gather the values with one take into a buffer of their own
+                transfer = _Transfer(sources, values.dtype, ctype)
+                vrs = _vr_array([link.target for link in links])
+                self._keep_alive += [transfer, vrs]
+                operations = [(values.take, (transfer.indices, None, transfer.buffer, "clip"), function,
+                               (handles[inst.name], vrs, ctypes.c_size_t(len(links)), transfer.pointer), inst)]
+            (backward if is_back else forward[target]).extend(operations)
         backward.sort(key=lambda op: op[4].index)
         return forward, backward
 
@@ -464,6 +489,18 @@ class Engine:
             (real_sources if kind == "real" else int_sources).append(index)
         self.record_real = (np.array(real_columns, dtype=np.intp), np.array(real_sources, dtype=np.intp))
         self.record_int = (np.array(int_columns, dtype=np.intp), np.array(int_sources, dtype=np.intp))
+
+    def replace_fmi_functions(self, function) -> None:
+        """Call `function` instead of every FMI function of the plan.
+
+        For measuring the engine's own cost per step (benchmarks/bench_cosim.py):
+        `function` is a C function returning fmi2OK at once.
+        """
+        def swap(operations):
+            return [(take, take_args, function, args, inst) for take, take_args, _, args, inst in operations]
+        self.exchange, self.step_exchange = swap(self.exchange), swap(self.step_exchange)
+        self.record_reads = swap(self.record_reads)
+        self.steppers = [(function, args, inst) for _, args, inst in self.steppers]
 
     # -- stepping ----------------------------------------------------------
 
