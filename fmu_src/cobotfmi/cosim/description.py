@@ -206,7 +206,7 @@ class SystemDescription:
         fmu_search_dirs: Sequence[str | Path] = (),
         source: Path | None = None,
     ) -> "SystemDescription":
-        """Build a description from the TOML structure (see module docstring).
+        """Build a description from the TOML structure (schema: docs/engine.md).
 
         Parameters
         ----------
@@ -230,86 +230,105 @@ class SystemDescription:
         """
         problems: list[str] = []
         _check_keys(data, {"system", "components", "connections", "output"}, "top level", problems)
-
-        system_table = _table(data.get("system", {}), "[system]", problems)
-        _check_keys(system_table, {"name", *_SYSTEM_TIMING_DEFAULTS}, "[system]", problems)
-        name = system_table.get("name", default_name)
-        if not isinstance(name, str) or not name:
-            problems.append(f"[system] name must be a non-empty string, got {name!r}")
-            name = default_name
-        timing: dict[str, float | None] = {}
-        for key, default in _SYSTEM_TIMING_DEFAULTS.items():
-            value = system_table.get(key, default)
-            if value is _REQUIRED:
-                problems.append(f"[system] {key} is required (time in s)")
-                value = math.nan
-            elif value is not None and (isinstance(value, bool) or not isinstance(value, (int, float))):
-                problems.append(f"[system] {key} must be a number (s), got {value!r}")
-                value = math.nan
-            timing[key] = None if value is None else float(value)
-
+        name, timing = _read_system_table(data, default_name, problems)
         description = cls(
             name=name,
             stop_time=timing["stop_time"],
             step_size=timing["step_size"],
             start_time=timing["start_time"],
             output_interval=timing["output_interval"],
+            components=_read_components(data, problems),
+            connections=_read_connections(data, problems),
+            output_variables=_read_output_variables(data, problems),
             fmu_search_dirs=[Path(d) for d in fmu_search_dirs],
             source=source,
         )
-
-        components = _table(data.get("components", {}), "[components]", problems)
-        for comp_name, comp_table in components.items():
-            where = f"[components.{comp_name}]"
-            problem = component_name_problem(comp_name)
-            if problem is not None:
-                problems.append(problem)
-                continue
-            comp_table = _table(comp_table, where, problems)
-            _check_keys(comp_table, {"fmu", "parameters", "inputs"}, where, problems)
-            fmu = comp_table.get("fmu")
-            if not isinstance(fmu, str) or not fmu:
-                problems.append(f"{where} fmu must be the path of an .fmu file, got {fmu!r}")
-                fmu = ""
-            values = {}
-            for sub in ("parameters", "inputs"):
-                values[sub] = _table(comp_table.get(sub, {}), f"{where[:-1]}.{sub}]", problems)
-            description.components[comp_name] = ComponentDescription(
-                name=comp_name, fmu=fmu, parameters=dict(values["parameters"]),
-                inputs=dict(values["inputs"]),
-            )
-
-        connections = data.get("connections", [])
-        if not isinstance(connections, list):
-            problems.append("connections must be an array of tables ([[connections]])")
-            connections = []
-        for number, entry in enumerate(connections, start=1):
-            where = f"[[connections]] #{number}"
-            if not isinstance(entry, Mapping):
-                problems.append(f"{where} must be a table with 'from' and 'to'")
-                continue
-            _check_keys(entry, {"from", "to"}, where, problems)
-            source_ref, target_ref = entry.get("from"), entry.get("to")
-            if not isinstance(source_ref, str) or not isinstance(target_ref, str):
-                problems.append(
-                    f"{where} needs from = \"comp.output\" and to = \"comp.input\", "
-                    f"got from={source_ref!r}, to={target_ref!r}"
-                )
-                continue
-            description.connections.append(Connection(source_ref, target_ref))
-
-        output = _table(data.get("output", {}), "[output]", problems)
-        _check_keys(output, {"variables"}, "[output]", problems)
-        if "variables" in output:
-            variables = output["variables"]
-            if not isinstance(variables, list) or not all(isinstance(v, str) for v in variables):
-                problems.append("[output] variables must be a list of \"comp.variable\" strings")
-            else:
-                description.output_variables = list(variables)
-
         if problems:
             raise SystemDescriptionError(problems, str(source) if source else None)
         return description
+
+
+def _read_system_table(data: Mapping, default_name: str, problems: list[str]):
+    """Name and timing (s) of the ``[system]`` table; defaults where keys are missing."""
+    system_table = _table(data.get("system", {}), "[system]", problems)
+    _check_keys(system_table, {"name", *_SYSTEM_TIMING_DEFAULTS}, "[system]", problems)
+    name = system_table.get("name", default_name)
+    if not isinstance(name, str) or not name:
+        problems.append(f"[system] name must be a non-empty string, got {name!r}")
+        name = default_name
+    timing: dict[str, float | None] = {}
+    for key, default in _SYSTEM_TIMING_DEFAULTS.items():
+        value = system_table.get(key, default)
+        if value is _REQUIRED:
+            problems.append(f"[system] {key} is required (time in s)")
+            value = math.nan
+        elif value is not None and (isinstance(value, bool) or not isinstance(value, (int, float))):
+            problems.append(f"[system] {key} must be a number (s), got {value!r}")
+            value = math.nan
+        timing[key] = None if value is None else float(value)
+    return name, timing
+
+
+def _read_components(data: Mapping, problems: list[str]) -> dict[str, ComponentDescription]:
+    """The ``[components.NAME]`` tables."""
+    components = {}
+    for comp_name, comp_table in _table(data.get("components", {}), "[components]", problems).items():
+        where = f"[components.{comp_name}]"
+        problem = component_name_problem(comp_name)
+        if problem is not None:
+            problems.append(problem)
+            continue
+        comp_table = _table(comp_table, where, problems)
+        _check_keys(comp_table, {"fmu", "parameters", "inputs"}, where, problems)
+        fmu = comp_table.get("fmu")
+        if not isinstance(fmu, str) or not fmu:
+            problems.append(f"{where} fmu must be the path of an .fmu file, got {fmu!r}")
+            fmu = ""
+        values = {}
+        for sub in ("parameters", "inputs"):
+            values[sub] = _table(comp_table.get(sub, {}), f"{where[:-1]}.{sub}]", problems)
+        components[comp_name] = ComponentDescription(
+            name=comp_name, fmu=fmu, parameters=dict(values["parameters"]),
+            inputs=dict(values["inputs"]),
+        )
+    return components
+
+
+def _read_connections(data: Mapping, problems: list[str]) -> list[Connection]:
+    """The ``[[connections]]`` tables."""
+    connections = data.get("connections", [])
+    if not isinstance(connections, list):
+        problems.append("connections must be an array of tables ([[connections]])")
+        return []
+    result = []
+    for number, entry in enumerate(connections, start=1):
+        where = f"[[connections]] #{number}"
+        if not isinstance(entry, Mapping):
+            problems.append(f"{where} must be a table with 'from' and 'to'")
+            continue
+        _check_keys(entry, {"from", "to"}, where, problems)
+        source_ref, target_ref = entry.get("from"), entry.get("to")
+        if not isinstance(source_ref, str) or not isinstance(target_ref, str):
+            problems.append(
+                f"{where} needs from = \"comp.output\" and to = \"comp.input\", "
+                f"got from={source_ref!r}, to={target_ref!r}"
+            )
+            continue
+        result.append(Connection(source_ref, target_ref))
+    return result
+
+
+def _read_output_variables(data: Mapping, problems: list[str]) -> list[str] | None:
+    """``[output] variables``, or None (record every output)."""
+    output = _table(data.get("output", {}), "[output]", problems)
+    _check_keys(output, {"variables"}, "[output]", problems)
+    if "variables" not in output:
+        return None
+    variables = output["variables"]
+    if not isinstance(variables, list) or not all(isinstance(v, str) for v in variables):
+        problems.append("[output] variables must be a list of \"comp.variable\" strings")
+        return None
+    return list(variables)
 
 
 def _check_keys(table: Mapping, allowed: set[str], where: str, problems: list[str]) -> None:

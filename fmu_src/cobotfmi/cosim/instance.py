@@ -176,13 +176,9 @@ def fmi_function(fmu: FMU2Slave, name: str):
     A new, unprototyped pointer from the FMU library fmpy loaded (fmpy's own
     function objects keep their argument types): the engine calls it with
     ready-made ctypes arguments, which skips per-call argument conversion
-    (about 0.3 us instead of 0.6-0.7 us per call).  Falls back to the
-    function object fmpy prepared, which accepts the same arguments.
+    (about 0.3 us instead of 0.6-0.7 us per call).
     """
-    try:
-        function = fmu.dll[name]
-    except (AttributeError, TypeError):
-        return fmu._functions[name]
+    function = fmu.dll[name]
     function.restype = ctypes.c_int
     function.argtypes = None
     return function

@@ -466,27 +466,29 @@ def _settings(
                 continue
             pairs = [(variable, value)]
         for variable, item in pairs:
-            label = f"{component.name}.{variable.name}"
-            if kind == "parameter":
-                if variable.causality != "parameter" or variable.variability not in ("fixed", "tunable"):
-                    problems.append(
-                        f"'{label}' is not a parameter (causality '{variable.causality}', "
-                        f"variability '{variable.variability}'); [parameters] sets variables with "
-                        "causality 'parameter' and variability 'fixed' or 'tunable'"
-                    )
+            problem = _causality_problem(component, variable, kind, where)
+            if problem is None:
+                converted, expected = _coerce(variable, item)
+                if expected is None:
+                    resolved.append((variable, converted))
                     continue
-            elif variable.causality != "input":
-                problems.append(
-                    f"'{label}' is not an input (causality '{variable.causality}'); "
-                    f"{where} gives constant values to inputs"
-                )
-                continue
-            converted, expected = _coerce(variable, item)
-            if expected is not None:
-                problems.append(f"{kind} '{label}' = {item!r}: expected {expected}")
-                continue
-            resolved.append((variable, converted))
+                problem = f"{kind} '{component.name}.{variable.name}' = {item!r}: expected {expected}"
+            problems.append(problem)
     return resolved
+
+
+def _causality_problem(component: Component, variable: ModelVariable, kind: str, where: str) -> str | None:
+    """Why `variable` cannot be set as a parameter or constant input, or None."""
+    label = f"{component.name}.{variable.name}"
+    if kind == "parameter":
+        if variable.causality != "parameter" or variable.variability not in ("fixed", "tunable"):
+            return (f"'{label}' is not a parameter (causality '{variable.causality}', "
+                    f"variability '{variable.variability}'); [parameters] sets variables with "
+                    "causality 'parameter' and variability 'fixed' or 'tunable'")
+    elif variable.causality != "input":
+        return (f"'{label}' is not an input (causality '{variable.causality}'); "
+                f"{where} gives constant values to inputs")
+    return None
 
 
 def _resolve_links(

@@ -129,7 +129,7 @@ def initial_input_values(description, models_dir=None) -> dict[tuple[str, str], 
 
 def system_ssd(description, models_dir=None, connectors="all", input_start_values=True,
                generation_tool: str | None = None):
-    """The SSD and parameter sets of a :class:`~cobotfmi.master.SystemDescription`.
+    """The SSD and parameter sets of a :class:`~cobotfmi.cosim.SystemDescription`.
 
     Parameters
     ----------
@@ -146,7 +146,7 @@ def system_ssd(description, models_dir=None, connectors="all", input_start_value
         Also bind the start value of every connected input to the value its
         source has at the start time (see :func:`initial_input_values`).
         SSP allows parameter sets to give start values of inputs.  A master
-        that exchanges values during initialization (the project's master,
+        that exchanges values during initialization (the project's engine,
         libcosim) overwrites them with the same values; one that does not
         (fmpy's SSP simulator enters and leaves initialization mode without
         setting any input) would otherwise initialise the controller from the
@@ -162,8 +162,6 @@ def system_ssd(description, models_dir=None, connectors="all", input_start_value
     resources : dict of str to pathlib.Path or bytes
         Archive member name (``resources/...``) -> FMU file or .ssv content.
     """
-
-
     if connectors not in CONNECTOR_CHOICES:
         raise ValueError(f"connectors must be one of {CONNECTOR_CHOICES}, got {connectors!r}")
     system = System.from_description(description, models_dir=models_dir)
@@ -172,16 +170,7 @@ def system_ssd(description, models_dir=None, connectors="all", input_start_value
     links = [_parse_connection(text) for text in system.connections]
     used = {(a, x) for a, x, _, _ in links} | {(b, y) for _, _, b, y in links}
     starts = initial_input_values(description, models_dir) if input_start_values else {}
-    resources: dict[str, Path | bytes] = {}
-    fmu_members: dict[Path, str] = {}
-    for name, path in fmu_paths.items():
-        if path not in fmu_members:
-            member = f"resources/{path.name}"
-            if member in resources:
-                member = f"resources/{name}_{path.name}"
-            fmu_members[path] = member
-            resources[member] = path
-
+    resources, fmu_members = _fmu_members(fmu_paths)
     root = ET.Element(_SSD + "SystemStructureDescription", {
         "version": "1.0", "name": description.name,
         "generationTool": generation_tool or f"cobotfmi {__version__}"})
@@ -193,24 +182,7 @@ def system_ssd(description, models_dir=None, connectors="all", input_start_value
         component = ET.SubElement(elements, _SSD + "Component", {
             "name": name, "type": "application/x-fmu-sharedlibrary",
             "source": fmu_members[fmu_paths[name]]})
-        connectors_el = ET.SubElement(component, _SSD + "Connectors")
-        for variable in model.modelVariables:
-            if variable.causality not in ("input", "output"):
-                continue
-            if connectors == "connected" and (name, variable.name) not in used:
-                continue
-            connector = ET.SubElement(connectors_el, _SSD + "Connector",
-                                      {"name": variable.name, "kind": variable.causality})
-            if variable.type == "Real":
-                attrib = {"unit": variable.unit} if variable.unit else {}
-                ET.SubElement(connector, _SSC + "Real", attrib)
-                used_units.append(variable.unit)
-            elif variable.type in ("Integer", "Boolean", "String"):
-                ET.SubElement(connector, _SSC + variable.type)
-            else:
-                raise SspError(f"{name}.{variable.name}: type {variable.type} is not supported in the SSP export")
-        if not len(connectors_el):
-            component.remove(connectors_el)
+        used_units += _connectors(component, name, model, None if connectors == "all" else used)
         spec = description.components[name]
         items = _scalar_parameters(spec, model)
         items += _scalar_parameters(dataclasses.replace(spec, parameters=spec.inputs), model)
@@ -229,6 +201,53 @@ def system_ssd(description, models_dir=None, connectors="all", input_start_value
     units = _units_element(_SSD, used_units, list(models.values()))
     if units is not None:
         root.append(units)
+    _default_experiment(root, description)
+    return _xml_bytes(root), resources
+
+
+def _fmu_members(fmu_paths):
+    """Archive members ``resources/NAME.fmu`` of the FMU files, once per file."""
+    resources: dict[str, Path | bytes] = {}
+    fmu_members: dict[Path, str] = {}
+    for name, path in fmu_paths.items():
+        if path not in fmu_members:
+            member = f"resources/{path.name}"
+            if member in resources:
+                member = f"resources/{name}_{path.name}"
+            fmu_members[path] = member
+            resources[member] = path
+    return resources, fmu_members
+
+
+def _connectors(component, name, model, used):
+    """Add a component's ``ssd:Connectors`` (all inputs and outputs, or those in `used`).
+
+    Returns the units of its Real connectors.
+    """
+    units = []
+    connectors_el = ET.SubElement(component, _SSD + "Connectors")
+    for variable in model.modelVariables:
+        if variable.causality not in ("input", "output"):
+            continue
+        if used is not None and (name, variable.name) not in used:
+            continue
+        connector = ET.SubElement(connectors_el, _SSD + "Connector",
+                                  {"name": variable.name, "kind": variable.causality})
+        if variable.type == "Real":
+            attrib = {"unit": variable.unit} if variable.unit else {}
+            ET.SubElement(connector, _SSC + "Real", attrib)
+            units.append(variable.unit)
+        elif variable.type in ("Integer", "Boolean", "String"):
+            ET.SubElement(connector, _SSC + variable.type)
+        else:
+            raise SspError(f"{name}.{variable.name}: type {variable.type} is not supported in the SSP export")
+    if not len(connectors_el):
+        component.remove(connectors_el)
+    return units
+
+
+def _default_experiment(root, description):
+    """``ssd:DefaultExperiment`` with the OSP fixed-step algorithm annotation libcosim reads."""
     experiment = ET.SubElement(root, _SSD + "DefaultExperiment", {
         "startTime": format_real(description.start_time),
         "stopTime": format_real(description.stop_time)})
@@ -240,7 +259,6 @@ def system_ssd(description, models_dir=None, connectors="all", input_start_value
     # which made a run 3x slower on 2 cores (measured: jib-line 4.0 s -> 1.4 s).
     ET.SubElement(algorithm, _OSP + "FixedStepAlgorithm",
                   {"baseStepSize": format_real(description.step_size), "numWorkerThreads": "0"})
-    return _xml_bytes(root), resources
 
 
 def write_ssp(description, path, models_dir=None, connectors="all", input_start_values=True) -> Path:

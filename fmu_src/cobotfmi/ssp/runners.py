@@ -22,6 +22,17 @@ from fmpy import read_model_description
 from fmpy.ssp import simulation as fsim
 from fmpy.ssp.ssd import Component, ParameterSet, read_ssd
 
+try:  # optional: libcosimpy is a test dependency (pip install -e '.[test]')
+    from libcosimpy._internal import get_last_error_message, libcosimc
+    from libcosimpy.CosimEnums import CosimVariableType
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+except ImportError as error:
+    _LIBCOSIM_IMPORT_ERROR: ImportError | None = error
+else:
+    _LIBCOSIM_IMPORT_ERROR = None
+
 from ..cosim import Engine, System, SystemDescription
 from ..results import SimulationResult, renamed_columns
 from .archive import SspError, ssp_experiment
@@ -240,6 +251,51 @@ def _fixed_fmpy_set_value():
         fsim.set_value = original
 
 
+def _fmpy_parameter_set(ssd):
+    """(1) The SSD's parameter bindings, with the hierarchical names fmpy's set_parameters expects."""
+    parameter_set = ParameterSet(name="bindings")
+    for name, parameters in _component_parameter_sets(ssd).items():
+        for parameter in parameters:
+            parameter.name = f"{name}.{parameter.name}"
+            parameter_set.parameters.append(parameter)
+    return parameter_set
+
+
+def _fmpy_output_connectors(path, components, recorded):
+    """fmpy's output connectors of the recorded ``(column, component.variable)``."""
+    output_connectors = {}
+    for component in components:
+        for connector in component.connectors:
+            if connector.kind == "output":
+                output_connectors[f"{component.name}.{connector.name}"] = connector
+    missing = [qualified for _, qualified in recorded if qualified not in output_connectors]
+    if missing:
+        raise SspError(f"{path}: fmpy's SSP simulator records only output connectors; "
+                       f"{missing} are not output connectors in the SSD")
+    return [output_connectors[qualified] for _, qualified in recorded]
+
+
+def _fmpy_initial_exchange(components, connections):
+    """(3) Consistent connector values at t_0 before fmpy's first step.
+
+    Read the outputs after initialization; then, as libcosim does, N =
+    len(components) times: set the inputs from the input connectors, read the
+    outputs, apply the connections (the values at t_0 are then consistent along
+    every feedthrough chain).  The first pass only reads: an input still at 0.0
+    (R = 0) would make the controller report a singular configuration.
+    """
+    for iteration in range(len(components) + 1):
+        for component in components:
+            for connector in component.connectors:
+                if connector.kind == "input" and iteration > 0:
+                    fsim.set_value(component, connector.name, connector.value)
+            for connector in component.connectors:
+                if connector.kind == "output":
+                    connector.value = fsim.get_value(component, connector.name)
+        for start_connector, end_connector in connections:
+            end_connector.value = start_connector.value
+
+
 def run_ssp_fmpy(path, step_size=None, stop_time=None, output_interval=None, record=None):
     """Run an SSP archive with fmpy's SSP simulator (:mod:`fmpy.ssp.simulation`).
 
@@ -280,51 +336,22 @@ def run_ssp_fmpy(path, step_size=None, stop_time=None, output_interval=None, rec
         ssd = read_ssd(str(path))
         fsim.add_path(ssd.system)
         components = fsim.find_components(ssd.system)
-        connectors = fsim.find_connectors(ssd.system)
         connections = fsim.get_connections(ssd.system)
-        # (1) the SSD's parameter bindings, with the hierarchical names fmpy's set_parameters expects
-        parameter_set = ParameterSet(name="bindings")
-        for name, parameters in _component_parameter_sets(ssd).items():
-            for parameter in parameters:
-                parameter.name = f"{name}.{parameter.name}"
-                parameter_set.parameters.append(parameter)
-        output_connectors = {}
-        for component in components:
-            for connector in component.connectors:
-                if connector.kind == "output":
-                    output_connectors[f"{component.name}.{connector.name}"] = connector
-        missing = [qualified for _, qualified in recorded if qualified not in output_connectors]
-        if missing:
-            raise SspError(f"{path}: fmpy's SSP simulator records only output connectors; "
-                           f"{missing} are not output connectors in the SSD")
-        sources = [output_connectors[qualified] for _, qualified in recorded]
+        parameter_set = _fmpy_parameter_set(ssd)  # (1)
+        sources = _fmpy_output_connectors(path, components, recorded)
         unzipdir = fmpy.extract(str(path))
         instantiated = []
         rows = _record_rows(n_steps, every)
         data = np.empty((len(rows), len(recorded) + 1))
         row = 0
         try:
-            for connector in connectors:
+            for connector in fsim.find_connectors(ssd.system):
                 connector.value = 0.0
             with _fixed_fmpy_set_value():  # (2)
                 for component in components:
                     fsim.instantiate_fmu(component, unzipdir, start, stop, parameter_set)
                     instantiated.append(component)
-            # (3) initial exchange: read the outputs after initialization; then, as libcosim
-            # does, N = len(components) times: set the inputs from the input connectors, read the
-            # outputs, apply the connections (the values at t_0 are then consistent along every
-            # feedthrough chain).  The first pass only reads: an input still at 0.0 (R = 0) would
-            # make the controller report a singular configuration.
-            for iteration in range(len(components) + 1):
-                for component in components:
-                    for connector in component.connectors:
-                        if connector.kind == "input" and iteration > 0:
-                            fsim.set_value(component, connector.name, connector.value)
-                    for connector in component.connectors:
-                        if connector.kind == "output":
-                            connector.value = fsim.get_value(component, connector.name)
-                for start_connector, end_connector in connections:
-                    end_connector.value = start_connector.value
+            _fmpy_initial_exchange(components, connections)  # (3)
             data[row] = [start] + [float(c.value) for c in sources]
             row += 1
             for k in range(n_steps):
@@ -348,9 +375,13 @@ def run_ssp_fmpy(path, step_size=None, stop_time=None, output_interval=None, rec
 
 
 
-def _libcosim_error() -> str:
-    from libcosimpy._internal import get_last_error_message
+def _require_libcosim() -> None:
+    if _LIBCOSIM_IMPORT_ERROR is not None:
+        raise ImportError(f"libcosim runs need libcosimpy (pip install -e '.[test]'): "
+                          f"{_LIBCOSIM_IMPORT_ERROR}") from _LIBCOSIM_IMPORT_ERROR
 
+
+def _libcosim_error() -> str:
     try:
         return get_last_error_message()
     except Exception:  # pragma: no cover - the message itself failed
@@ -359,8 +390,7 @@ def _libcosim_error() -> str:
 
 def libcosim_version() -> str:
     """Version of the libcosim library inside libcosimpy, e.g. ``"0.11.2"``."""
-    from libcosimpy._internal import libcosimc
-
+    _require_libcosim()
     class _Version(ctypes.Structure):
         _fields_ = [("major", ctypes.c_int), ("minor", ctypes.c_int), ("patch", ctypes.c_int)]
 
@@ -368,6 +398,44 @@ def libcosim_version() -> str:
     function.restype = _Version
     version = function()
     return f"{version.major}.{version.minor}.{version.patch}"
+
+
+def _libcosim_observe(execution, recorded, n_steps):
+    """A time-series observer of the recorded variables; ``(slave index, reference, type)`` each."""
+    indices = {info.name.decode(): info.index for info in execution.slave_infos()}
+    variables = {}
+    for name, index in indices.items():
+        for v in execution.slave_variables(index):
+            variables[(name, v.name.decode())] = (v.reference, CosimVariableType(v.type))
+    observer = CosimObserver.create_time_series(buffer_size=n_steps + 2)
+    execution.add_observer(observer)
+    plan = []
+    for _, qualified in recorded:
+        component, _, variable = qualified.partition(".")
+        reference, kind = variables[(component, variable)]
+        if kind not in (CosimVariableType.REAL, CosimVariableType.INTEGER):
+            raise SspError(f"{qualified} is a {kind.name.lower()} variable; libcosim's time series "
+                           "observer records only Real and Integer variables")
+        if not observer.start_time_series(indices[component], reference, kind):
+            raise SspError(f"libcosim cannot observe {qualified}: {_libcosim_error()}")
+        plan.append((indices[component], reference, kind))
+    return observer, plan
+
+
+def _libcosim_samples(observer, index, reference, kind, steps, n_steps, qualified):
+    """The observed values of one variable at the step counts `steps`."""
+    getter = (observer.time_series_real_samples if kind == CosimVariableType.REAL
+              else observer.time_series_integer_samples)
+    # libcosimpy 0.0.6 trims its sample arrays by counting step numbers equal to 0, so
+    # a request starting at step 0 loses its last sample: ask for step 0 separately.
+    _, numbers0, values0 = getter(index, reference, from_step=0, sample_count=2)
+    _, numbers, values = getter(index, reference, from_step=1, sample_count=n_steps)
+    by_step = dict(zip(list(numbers0[:1]) + list(numbers), list(values0[:1]) + list(values)))
+    try:
+        return [by_step[k] for k in steps]
+    except KeyError as error:
+        raise SspError(f"libcosim returned no sample for step {error} of {qualified} "
+                       f"(got steps {min(numbers)}..{max(numbers)})") from None
 
 
 def run_ssp_libcosim(path, step_size=None, stop_time=None, output_interval=None, record=None):
@@ -399,11 +467,7 @@ def run_ssp_libcosim(path, step_size=None, stop_time=None, output_interval=None,
         If libcosim cannot load the SSP or the simulation fails (with
         libcosim's last error message).
     """
-    from libcosimpy.CosimEnums import CosimVariableType
-    from libcosimpy.CosimExecution import CosimExecution
-    from libcosimpy.CosimObserver import CosimObserver
-    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level  # optional dependency
-
+    _require_libcosim()
     log_output_level(CosimLogLevel.WARNING)  # its default is to print every FMI call on stderr
     started = _time.perf_counter()
     path = Path(path).resolve()
@@ -423,23 +487,7 @@ def run_ssp_libcosim(path, step_size=None, stop_time=None, output_interval=None,
         except AssertionError:
             raise SspError(f"libcosim could not load {path}: {_libcosim_error()}") from None
         try:
-            indices = {info.name.decode(): info.index for info in execution.slave_infos()}
-            variables = {}
-            for name, index in indices.items():
-                for v in execution.slave_variables(index):
-                    variables[(name, v.name.decode())] = (v.reference, CosimVariableType(v.type))
-            observer = CosimObserver.create_time_series(buffer_size=n_steps + 2)
-            execution.add_observer(observer)
-            plan = []
-            for column, qualified in recorded:
-                component, _, variable = qualified.partition(".")
-                reference, kind = variables[(component, variable)]
-                if kind not in (CosimVariableType.REAL, CosimVariableType.INTEGER):
-                    raise SspError(f"{qualified} is a {kind.name.lower()} variable; libcosim's time series "
-                                   "observer records only Real and Integer variables")
-                if not observer.start_time_series(indices[component], reference, kind):
-                    raise SspError(f"libcosim cannot observe {qualified}: {_libcosim_error()}")
-                plan.append((indices[component], reference, kind))
+            observer, plan = _libcosim_observe(execution, recorded, n_steps)
             if not execution.simulate_until(to_ns(stop)):
                 raise SspError(f"libcosim simulation of {path.name} failed at t = "
                                f"{execution.status().current_time * 1e-9:.6g} s: {_libcosim_error()}")
@@ -447,18 +495,8 @@ def run_ssp_libcosim(path, step_size=None, stop_time=None, output_interval=None,
             data = np.empty((len(steps), len(plan) + 1))
             data[:, 0] = [start + k * h for k in steps]
             for j, (index, reference, kind) in enumerate(plan, start=1):
-                getter = (observer.time_series_real_samples if kind == CosimVariableType.REAL
-                          else observer.time_series_integer_samples)
-                # libcosimpy 0.0.6 trims its sample arrays by counting step numbers equal to 0, so
-                # a request starting at step 0 loses its last sample: ask for step 0 separately.
-                _, numbers0, values0 = getter(index, reference, from_step=0, sample_count=2)
-                _, numbers, values = getter(index, reference, from_step=1, sample_count=n_steps)
-                by_step = dict(zip(list(numbers0[:1]) + list(numbers), list(values0[:1]) + list(values)))
-                try:
-                    data[:, j] = [by_step[k] for k in steps]
-                except KeyError as error:
-                    raise SspError(f"libcosim returned no sample for step {error} of {recorded[j - 1][1]} "
-                                   f"(got steps {min(numbers)}..{max(numbers)})") from None
+                data[:, j] = _libcosim_samples(observer, index, reference, kind, steps, n_steps,
+                                               recorded[j - 1][1])
         finally:
             del execution
     return _result(recorded, data, "libcosim", description.name, _time.perf_counter() - started)

@@ -57,7 +57,6 @@ def validate_ssp(path) -> list[str]:
         One message per problem, each naming the file, element and value
         concerned; empty when the archive is valid.
     """
-
     problems: list[str] = []
     path = Path(path)
     try:
@@ -80,66 +79,80 @@ def validate_ssp(path) -> list[str]:
         connectors: dict[tuple[str, str], tuple[str, str, str | None]] = {}
         with tempfile.TemporaryDirectory(prefix="cobotfmi-ssp-check-") as tmp:
             for component in system.iterfind(f"{_SSD}Elements/{_SSD}Component"):
-                name = component.get("name")
-                source = component.get("source", "")
-                where = f"{SSD_NAME}: component '{name}'"
-                if source not in names:
-                    problems.append(f"{where}: source {source!r} is not in the archive")
-                    continue
-                fmu_file = Path(tmp) / f"{name}.fmu"
-                fmu_file.write_bytes(archive.read(source))
-                try:
-                    model = read_model_description(str(fmu_file))
-                except Exception as error:
-                    problems.append(f"{where}: {source} is not a valid FMU: {error}")
-                    continue
-                variables = {v.name: v for v in model.modelVariables}
-                for connector in component.iterfind(f"{_SSD}Connectors/{_SSD}Connector"):
-                    cname, kind = connector.get("name"), connector.get("kind")
-                    typed = next(iter(connector), None)
-                    ctype = None if typed is None else typed.tag.rpartition("}")[2]
-                    unit = None if typed is None else typed.get("unit")
-                    variable = variables.get(cname)
-                    if variable is None:
-                        problems.append(f"{where}: connector {cname!r} is not a variable of {source}")
-                        continue
-                    if variable.causality != kind:
-                        problems.append(f"{where}: connector {cname!r} has kind {kind!r} but the FMU "
-                                        f"variable has causality {variable.causality!r}")
-                    if ctype is not None and ctype != variable.type:
-                        problems.append(f"{where}: connector {cname!r} has type {ctype} but the FMU "
-                                        f"variable is a {variable.type}")
-                    if ctype == "Real" and unit != (variable.unit or None):
-                        problems.append(f"{where}: connector {cname!r} has unit {unit!r} but the FMU "
-                                        f"variable has unit {variable.unit!r}")
-                    connectors[(name, cname)] = (kind, ctype or variable.type, unit)
-                for binding in component.iterfind(f"{_SSD}ParameterBindings/{_SSD}ParameterBinding"):
-                    ssv_source = binding.get("source")
-                    if ssv_source is None:
-                        continue
-                    if ssv_source not in names:
-                        problems.append(f"{where}: parameter binding source {ssv_source!r} is not in the archive")
-                        continue
-                    ssv_bytes = archive.read(ssv_source)
-                    problems += _schema_problems(ssv_bytes, "SystemStructureParameterValues.xsd", ssv_source)
-                    problems += _parameter_problems(ssv_bytes, ssv_source, variables)
-        targets = set()
-        for connection in system.iterfind(f"{_SSD}Connections/{_SSD}Connection"):
-            start = (connection.get("startElement"), connection.get("startConnector"))
-            end = (connection.get("endElement"), connection.get("endConnector"))
-            text = f"{SSD_NAME}: connection {'.'.join(map(str, start))} -> {'.'.join(map(str, end))}"
-            if start not in connectors or end not in connectors:
-                missing = [".".join(map(str, c)) for c in (start, end) if c not in connectors]
-                problems.append(f"{text}: no connector {', '.join(missing)}")
-                continue
-            if connectors[start][0] != "output" or connectors[end][0] != "input":
-                problems.append(f"{text}: must go from an output to an input (kinds "
-                                f"{connectors[start][0]} -> {connectors[end][0]})")
-            if connectors[start][1] != connectors[end][1]:
-                problems.append(f"{text}: type {connectors[start][1]} -> {connectors[end][1]}")
-            if end in targets:
-                problems.append(f"{text}: input {'.'.join(end)} is connected more than once")
-            targets.add(end)
+                problems += _component_problems(component, archive, names, Path(tmp), connectors)
+    return problems + _connection_problems(system, connectors)
+
+
+def _component_problems(component, archive, names, tmp: Path, connectors) -> list[str]:
+    """Problems of one ssd:Component: its FMU, connectors and parameter bindings.
+
+    Adds its connectors to `connectors` ((component, connector) -> (kind, type, unit)).
+    """
+    name = component.get("name")
+    source = component.get("source", "")
+    where = f"{SSD_NAME}: component '{name}'"
+    if source not in names:
+        return [f"{where}: source {source!r} is not in the archive"]
+    fmu_file = tmp / f"{name}.fmu"
+    fmu_file.write_bytes(archive.read(source))
+    try:
+        model = read_model_description(str(fmu_file))
+    except Exception as error:
+        return [f"{where}: {source} is not a valid FMU: {error}"]
+    problems = []
+    variables = {v.name: v for v in model.modelVariables}
+    for connector in component.iterfind(f"{_SSD}Connectors/{_SSD}Connector"):
+        cname, kind = connector.get("name"), connector.get("kind")
+        typed = next(iter(connector), None)
+        ctype = None if typed is None else typed.tag.rpartition("}")[2]
+        unit = None if typed is None else typed.get("unit")
+        variable = variables.get(cname)
+        if variable is None:
+            problems.append(f"{where}: connector {cname!r} is not a variable of {source}")
+            continue
+        if variable.causality != kind:
+            problems.append(f"{where}: connector {cname!r} has kind {kind!r} but the FMU "
+                            f"variable has causality {variable.causality!r}")
+        if ctype is not None and ctype != variable.type:
+            problems.append(f"{where}: connector {cname!r} has type {ctype} but the FMU "
+                            f"variable is a {variable.type}")
+        if ctype == "Real" and unit != (variable.unit or None):
+            problems.append(f"{where}: connector {cname!r} has unit {unit!r} but the FMU "
+                            f"variable has unit {variable.unit!r}")
+        connectors[(name, cname)] = (kind, ctype or variable.type, unit)
+    for binding in component.iterfind(f"{_SSD}ParameterBindings/{_SSD}ParameterBinding"):
+        ssv_source = binding.get("source")
+        if ssv_source is None:
+            continue
+        if ssv_source not in names:
+            problems.append(f"{where}: parameter binding source {ssv_source!r} is not in the archive")
+            continue
+        ssv_bytes = archive.read(ssv_source)
+        problems += _schema_problems(ssv_bytes, "SystemStructureParameterValues.xsd", ssv_source)
+        problems += _parameter_problems(ssv_bytes, ssv_source, variables)
+    return problems
+
+
+def _connection_problems(system, connectors) -> list[str]:
+    """Connections that do not join an output connector to an input connector of the same type once."""
+    problems = []
+    targets = set()
+    for connection in system.iterfind(f"{_SSD}Connections/{_SSD}Connection"):
+        start = (connection.get("startElement"), connection.get("startConnector"))
+        end = (connection.get("endElement"), connection.get("endConnector"))
+        text = f"{SSD_NAME}: connection {'.'.join(map(str, start))} -> {'.'.join(map(str, end))}"
+        if start not in connectors or end not in connectors:
+            missing = [".".join(map(str, c)) for c in (start, end) if c not in connectors]
+            problems.append(f"{text}: no connector {', '.join(missing)}")
+            continue
+        if connectors[start][0] != "output" or connectors[end][0] != "input":
+            problems.append(f"{text}: must go from an output to an input (kinds "
+                            f"{connectors[start][0]} -> {connectors[end][0]})")
+        if connectors[start][1] != connectors[end][1]:
+            problems.append(f"{text}: type {connectors[start][1]} -> {connectors[end][1]}")
+        if end in targets:
+            problems.append(f"{text}: input {'.'.join(end)} is connected more than once")
+        targets.add(end)
     return problems
 
 
