@@ -3,9 +3,9 @@
 The test compiles the host with the system's C compiler against the FMI 2.0 headers
 that fmpy ships, extracts the jib-line FMUs, writes the host's configuration (the
 parameter values of :func:`cobotfmi.cosim.scenario_system`, the connections and the
-recorded variables as value references, in the project master's component order)
+recorded variables as value references, in the project engine's component order)
 and runs it with the Python shared library preloaded.  Its CSV must equal the
-project master's results: both move the same doubles between the same FMU calls in
+project engine's results: both move the same doubles between the same FMU calls in
 the same order, so the expected difference is exactly 0 (asserted to 1e-12).
 """
 
@@ -96,7 +96,7 @@ def run_host(executable, config, cwd, preload=True):
 
 @pytest.fixture(scope="module")
 def host_run(compiled, fmus, tmp_path_factory):
-    """The C host's run of jib-line, and the project master's run of the same system."""
+    """The C host's run of jib-line, and the project engine's run of the same system."""
     if python_shared_library() is None:
         pytest.skip("this Python has no shared library (built without --enable-shared)")
     work = tmp_path_factory.mktemp("c_host_run")
@@ -139,7 +139,7 @@ def test_host_results_match_the_project_master(host_run):
     assert header == master.columns
     assert data.shape == master.data.shape
     deviation = np.abs(data - master.data).max()
-    assert deviation <= 1e-12, f"the C host differs from the project master by {deviation:.3g}"
+    assert deviation <= 1e-12, f"the C host differs from the project engine by {deviation:.3g}"
 
 
 def test_host_writes_no_fmu_errors_to_its_log(host_run):

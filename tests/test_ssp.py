@@ -37,7 +37,7 @@ needs_libcosim = pytest.mark.skipif(importlib.util.find_spec("libcosimpy") is No
 NS = {k: v for k, v in SSP_NAMESPACES.items()}
 BOUND = 1e-3  # the project's correctness bound: max |R - R_reference| at h = 1 ms
 #: max |R - R_reference| at h = 1 ms of the Jacobi scheme (libcosim, fmpy's SSP simulator),
-#: measured; the project master's are 7.18e-4, 9.00e-4 and 2.43e-4.
+#: measured; the project engine's are 7.18e-4, 9.00e-4 and 2.43e-4.
 JACOBI_DEVIATION = {"jib-line": 7.523e-4, "jib-circle": 9.095e-4, "scooter-helix": 2.429e-4}
 ENGINES = {"libcosim": run_ssp_libcosim, "fmpy-ssp": run_ssp_fmpy}
 ENGINE_PARAMS = [pytest.param("fmpy-ssp"), pytest.param("libcosim", marks=needs_libcosim)]

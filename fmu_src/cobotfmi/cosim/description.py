@@ -362,7 +362,7 @@ def load_system(path: str | Path, models_dir: str | Path | None = None) -> Syste
     Parameters
     ----------
     path : path-like
-        The scenario's TOML file (schema in the module docstring).
+        The system's TOML file (schema: docs/engine.md).
     models_dir : path-like, optional
         Directory searched first for relative FMU paths; the TOML file's
         directory is searched next.

@@ -162,7 +162,7 @@ class System:
         SystemDescriptionError
             For invalid timing or names.
         WiringError
-            Listing every wiring problem (see module docstring).
+            Listing every wiring problem (see docs/engine.md).
         AlgebraicLoopError
             If direct-feedthrough links form a loop.
         """

@@ -111,7 +111,7 @@ CONNECTOR_CHOICES = ("all", "connected")
 
 
 def initial_input_values(description, models_dir=None) -> dict[tuple[str, str], float]:
-    """Values of the connected inputs at the start time, after the master's initialization.
+    """Values of the connected inputs at the start time, after the engine's initialization.
 
     The FMUs are instantiated and initialised with the engine (its exchange
     between enter- and exitInitializationMode and after it); every connected

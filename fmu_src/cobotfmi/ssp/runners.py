@@ -83,11 +83,11 @@ def _component_parameter_sets(ssd) -> dict[str, list]:
 
 
 def ssp_system(path, directory, output_variables=None, step_size=None, stop_time=None):
-    """Read an SSP archive into a :class:`~cobotfmi.master.SystemDescription`.
+    """Read an SSP archive into a :class:`~cobotfmi.cosim.SystemDescription`.
 
     The archive is read with fmpy's SSP reader (which validates it against
     the SSP 1.0 schemas) and its FMUs are extracted into ``directory``, so
-    the system can be run by the project's master, :class:`SteppedSystem`
+    the system can be run by the project's engine
     or the C host from the same file that libcosim and fmpy's SSP simulator
     run.
 
@@ -185,7 +185,7 @@ def run_ssp(path, scheme="gauss-seidel", step_size=None, stop_time=None, output_
 
 
 def _recorded(path, directory, record, step_size=None, stop_time=None):
-    """The master's column names and ``component.variable`` names for the recorded variables."""
+    """The engine's column names and ``component.variable`` names for the recorded variables."""
 
     description = ssp_system(path, directory, output_variables=record, step_size=step_size, stop_time=stop_time)
     system = System.from_description(description)
@@ -223,7 +223,7 @@ def _restore_sys_path():
 
 
 def _fmpy_set_value(original):
-    """fmpy.ssp.fsim.set_value with String support and xs:boolean parsing (see module doc)."""
+    """fmpy.ssp.simulation.set_value with String support and xs:boolean parsing (docs/engine.md)."""
 
     def set_value(component, name, value):
         variable = component.variables[name]
@@ -301,7 +301,7 @@ def run_ssp_fmpy(path, step_size=None, stop_time=None, output_interval=None, rec
 
     fmpy's reader, ``instantiate_fmu``, ``do_step``, ``free_fmu`` and its
     Jacobi loop are used as they are, with the four corrections listed in the
-    module docstring (parameter bindings, String/Boolean parameters, an
+    docs/engine.md (parameter bindings, String/Boolean parameters, an
     initial exchange, exact time grid and labels).
 
     Parameters
