@@ -23,6 +23,7 @@ import pytest
 from cobotfmi.cosim import (
     AlgebraicLoopError,
     Connection,
+    Engine,
     SimulationError,
     System,
     SystemDescription,
@@ -33,6 +34,7 @@ from cobotfmi.cosim import (
 )
 from cobotfmi.cosim.instance import LOG_SINKS
 from cobotfmi.cosim.wiring import direct_feedthrough
+from cobotfmi.results import SimulationResult
 
 FIXTURE_DIR = Path(__file__).parent / "master_fixtures"
 FIXTURE_SCRIPTS = {
@@ -505,3 +507,80 @@ def test_duplicate_component_name_is_rejected(fmus):
         system.add_component("gain", fmus["gain"])
     with pytest.raises(SystemDescriptionError, match="without '.'"):
         system.add_component("a.b", fmus["gain"])
+
+
+# --------------------------------------------------------------------------
+# The engine step by step, and its schemes
+# --------------------------------------------------------------------------
+
+
+def test_jacobi_scheme_feeds_every_input_the_output_of_the_previous_step(fmus):
+    # Jacobi: after a step the gain's output is still k * x of the step before, so the
+    # integrator holds u = k x_(k-1) over [t_k, t_k+1]: x_(k+1) = x_k + h k x_(k-1).
+    h, k = 1e-3, -2.0
+    with Engine(feedback_loop(fmus, k=k, step_size=h, stop_time=0.02), scheme="jacobi", quiet=True) as engine:
+        x = engine.initialize().run_to_end().result()["x"]
+    expected = [1.0, 1.0 + h * k]
+    while len(expected) < len(x):
+        expected.append(expected[-1] + h * k * expected[-2])
+    np.testing.assert_allclose(x, expected, rtol=1e-12)
+    gauss_seidel = run_system(feedback_loop(fmus, k=k, step_size=h, stop_time=0.02), quiet=True)["x"]
+    assert np.abs(gauss_seidel - x).max() > 1e-7
+
+
+def test_unknown_scheme_is_refused(fmus):
+    with pytest.raises(ValueError, match="scheme must be one of gauss-seidel, jacobi; got 'newton'"):
+        Engine(feedback_loop(fmus), scheme="newton")
+
+
+def test_stepping_past_the_stop_time_is_refused(fmus):
+    with Engine(feedback_loop(fmus, stop_time=0.01), quiet=True) as engine:
+        engine.initialize().step(8)
+        with pytest.raises(ValueError, match="cannot do 3 steps: 2 remain to t = 0.01 s"):
+            engine.step(3)
+        engine.step(2)
+        assert engine.k == 10 and engine.time == pytest.approx(0.01)
+
+
+def test_csv_is_written_while_stepping_and_reads_back_exactly(fmus, tmp_path):
+    out = tmp_path / "streamed.csv"
+    with Engine(feedback_loop(fmus, stop_time=0.5), out_csv=out, quiet=True) as engine:
+        engine.initialize().step(200)
+        engine.flush()
+        assert len(out.read_text().splitlines()) == 1 + 201
+        result = engine.run_to_end().result()
+    back = SimulationResult.read_csv(out)
+    assert back.columns == result.columns
+    assert np.array_equal(back.data, result.data)  # repr: the exact doubles
+
+
+def test_failure_during_a_step_names_component_function_status_and_time(fmus):
+    system = SystemDescription(name="failing", stop_time=0.1, step_size=1e-3)
+    system.add_component("integrator", fmus["integrator"],
+                         parameters={"fail_at_time": 0.005}, inputs={"u": 1.0})
+    with Engine(system, quiet=True) as engine:
+        engine.initialize().step(5)
+        with pytest.raises(SimulationError, match="failed during stepping") as caught:
+            engine.step()
+    error = caught.value
+    assert (error.component, error.function, error.status) == ("integrator", "fmi2DoStep", 4)
+    assert error.time == pytest.approx(0.005)
+    assert any("gives up at t=0.005" in m for m in error.log_messages)
+    assert len(error.results) == 6
+    assert LOG_SINKS == {}
+
+
+def test_restoring_a_state_drops_the_later_rows_from_the_csv_file(fmus, tmp_path):
+    out = tmp_path / "rollback.csv"
+    with Engine(feedback_loop(fmus, stop_time=0.3), out_csv=out, quiet=True) as engine:
+        engine.initialize().step(100)
+        state = engine.get_state()
+        engine.step(150)
+        engine.flush()  # rows 101..250 are in the file
+        engine.set_state(state)
+        engine.free_state(state)
+        result = engine.run_to_end().result()
+    back = SimulationResult.read_csv(out)
+    assert len(back) == 301
+    assert np.array_equal(back.data, result.data)
+    np.testing.assert_allclose(back.time, np.arange(301) * 1e-3, atol=1e-12)

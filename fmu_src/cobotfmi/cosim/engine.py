@@ -280,6 +280,10 @@ class Engine:
             self.unzipped.remove()
         self.wall_time = _time.perf_counter() - self.started
 
+    def flush(self) -> None:
+        """Write the rows recorded so far to the CSV file (done about once a second anyway)."""
+        self._write_pending_rows()
+
     def result(self) -> SimulationResult:
         """The rows recorded so far."""
         return SimulationResult(
@@ -304,10 +308,14 @@ class Engine:
         """Save every FMU's state (fmi2GetFMUstate) and the engine's own."""
         self._write_pending_rows()
         states = self._each("getFMUstate")
-        return {"fmus": states, "k": self.k, "rows": self.rows, **self._buffers()}
+        position = self.csv.position() if self.csv is not None else None
+        return {"fmus": states, "k": self.k, "rows": self.rows, "csv_position": position, **self._buffers()}
 
     def set_state(self, state: Mapping[str, Any]) -> None:
-        """Restore a state of :meth:`get_state` (or :meth:`deserialize_state`); drop later rows."""
+        """Restore a state of :meth:`get_state` (or :meth:`deserialize_state`); drop later rows.
+
+        Rows recorded after the state are dropped, also from the CSV file.
+        """
         with self._guard("restoring a state"):
             for name, fmu_state in state["fmus"].items():
                 self.current = self.by_name[name]
@@ -318,8 +326,9 @@ class Engine:
         self.int_values[:] = state["int_values"]
         if state["rows"] < self.rows:
             self.rows = state["rows"]
-            if self.csv is not None and self.rows < self.rows_written:
-                raise ValueError("cannot restore a state older than the rows written to the CSV file")
+        if self.csv is not None and self.rows < self.rows_written:  # drop the later rows from the file
+            self.csv.truncate(state["csv_position"])
+            self.rows_written = self.rows
 
     def free_state(self, state: Mapping[str, Any]) -> None:
         """fmi2FreeFMUstate for every FMU state in `state`."""
