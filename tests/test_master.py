@@ -584,3 +584,12 @@ def test_restoring_a_state_drops_the_later_rows_from_the_csv_file(fmus, tmp_path
     assert len(back) == 301
     assert np.array_equal(back.data, result.data)
     np.testing.assert_allclose(back.time, np.arange(301) * 1e-3, atol=1e-12)
+
+
+def test_reset_starts_the_csv_file_again(fmus, tmp_path):
+    out = tmp_path / "reset.csv"
+    with Engine(feedback_loop(fmus, stop_time=0.05), out_csv=out, quiet=True) as engine:
+        first = engine.initialize().run_to_end().result()
+        second = engine.reset().run_to_end().result()
+    assert np.array_equal(first.data, second.data)
+    assert np.array_equal(SimulationResult.read_csv(out).data, second.data)

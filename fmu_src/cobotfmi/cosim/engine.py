@@ -188,6 +188,7 @@ class Engine:
         with self._guard("loading"):
             if self.csv_path is not None:
                 self.csv = CsvWriter(self.csv_path, self.columns)
+                self.csv_header_end = self.csv.position()
             self.unzipped = Unzipped()
             echo_prefix = "\n" if self.progress_stream is self.echo_stream else ""
             for inst in self.instances:
@@ -217,6 +218,9 @@ class Engine:
             self.current = None
             self.k = 0
             self.rows = 0
+            if self.csv is not None and self.rows_written:  # after reset(): start the file again
+                self.csv.truncate(self.csv_header_end)
+                self.rows_written = 0
             self._execute(self.exchange)
             self._record_first_row()
         return self
