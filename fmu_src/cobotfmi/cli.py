@@ -23,8 +23,8 @@ from .analysis import analyze_scenario, write_report
 from .architecture import load_architecture
 from .cobots import ARCHITECTURES
 from .core.errors import CobotValueError
-from .cosim import RECORDED, SimulationError, ensure_fmus, run_system, simulate_fmi, system_toml
-from .fmi.build import build_all
+from .cosim import RECORDED, SimulationError, ensure_fmus, fmus_present, run_system, simulate_fmi, system_toml
+from .fmi import build
 from .plots import scenario_figures
 from .scenarios import SCENARIOS, get_scenario
 from .simulate import simulate_reference
@@ -71,7 +71,7 @@ def _architectures(files):
 
 
 def command_build(args):
-    fmus = build_all(args.out, _architectures(args.architecture), progress=None)
+    fmus = build.build_all(args.out, _architectures(args.architecture), progress=None)
     for fmu in fmus:
         print(f"built {fmu}")
     return 0
@@ -148,11 +148,14 @@ def command_run_ssp(args):
 def command_analyze(args):
     """``cobot-fmi analyze``: write SCENARIO-analysis.md and figures for each scenario."""
     scenarios = resolve_scenarios(args.scenarios)
-    ensure_fmus(scenarios, args.models)
+    models = Path(args.models)
+    if not all(fmus_present(models, s.architecture) for s in scenarios):
+        print(f"cobot-fmi analyze: FMUs missing in {models}; building them there", file=sys.stderr)
+        build.build_all(models, progress=None)
     progress = (lambda message: print(message, file=sys.stderr)) if args.verbose else None
     for scenario in scenarios:
         try:
-            analysis = analyze_scenario(scenario, Path(args.models), step_size=args.step, progress=progress)
+            analysis = analyze_scenario(scenario, models, step_size=args.step, progress=progress)
         except SimulationError as error:
             print(f"cobot-fmi: error: {scenario.name}: {error}", file=sys.stderr)
             return 1

@@ -13,11 +13,12 @@ from .description import (ComponentDescription, Connection, SystemDescription, S
                           load_system)
 from .engine import SCHEMES, Engine, run_system
 from .instance import SimulationError
-from .scenario_system import (RECORDED, controller_parameters, ensure_fmus, fmu_names, operator_parameters,
-                              scenario_system, simulate_fmi, system_toml)
+from .scenario_system import (RECORDED, controller_parameters, ensure_fmus, fmu_names, fmus_present,
+                              operator_parameters, scenario_system, simulate_fmi, system_toml)
 from .wiring import AlgebraicLoopError, System, WiringError
 
 __all__ = ["RECORDED", "SCHEMES", "AlgebraicLoopError", "ComponentDescription", "Connection", "Engine",
            "SimulationError", "System", "SystemDescription", "SystemDescriptionError", "WiringError",
-           "controller_parameters", "ensure_fmus", "fmu_names", "load_system", "operator_parameters", "run_system",
+           "controller_parameters", "ensure_fmus", "fmu_names", "fmus_present", "load_system",
+           "operator_parameters", "run_system",
            "scenario_system", "simulate_fmi", "system_toml"]

@@ -20,7 +20,7 @@ from pathlib import Path
 
 
 from ..core.errors import CobotValueError
-from ..fmi.build import build_all
+from ..fmi import build
 from ..fmi.slaves import format_numbers, format_points
 from ..results import recorded_variables, renamed_columns
 from .description import SystemDescription
@@ -33,6 +33,11 @@ RECORDED = recorded_variables()
 def fmu_names(architecture):
     """File names of an architecture's plant and controller FMUs."""
     return f"{architecture.name}Cobot.fmu", f"{architecture.name}Controller.fmu"
+
+
+def fmus_present(models_dir, architecture):
+    """Whether ``models_dir`` holds the Operator FMU and an architecture's Cobot and Controller FMUs."""
+    return all((Path(models_dir) / name).is_file() for name in ("Operator.fmu",) + fmu_names(architecture))
 
 
 def ensure_fmus(scenarios, models):
@@ -53,7 +58,7 @@ def ensure_fmus(scenarios, models):
                 break
     if missing:
         print(f"cobot-fmi: building FMUs into {models} for {[a.name for a in missing]}", file=sys.stderr)
-        build_all(models, missing, progress=None)
+        build.build_all(models, missing, progress=None)
 
 
 def controller_parameters(scenario, built):
