@@ -1,4 +1,5 @@
-"""Shared fixtures: every declared cobot, and random configurations and motions."""
+"""Shared fixtures: every declared cobot, random configurations and motions, the FMUs
+built once, and every scenario simulated once (reference simulator and FMUs)."""
 
 import math
 from pathlib import Path
@@ -11,8 +12,14 @@ EXAMPLES = ROOT / "examples"
 
 from cobotfmi.architecture import load_architecture  # noqa: E402
 from cobotfmi.cobots import JIB, SCOOTER, UNICYCLE  # noqa: E402
+from cobotfmi.cosim import simulate_fmi  # noqa: E402
+from cobotfmi.scenarios import SCENARIOS  # noqa: E402
+from cobotfmi.simulate import simulate_reference  # noqa: E402
 
 CART, CART_MODULE = load_architecture(EXAMPLES / "two_wheel_cart.py")
+
+#: Every scenario the tests run: the built-in ones and the example cart's.
+ALL_SCENARIOS = {**SCENARIOS, **CART_MODULE.SCENARIOS}
 
 #: Every architecture the tests exercise, with a sampler of valid configurations.
 ARCHITECTURES = {
@@ -66,3 +73,31 @@ def models(tmp_path_factory):
 def fmus(models):
     """The project's FMUs (the same session build as ``models``)."""
     return models
+
+
+class SimulatedRuns(dict):
+    """Scenario name -> result, simulated on first use and then shared, read-only."""
+
+    def __init__(self, simulate):
+        super().__init__()
+        self._simulate = simulate
+
+    def __missing__(self, name):
+        result = self._simulate(ALL_SCENARIOS[name])
+        data = getattr(result, "data", None)
+        if isinstance(data, np.ndarray):
+            data.flags.writeable = False  # shared by every test: no test may change it
+        self[name] = result
+        return result
+
+
+@pytest.fixture(scope="session")
+def reference_runs():
+    """Every scenario on the reference simulator (default output grid), once per session."""
+    return SimulatedRuns(simulate_reference)
+
+
+@pytest.fixture(scope="session")
+def fmu_runs(models):
+    """Every scenario through the session's FMUs at h = 1 ms, once per session."""
+    return SimulatedRuns(lambda scenario: simulate_fmi(scenario, models))

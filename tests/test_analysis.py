@@ -42,7 +42,6 @@ from cobotfmi import analysis, design
 from cobotfmi.cli import main
 from cobotfmi.core.controller import gains_from_poles
 from cobotfmi.core.errors import CobotValueError, ControllerDesignError
-from cobotfmi.cosim import simulate_fmi
 from cobotfmi.linear import predicted_error
 from cobotfmi.scenarios import PAPER_SCENARIOS, SCENARIOS
 from cobotfmi.simulate import simulate_reference
@@ -54,15 +53,6 @@ POLE_SETS = {
     "complex": (complex(-1.0, 2.0), complex(-1.0, -2.0)),
     "lightly-damped": (complex(-0.2, 3.0), complex(-0.2, -3.0)),
 }
-
-
-@pytest.fixture(scope="session")
-def models(tmp_path_factory):
-    """All FMUs, built once per test session."""
-    from cobotfmi.fmi.build import build_all
-    directory = tmp_path_factory.mktemp("analysis_fmus")
-    build_all(directory, progress=None)
-    return directory
 
 
 # -- design -------------------------------------------------------------------------------
@@ -193,33 +183,28 @@ def test_discrete_poles_of_the_paper_design():
 # -- simulated cobots against the linear design -------------------------------------------
 
 
-@pytest.fixture(scope="module")
-def linearization_checks(models):
-    checks = {}
-    for name in PAPER_SCENARIOS:
-        scenario = SCENARIOS[name]
-        built = scenario.build()
-        d, gain_error = analysis.design_for_scenario(scenario, built)
-        assert gain_error < 1e-12
-        reference = analysis.check_linearization(built, d, simulate_reference(scenario))
-        fmi = analysis.check_linearization(built, d, simulate_fmi(scenario, models),
-                                           step_size=0.001)
-        checks[name] = (d, built, reference, fmi)
-    return checks
+@pytest.fixture(scope="module", params=PAPER_SCENARIOS)
+def linearization(request, reference_runs, fmu_runs):
+    """(design, reference check, FMU check) of a paper scenario, from the session's runs."""
+    scenario = SCENARIOS[request.param]
+    built = scenario.build()
+    d, gain_error = analysis.design_for_scenario(scenario, built)
+    assert gain_error < 1e-12
+    reference = analysis.check_linearization(built, d, reference_runs[scenario.name])
+    fmi = analysis.check_linearization(built, d, fmu_runs[scenario.name], step_size=0.001)
+    return d, reference, fmi
 
 
-@pytest.mark.parametrize("name", PAPER_SCENARIOS)
-def test_reference_simulator_follows_the_linear_design(linearization_checks, name):
-    d, _, reference, _ = linearization_checks[name]
-    assert reference.max_deviation < 1e-7
+def test_decay_rate_fitted_to_the_reference_run_is_the_designed_one(linearization):
+    """(The reference run's deviation from the linear prediction is held to 1e-7 m by
+    test_scenarios.py::test_error_follows_the_designed_linear_dynamics.)"""
+    _, reference, _ = linearization
     assert reference.fit.relative_error < 1e-5
     assert reference.fit.window[1] > 6.0  # the fit spans at least 6 m of path (12 decades)
 
 
-@pytest.mark.parametrize("name", PAPER_SCENARIOS)
-def test_fmu_cosimulation_follows_the_linear_design_within_the_sampling_effect(
-        linearization_checks, name):
-    d, _, _, fmi = linearization_checks[name]
+def test_fmu_cosimulation_follows_the_linear_design_within_the_sampling_effect(linearization):
+    d, _, fmi = linearization
     assert fmi.max_deviation < 1e-3
     allowed = design.pole_shift(d, fmi.path_steps[1])
     assert 0.0 < fmi.fit.relative_error < allowed

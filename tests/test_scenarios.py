@@ -15,15 +15,16 @@ from cobotfmi.linear import predicted_error
 from cobotfmi.scenarios import SCENARIOS
 from cobotfmi.simulate import simulate_reference
 
-from conftest import CART_MODULE
+from conftest import ALL_SCENARIOS
 
-ALL = {**SCENARIOS, **CART_MODULE.SCENARIOS}
+#: Scenarios of redundant cobots, whose CVTs could disagree.
+REDUNDANT = sorted(name for name, scenario in ALL_SCENARIOS.items()
+                   if scenario.build().kinematics.redundant)
 
 
-@pytest.fixture(scope="module", params=sorted(ALL), ids=sorted(ALL))
-def run(request):
-    scenario = ALL[request.param]
-    return scenario, simulate_reference(scenario)
+@pytest.fixture(params=sorted(ALL_SCENARIOS))
+def run(request, reference_runs):
+    return ALL_SCENARIOS[request.param], reference_runs[request.param]
 
 
 def test_distance_falls_1000_times_over_5_units_of_path_length(run):
@@ -42,14 +43,13 @@ def test_error_follows_the_designed_linear_dynamics(run):
     dR = result.vector("dR")
     dR_prime0 = built.T0 - built.path.point(built.s_p0).T * built.s_p_prime0
     predicted = predicted_error(result["s"], dR[0], dR_prime0, k_p, k_d)
-    assert np.max(np.abs(dR - predicted)) < 1e-6 * max(1.0, np.abs(dR[0]).max())
+    # DOP853 at rtol 1e-10: measured <= 9.4e-9 m (jib-line) for |dR(0)| <= 0.76 m
+    assert np.linalg.norm(dR - predicted, axis=1).max() < 1e-7
 
 
-def test_redundant_wheels_keep_agreeing(run):
-    scenario, result = run
-    if not scenario.build().kinematics.redundant:
-        pytest.skip(f"{scenario.name}: not redundant, its CVTs cannot disagree")
-    assert result["wheel_disagreement"].max() < 1e-7
+@pytest.mark.parametrize("name", REDUNDANT)
+def test_redundant_wheels_keep_agreeing(name, reference_runs):
+    assert reference_runs[name]["wheel_disagreement"].max() < 1e-7
 
 
 def test_singularity_is_never_approached(run):

@@ -10,6 +10,7 @@ run SCENARIO ...     run scenarios (names, ``all``, or ``FILE.py:NAME`` for a sc
                      results and figures
 run-system FILE      run a system described in a TOML file with the project's master
 export-system        write the scenarios' system descriptions (TOML) into a directory
+analyze SCENARIO ... check the outer-loop design against simulations (python-control)
 """
 
 import argparse
@@ -20,7 +21,7 @@ from .core.errors import CobotValueError
 
 
 #: Modules that add sub-commands through a ``register_cli(subparsers)`` function.
-OPTIONAL_COMMANDS = ("analysis", "ssp")
+OPTIONAL_COMMANDS = ("ssp",)
 
 
 def resolve_scenarios(names):
@@ -147,6 +148,54 @@ def command_run(args):
     return 0
 
 
+def command_analyze(args):
+    """``cobot-fmi analyze``: write SCENARIO-analysis.md and figures for each scenario."""
+    from .analysis import analyze_scenario, write_report
+    from .cosim import fmu_names
+    from .master import SimulationError
+
+    scenarios = resolve_scenarios(args.scenarios)
+    models = Path(args.models)
+    needed = {"Operator.fmu"}.union(*(fmu_names(s.architecture) for s in scenarios))
+    if not all((models / name).is_file() for name in needed):
+        from .fmi.build import build_all
+        print(f"cobot-fmi analyze: FMUs missing in {models}; building them there", file=sys.stderr)
+        build_all(models, progress=None)
+    progress = (lambda message: print(message, file=sys.stderr)) if args.verbose else None
+    for scenario in scenarios:
+        try:
+            analysis = analyze_scenario(scenario, models, step_size=args.step, progress=progress)
+        except SimulationError as error:
+            print(f"cobot-fmi: error: {scenario.name}: {error}", file=sys.stderr)
+            return 1
+        report = write_report(analysis, args.out)
+        prediction = analysis.prediction
+        fmi = analysis.checks[1]
+        print(f"{scenario.name}: wrote {report}; FMI (h = {args.step:g} s) max |dR - linear| = "
+              f"{fmi.max_deviation:.3g} m, decay rate {fmi.fit.decay_rate:.4g} vs "
+              f"{fmi.fit.design_decay_rate:.4g} 1/m designed; stable for Delta s < "
+              f"{prediction.governing_limit:.3g} m ({prediction.governing_loop})")
+    return 0
+
+
+def _add_analyze(sub):
+    p = sub.add_parser(
+        "analyze", help="check the outer-loop design against simulations (python-control)",
+        description="Design the outer loop with python-control, compare the reference simulator "
+                    "and the FMU co-simulation with the linear prediction, and predict and measure "
+                    "the effect of the communication step. Writes DIR/SCENARIO-analysis.md and PNG "
+                    "figures.")
+    p.add_argument("scenarios", nargs="+", metavar="SCENARIO",
+                   help="a scenario name, 'all', or FILE.py:NAME")
+    p.add_argument("--out", default="results", help="output directory (default: results)")
+    p.add_argument("--models", default="models",
+                   help="directory with the FMUs; built there if missing (default: models)")
+    p.add_argument("--step", type=float, default=0.001,
+                   help="communication step h (s) of the co-simulation (default: 0.001)")
+    p.add_argument("--verbose", action="store_true", help="report progress on stderr")
+    p.set_defaults(func=command_analyze)
+
+
 def build_parser():
     parser = argparse.ArgumentParser(
         prog="cobot-fmi",
@@ -184,6 +233,7 @@ def build_parser():
     p.add_argument("--out", default="scenarios", help="output directory (default: scenarios)")
     p.add_argument("--step", type=float, default=0.001, help="communication step in s")
     p.set_defaults(func=command_export_system)
+    _add_analyze(sub)
     for module in OPTIONAL_COMMANDS:
         try:
             register = __import__(f"cobotfmi.{module}", fromlist=["register_cli"]).register_cli
