@@ -296,11 +296,6 @@ def test_analyze_cli_builds_missing_fmus_and_writes_the_report(tmp_path, capsys,
     assert "jib-circle: wrote" in captured.out
 
 
-def test_analyze_unknown_scenario_is_a_clear_error(tmp_path, capsys):
-    assert main(["analyze", "jib-spiral", "--out", str(tmp_path)]) == 2
-    assert "unknown scenario 'jib-spiral'" in capsys.readouterr().err
-
-
 def test_scenario_variants_run_with_other_poles():
     """A replaced pole set flows through scenario, FMUs and analysis alike."""
     scenario = dataclasses.replace(SCENARIOS["jib-circle"], poles=(complex(-1.5, 1.0),

@@ -22,8 +22,9 @@ def test_run_writes_the_simulated_csv_and_figures(tmp_path, models, fmu_runs):
         assert (tmp_path / f"jib-circle-{kind}.png").stat().st_size > 10_000
 
 
-def test_unknown_scenario_is_a_clear_error(tmp_path, capsys):
-    assert main(["run", "jib-spiral", "--out", str(tmp_path)]) == 2
+@pytest.mark.parametrize("command", ["run", "analyze"])
+def test_unknown_scenario_is_a_clear_error(command, tmp_path, capsys):
+    assert main([command, "jib-spiral", "--out", str(tmp_path)]) == 2
     assert "unknown scenario 'jib-spiral'" in capsys.readouterr().err
 
 

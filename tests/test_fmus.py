@@ -104,10 +104,9 @@ def test_parameters_state_their_ranges(models):
     assert jib["R[1]"].unit == "m" and variables("ScooterCobot.fmu")["R[3]"].unit == "rad"
 
 
-@pytest.fixture(scope="module", params=PAPER_SCENARIOS)
-def paper_run(request, models):
-    scenario = SCENARIOS[request.param]
-    return scenario, simulate_fmi(scenario, models), simulate_reference(scenario)
+@pytest.fixture(params=PAPER_SCENARIOS)
+def paper_run(request, fmu_runs, reference_runs):
+    return SCENARIOS[request.param], fmu_runs[request.param], reference_runs[request.param]
 
 
 def test_cosimulation_stays_within_a_millimetre_of_the_reference(paper_run):
@@ -120,13 +119,13 @@ def test_cosimulation_stays_within_a_millimetre_of_the_reference(paper_run):
     assert fmi.columns[:3 + n] == reference.columns[:3 + n]
 
 
-def test_deviation_shrinks_in_proportion_to_the_step(models):
+def test_deviation_shrinks_in_proportion_to_the_step(models, fmu_runs, reference_runs):
     """The controller holds its steering rates over a step: first order in h."""
     scenario = SCENARIOS["jib-circle"]
-    reference = simulate_reference(scenario)
+    reference = reference_runs["jib-circle"]
     deviations = []
     for h in (0.004, 0.002, 0.001):
-        result = simulate_fmi(scenario, models, step_size=h)
+        result = simulate_fmi(scenario, models, step_size=h) if h != 0.001 else fmu_runs[scenario.name]
         R_ref = np.array([np.interp(result.time, reference.time, reference[f"R[{k}]"])
                           for k in (1, 2)]).T
         deviations.append(np.abs(result.vector("R") - R_ref).max())

@@ -28,7 +28,6 @@ from cobotfmi.cli import main
 from cobotfmi.cosim import RECORDED, scenario_system
 from cobotfmi.master import run_system
 from cobotfmi.scenarios import PAPER_SCENARIOS, SCENARIOS
-from cobotfmi.simulate import simulate_reference
 from cobotfmi.ssp import (SSP_NAMESPACES, export_ssp, run_ssp_fmpy, run_ssp_libcosim, run_stepped,
                           ssp_experiment, ssp_system, validate_ssp)
 
@@ -65,8 +64,8 @@ def lean_ssp_files(fmus, ssp_dir):
 
 
 @pytest.fixture(scope="module")
-def references():
-    return {name: simulate_reference(SCENARIOS[name]) for name in PAPER_SCENARIOS}
+def references(reference_runs):
+    return {name: reference_runs[name] for name in PAPER_SCENARIOS}
 
 
 @pytest.fixture(scope="module")

@@ -1,34 +1,13 @@
 """Outer-loop design with python-control, continuous and sampled in path length.
 
-Feedback linearisation (paper section III, eqs. 36-40) leaves the error
-y = dR in R^n obeying the decoupled double-integrator chain y'' = nu, where a prime
-is d/ds with s the cobot's travelled path length (m). With the state
-x = [dR; dR'] (2n states, m and 1) and the input nu (n inputs, 1/m)
+Places the poles of the linearised error chain y'' = nu (eq. 40; derivatives d/ds,
+s the travelled path length) with python-control (:func:`design_outer_loop`), and
+predicts what a zero-order hold of the controller's output over Delta s = s_dot h does
+to that loop and to the CVT agreement loop of redundant cobots
+(:func:`predict_sampled_data`). Design notes: ``docs/analysis.md``.
 
-    x' = A x + B nu,    A = [[0, I], [0, 0]],    B = [[0], [I]],
-
-and the outer loop nu = -K x. This module
-
-* places the poles of that chain with python-control (:func:`design_outer_loop`),
-  giving K = [k_p I, k_d I]; :func:`cobotfmi.core.controller.gains_from_poles` is
-  the closed form that runs inside the controller FMUs (which may import only
-  numpy), and the tests check that the two agree;
-* predicts what sampling does to the loop. The controller FMU samples R and phi at
-  every communication point and holds its steering rates (and so, to first order,
-  its command U of eq. 39) for one communication step h: a zero-order hold over
-  Delta s = s_dot h of path length. :func:`sampled_poles` discretises the chain with
-  ``control.c2d(plant, Delta_s, 'zoh')`` and returns the eigenvalues z of
-  Phi - Gamma K; :func:`predict_sampled_data` finds the largest Delta s with
-  spectral radius below 1 and the Delta s at which the poles mapped back to the
-  s-plane, log(z) / Delta s, move more than a given fraction from the design;
-* does the same for the low-level agreement loop of redundant cobots
-  (:class:`~cobotfmi.core.loop.SteeringController`): each steering angle is driven
-  towards the consensus at ``agreement_gain`` per unit path length, a first-order
-  loop e' = -g e whose zero-order-hold pole is z = 1 - g Delta s.
-
-Units: poles and decay rates are per unit path length (1/m), k_p in 1/m^2, k_d in
-1/m, Delta s in m. Everything here runs on the host only (python-control is never
-imported by an FMU).
+Units: poles and decay rates per unit path length (1/m), k_p in 1/m^2, k_d in 1/m,
+Delta s in m. Host only: no FMU imports python-control.
 """
 
 import math
@@ -277,54 +256,17 @@ def design_outer_loop(poles=None, damping=None, natural_rate=None, n=2, method="
     (4.0, 4.0)
     """
     n = _check_dimension(n)
-    if poles is not None and (damping is not None or natural_rate is not None):
-        raise ControllerDesignError(
-            "give either poles or (damping, natural_rate), not both: got poles="
-            f"{poles!r}, damping={damping!r}, natural_rate={natural_rate!r}")
-    if poles is None:
-        if damping is None and natural_rate is None:
-            raise ControllerDesignError(
-                "give the desired poles (1/m) or a damping ratio and a natural rate (1/m)")
-        if damping is None or natural_rate is None:
-            raise ControllerDesignError(
-                f"damping and natural_rate go together; got damping={damping!r}, "
-                f"natural_rate={natural_rate!r}")
-        pair = poles_from_damping(damping, natural_rate)
-    else:
-        pair = check_pole_pair(poles)
+    pair = _desired_pair(poles, damping, natural_rate)
     plant = double_integrator_chain(n)
-    axis = double_integrator_chain(1)
     if method == "acker":
-        axis_gain = np.real(np.asarray(control.acker(axis.A, axis.B, list(pair)), dtype=complex))
-        axis_gain = np.asarray(axis_gain, dtype=float).reshape(1, 2)
+        axis_gain = _acker_gain(pair)
         K = np.kron(axis_gain, np.eye(n))
     elif method == "place":
-        if _is_repeated(pair):
-            raise ControllerDesignError(
-                f"control.place cannot place the pole {_format_pole(pair[0])} {2 * n} times "
-                f"with only rank(B) = {n} inputs (a double pole per axis); use method='acker'")
-        with warnings.catch_warnings():
-            # scipy's YT algorithm warns when it cannot further improve the robustness of
-            # the eigenvector choice; the poles are placed regardless and checked below.
-            warnings.filterwarnings("ignore", message="Convergence was not reached")
-            K = np.asarray(control.place(plant.A, plant.B, list(pair) * n), dtype=float)
-        k_p = float(np.mean(np.diag(K[:, :n])))
-        k_d = float(np.mean(np.diag(K[:, n:])))
-        axis_gain = np.array([[k_p, k_d]])
-        structured = np.kron(axis_gain, np.eye(n))
-        if np.abs(K - structured).max() > 1e-9 * max(1.0, np.abs(K).max()):
-            raise ControllerDesignError(
-                f"control.place returned a coupled gain that is not [k_p I, k_d I]:\n{K}\n"
-                "the controller FMUs implement only scalar k_p, k_d; use method='acker'")
+        K, axis_gain = _place_gain(plant, pair, n)
     else:
         raise ControllerDesignError(f"method must be 'acker' or 'place', got {method!r}")
     k_p, k_d = float(axis_gain[0, 0]), float(axis_gain[0, 1])
-    A_cl = plant.A - plant.B @ K
-    C_y = np.hstack([np.eye(n), np.zeros((n, n))])
-    closed_loop = control.ss(A_cl, plant.B, C_y, np.zeros((n, n)), states=plant.state_labels,
-                             inputs=[f"w[{k}]" for k in range(1, n + 1)],
-                             outputs=[f"dR[{k}]" for k in range(1, n + 1)],
-                             name=f"outer_loop_{n}")
+    closed_loop = _closed_loop(plant, K, n)
     placed = np.asarray(control.poles(closed_loop), dtype=complex)
     error = float(relative_pole_errors(placed, list(pair) * n).max())
     if error > POLE_TOLERANCE:
@@ -333,6 +275,63 @@ def design_outer_loop(poles=None, damping=None, natural_rate=None, n=2, method="
             f"{_format_poles(pair)} (x {n}) by {error:.3g} (relative), more than {POLE_TOLERANCE}")
     return OuterLoopDesign(pair, n, K, k_p, k_d, axis_gain, plant, closed_loop, placed, error,
                            method)
+
+
+def _desired_pair(poles, damping, natural_rate):
+    """The pole pair (1/m) from ``poles`` or from ``damping`` and ``natural_rate``."""
+    if poles is not None and (damping is not None or natural_rate is not None):
+        raise ControllerDesignError(
+            "give either poles or (damping, natural_rate), not both: got poles="
+            f"{poles!r}, damping={damping!r}, natural_rate={natural_rate!r}")
+    if poles is not None:
+        return check_pole_pair(poles)
+    if damping is None and natural_rate is None:
+        raise ControllerDesignError(
+            "give the desired poles (1/m) or a damping ratio and a natural rate (1/m)")
+    if damping is None or natural_rate is None:
+        raise ControllerDesignError(
+            f"damping and natural_rate go together; got damping={damping!r}, "
+            f"natural_rate={natural_rate!r}")
+    return poles_from_damping(damping, natural_rate)
+
+
+def _acker_gain(pair):
+    """[k_p, k_d] of one axis by ``control.acker`` (shape (1, 2))."""
+    axis = double_integrator_chain(1)
+    axis_gain = np.real(np.asarray(control.acker(axis.A, axis.B, list(pair)), dtype=complex))
+    return np.asarray(axis_gain, dtype=float).reshape(1, 2)
+
+
+def _place_gain(plant, pair, n):
+    """K of the whole 2n-state chain by ``control.place``, and its [k_p, k_d]."""
+    if _is_repeated(pair):
+        raise ControllerDesignError(
+            f"control.place cannot place the pole {_format_pole(pair[0])} {2 * n} times "
+            f"with only rank(B) = {n} inputs (a double pole per axis); use method='acker'")
+    with warnings.catch_warnings():
+        # scipy's YT algorithm warns when it cannot further improve the robustness of
+        # the eigenvector choice; the poles are placed regardless and checked after.
+        warnings.filterwarnings("ignore", message="Convergence was not reached")
+        K = np.asarray(control.place(plant.A, plant.B, list(pair) * n), dtype=float)
+    k_p = float(np.mean(np.diag(K[:, :n])))
+    k_d = float(np.mean(np.diag(K[:, n:])))
+    axis_gain = np.array([[k_p, k_d]])
+    structured = np.kron(axis_gain, np.eye(n))
+    if np.abs(K - structured).max() > 1e-9 * max(1.0, np.abs(K).max()):
+        raise ControllerDesignError(
+            f"control.place returned a coupled gain that is not [k_p I, k_d I]:\n{K}\n"
+            "the controller FMUs implement only scalar k_p, k_d; use method='acker'")
+    return K, axis_gain
+
+
+def _closed_loop(plant, K, n):
+    """x' = (A - B K) x + B w, y = dR, as a python-control model."""
+    A_cl = plant.A - plant.B @ K
+    C_y = np.hstack([np.eye(n), np.zeros((n, n))])
+    return control.ss(A_cl, plant.B, C_y, np.zeros((n, n)), states=plant.state_labels,
+                      inputs=[f"w[{k}]" for k in range(1, n + 1)],
+                      outputs=[f"dR[{k}]" for k in range(1, n + 1)],
+                      name=f"outer_loop_{n}")
 
 
 # -- sampled data -----------------------------------------------------------------------

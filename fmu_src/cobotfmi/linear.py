@@ -4,7 +4,7 @@ With y = dR and y'' = nu = -k_p y - k_d y' (derivatives with respect to the cobo
 path length s), each axis obeys x' = A x with x = [y, y'] and
 A = [[0, 1], [-k_p, -k_d]], so x(s) = expm(A s) x(0). This module evaluates that
 prediction in closed form with numpy (python-control designs and checks the same
-loop in :mod:`cobotfmi.analysis`).
+loop in :mod:`cobotfmi.design`).
 """
 
 import numpy as np

@@ -13,7 +13,30 @@ from .step_stability import measure_step, near_path_scenario
 
 @dataclass
 class ScenarioAnalysis:
-    """Everything :func:`write_report` reports for one scenario."""
+    """Everything :func:`~cobotfmi.analysis.report.write_report` reports for one scenario.
+
+    Attributes
+    ----------
+    scenario, built : Scenario, BuiltScenario
+    design : OuterLoopDesign
+    gain_error : float
+        python-control's K against ``gains_from_poles`` (relative, 1).
+    prediction : SampledDataPrediction
+    checks : list of LinearizationCheck
+        The reference run's, then the FMU co-simulation's.
+    step_size : float
+        h (s) of that co-simulation.
+    scenario_path_steps : (float, float)
+        Smallest and largest Delta s of the scenario at h (m).
+    stability_runs, shift_runs : list of (float, StepMeasurement)
+        Near-path runs at multiples of the stability and of the pole-shift limit.
+    boundary_runs : list of StepMeasurement
+        The bisection's runs; ``measured_boundary`` (m) the bracket they leave.
+    offset, path_length : float
+        |dR(0)| and path length of the near-path runs (m).
+    wall_time : float
+        Time taken by :func:`analyze_scenario` (s).
+    """
 
     scenario: object
     built: object
