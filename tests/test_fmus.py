@@ -13,6 +13,9 @@ from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
 from cobotfmi.cli import main
+from cobotfmi.cobots import JIB
+from cobotfmi.core.components import PlantComponent
+from cobotfmi.fmi import plant_slave
 from cobotfmi.cosim import simulate_fmi, system_toml
 from cobotfmi.scenarios import PAPER_SCENARIOS, SCENARIOS
 from cobotfmi.simulate import simulate_reference
@@ -104,10 +107,9 @@ def test_parameters_state_their_ranges(models):
     assert jib["R[1]"].unit == "m" and variables("ScooterCobot.fmu")["R[3]"].unit == "rad"
 
 
-@pytest.fixture(scope="module", params=PAPER_SCENARIOS)
-def paper_run(request, models):
-    scenario = SCENARIOS[request.param]
-    return scenario, simulate_fmi(scenario, models), simulate_reference(scenario)
+@pytest.fixture(params=PAPER_SCENARIOS)
+def paper_run(request, fmu_runs, reference_runs):
+    return SCENARIOS[request.param], fmu_runs[request.param], reference_runs[request.param]
 
 
 def test_cosimulation_stays_within_a_millimetre_of_the_reference(paper_run):
@@ -120,13 +122,13 @@ def test_cosimulation_stays_within_a_millimetre_of_the_reference(paper_run):
     assert fmi.columns[:3 + n] == reference.columns[:3 + n]
 
 
-def test_deviation_shrinks_in_proportion_to_the_step(models):
+def test_deviation_shrinks_in_proportion_to_the_step(models, fmu_runs, reference_runs):
     """The controller holds its steering rates over a step: first order in h."""
     scenario = SCENARIOS["jib-circle"]
-    reference = simulate_reference(scenario)
+    reference = reference_runs["jib-circle"]
     deviations = []
     for h in (0.004, 0.002, 0.001):
-        result = simulate_fmi(scenario, models, step_size=h)
+        result = simulate_fmi(scenario, models, step_size=h) if h != 0.001 else fmu_runs[scenario.name]
         R_ref = np.array([np.interp(result.time, reference.time, reference[f"R[{k}]"])
                           for k in (1, 2)]).T
         deviations.append(np.abs(result.vector("R") - R_ref).max())
@@ -188,3 +190,48 @@ def test_cosimulation_through_an_operator_reversal(models):
     # in h (2.2e-3 at 2 ms, 5.6e-4 at 0.5 ms), so this run is held to 2e-3.
     assert np.abs(fmi.vector("R") - reference.vector("R")).max() < 2e-3
     assert fmi["path_distance"][-1] < 1e-5
+
+
+class _JibPlant(plant_slave.CobotPlantSlave):
+    """The Jib plant slave, in-process (no FMI)."""
+
+    MAPS = JIB.maps()
+
+
+def _vr(slave, name):
+    return next(v.value_reference for v in slave.vars.values() if v.name == name)
+
+
+def test_plant_builds_its_core_objects_once_per_initialisation(monkeypatch):
+    built = []
+
+    def counting(*args):
+        built.append(args)
+        return PlantComponent(*args)
+
+    monkeypatch.setattr(plant_slave, "PlantComponent", counting)
+    slave = _JibPlant(instance_name="plant")
+    slave.set_real([_vr(slave, "R_start[1]"), _vr(slave, "R_start[2]")], [1.5, 0.5])
+    slave.setup_experiment(0.0, 1.0, None)
+    slave.enter_initialization_mode()
+    slave.exit_initialization_mode()
+    assert len(built) == 1 and slave.error_message is None
+    np.testing.assert_array_equal(slave.R, [1.5, 0.5])
+
+
+def test_plant_rebuilds_for_a_parameter_set_in_initialisation_mode(monkeypatch):
+    built = []
+
+    def counting(*args):
+        built.append(args)
+        return PlantComponent(*args)
+
+    monkeypatch.setattr(plant_slave, "PlantComponent", counting)
+    slave = _JibPlant(instance_name="plant")
+    slave.setup_experiment(0.0, 1.0, None)
+    slave.enter_initialization_mode()
+    np.testing.assert_array_equal(slave.R, [1.0, 0.0])  # the default start, readable now
+    slave.set_real([_vr(slave, "R_start[1]")], [2.0])
+    slave.exit_initialization_mode()
+    assert len(built) == 2 and slave.error_message is None
+    np.testing.assert_array_equal(slave.R, [2.0, 0.0])

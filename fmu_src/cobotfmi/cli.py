@@ -23,7 +23,7 @@ from .analysis import analyze_scenario, write_report
 from .architecture import load_architecture
 from .cobots import ARCHITECTURES
 from .core.errors import CobotValueError
-from .cosim import RECORDED, SimulationError, ensure_fmus, fmus_present, run_system, simulate_fmi, system_toml
+from .cosim import RECORDED, SimulationError, fmus_present, run_system, simulate_fmi, system_toml
 from .fmi import build
 from .plots import scenario_figures
 from .scenarios import SCENARIOS, get_scenario
@@ -68,6 +68,12 @@ def _architectures(files):
         architecture, _ = load_architecture(file)
         architectures[architecture.name] = architecture
     return list(architectures.values())
+
+
+def ensure_fmus(scenarios, models):
+    """Build the FMUs the scenarios need into ``models`` if any is missing or stale."""
+    build.ensure_fmus([s.architecture for s in scenarios], models,
+                      progress=lambda message: print(f"cobot-fmi: {message}", file=sys.stderr))
 
 
 def command_build(args):

@@ -15,13 +15,10 @@ map a scenario to FMU parameter values.
 """
 
 import math
-import sys
 from pathlib import Path
 
-
-from ..core.errors import CobotValueError
-from ..fmi import build
-from ..fmi.slaves import format_numbers, format_points
+from ..core import parameters as fmu_parameters
+from ..fmi.build import fmu_names
 from ..results import recorded_variables, renamed_columns
 from .description import SystemDescription
 from .engine import run_system
@@ -30,92 +27,21 @@ from .engine import run_system
 RECORDED = recorded_variables()
 
 
-def fmu_names(architecture):
-    """File names of an architecture's plant and controller FMUs."""
-    return f"{architecture.name}Cobot.fmu", f"{architecture.name}Controller.fmu"
-
-
 def fmus_present(models_dir, architecture):
     """Whether ``models_dir`` holds the Operator FMU and an architecture's Cobot and Controller FMUs."""
     return all((Path(models_dir) / name).is_file() for name in ("Operator.fmu",) + fmu_names(architecture))
 
 
-def ensure_fmus(scenarios, models):
-    """Build the FMUs the scenarios need into ``models`` if any is missing or stale."""
-    models = Path(models)
-    needed = {}
-    for scenario in scenarios:
-        needed[scenario.architecture.name] = scenario.architecture
-    package = Path(__file__).resolve().parent.parent
-    sources = sorted((package / "core").glob("*.py")) + sorted((package / "fmi").glob("*.py"))
-    newest_source = max(p.stat().st_mtime for p in sources)
-    missing = []
-    for architecture in needed.values():
-        for name in (*fmu_names(architecture), "Operator.fmu"):
-            fmu = models / name
-            if not fmu.is_file() or fmu.stat().st_mtime < newest_source:
-                missing.append(architecture)
-                break
-    if missing:
-        print(f"cobot-fmi: building FMUs into {models} for {[a.name for a in missing]}", file=sys.stderr)
-        build.build_all(models, missing, progress=None)
-
-
 def controller_parameters(scenario, built):
     """The Controller FMU's parameter values for a scenario."""
-    kin = built.kinematics
-    n = kin.n
-    params = dict(zip(kin.parameter_names, kin.parameters))
-    path = dict(scenario.path)
-    kind = path["type"]
-    params["path_type"] = kind
-    if kind == "line":
-        params["path_point"] = [float(x) for x in path["point"]]
-        params["path_direction"] = [float(x) for x in path["direction"]]
-    elif kind in ("circle", "helix"):
-        params["path_center"] = [float(x) for x in path["center"]]
-        params["path_radius"] = float(path["radius"])
-        if kind == "helix":
-            params["path_rise_per_radian"] = float(path["rise_per_radian"])
-        for k in (1, 2, 3):
-            if f"axis{k}" in path:
-                params[f"path_axis{k}"] = [float(x) for x in path[f"axis{k}"]]
-    elif kind == "spline":
-        params["path_waypoints"] = format_points(path["waypoints"])
-        params["path_closed"] = bool(path.get("closed", False))
-    poles = [complex(p) for p in scenario.poles]
-    for i, pole in enumerate(poles, start=1):
-        params[f"pole_{i}_real"] = pole.real
-        params[f"pole_{i}_imag"] = pole.imag
-    params["s_p_start_closest"] = scenario.s_p0 is None
-    params["s_p_start"] = float(built.s_p0)
-    params["s_p_prime_start_from_tangent"] = scenario.s_p_prime0 is None
-    params["s_p_prime_start"] = float(built.s_p_prime0)
-    params["agreement_gain"] = float(scenario.agreement_gain)
-    params["steering_rate_limit"] = (0.0 if math.isinf(scenario.steering_rate_limit)
-                                     else float(scenario.steering_rate_limit))
-    params["singularity_threshold"] = float(scenario.singularity_threshold)
-    dimension = len(params.get("path_point", params.get("path_center", [0] * n)))
-    if dimension != n:
-        raise CobotValueError(f"{scenario.name}: the path has {dimension} coordinates; the "
-                              f"{scenario.architecture.name} cobot's configuration has {n}")
-    return params
+    return fmu_parameters.controller_parameters(
+        fmu_parameters.architecture_parameters(built.kinematics), scenario.controller_settings(),
+        (built.s_p0, built.s_p_prime0))
 
 
 def operator_parameters(spec):
     """The Operator FMU's parameter values for an operator specification."""
-    spec = dict(spec)
-    kind = spec.pop("type")
-    if kind == "constant":
-        return {"profile": "constant", "speed": float(spec.get("speed", 1.0))}
-    if kind == "ramp":
-        names = {"low": "ramp_low", "high": "ramp_high", "peak_time": "ramp_peak_time",
-                 "end_time": "ramp_end_time"}
-        return {"profile": "ramp", **{names[k]: float(v) for k, v in spec.items()}}
-    if kind == "table":
-        return {"profile": "table", "table_times": format_numbers(spec["times"]),
-                "table_speeds": format_numbers(spec["speeds"])}
-    raise ValueError(f"unknown operator type {kind!r}")
+    return fmu_parameters.operator_parameters(spec)
 
 
 def scenario_system(scenario, step_size=0.001, output_interval=None, models_dir=None):

@@ -16,7 +16,7 @@ from fmpy import read_model_description
 
 from .. import __version__
 from ..cosim import Engine, System, scenario_system
-from ..cosim.scenario_system import ensure_fmus
+from ..fmi.build import ensure_fmus
 from ..fmi.slavebase import format_real
 from ..scenarios import get_scenario
 from .archive import _OSP, _SSC, _SSD, _SSV, OSP_ANNOTATION, SSD_NAME, SspError
@@ -326,6 +326,6 @@ def export_ssp(scenario, out_dir, models_dir=None, step_size=0.001, connectors="
     with contextlib.ExitStack() as stack:
         if models_dir is None:
             models_dir = stack.enter_context(tempfile.TemporaryDirectory(prefix="cobotfmi-ssp-"))
-        ensure_fmus([scenario], models_dir)
+        ensure_fmus([scenario.architecture], models_dir)
         description = scenario_system(scenario, step_size, None, models_dir)
         return write_ssp(description, target, models_dir, connectors, input_start_values)
