@@ -8,18 +8,20 @@ BASE_SRC=${BASE_SRC:-/work/main/fmu_src}; NEW_SRC=${NEW_SRC:-$(pwd)/fmu_src}
 MODELS=${MODELS:-/tmp/base_models}; BASE_RESULTS=${BASE_RESULTS:-/tmp/base_results}
 SCEN=$(dirname "$NEW_SRC")/scenarios
 OUT=${OUT:-/tmp/engine_cmp}; rm -rf $OUT; mkdir -p $OUT/base $OUT/new
+# each tree gets its own copy of the FMUs (a tree rebuilds those it finds stale; MODELS stays untouched)
+cp -r "$MODELS" $OUT/models_base; cp -r "$MODELS" $OUT/models_new
 for tree in base new; do
   if [ $tree = base ]; then SRC=$BASE_SRC; else SRC=$NEW_SRC; fi
   export PYTHONPATH=$SRC
   for f in $SCEN/*.toml; do
-    python -m cobotfmi.cli run-system $f --models $MODELS --out $OUT/$tree/system --quiet > /dev/null
+    python -m cobotfmi.cli run-system $f --models $OUT/models_$tree --out $OUT/$tree/system --quiet > /dev/null
   done
   python -m cobotfmi.cli export-system all --out $OUT/$tree/toml > /dev/null
-  python -m cobotfmi.cli export-ssp jib-line scooter-helix --models $MODELS --out $OUT/$tree/ssp > /dev/null
+  python -m cobotfmi.cli export-ssp jib-line scooter-helix --models $OUT/models_$tree --out $OUT/$tree/ssp > /dev/null
   for e in fmpy libcosim; do
     python -m cobotfmi.cli run-ssp $OUT/$tree/ssp/jib-line.ssp --engine $e --out $OUT/$tree/sspruns > /dev/null
   done
-  python - $OUT/$tree $MODELS <<'PY'
+  python - $OUT/$tree $OUT/models_$tree <<'PY'
 import sys, numpy as np
 from cobotfmi.cosim import simulate_fmi
 from cobotfmi.simulate import simulate_reference
@@ -83,7 +85,7 @@ for f in sorted(glob.glob(f"{out}/base/ssp-*.npy")):
     print(n, "columns same" if same else "COLUMNS DIFFER", "bit-identical" if np.array_equal(a, b) else f"max diff {np.abs(a-b).max():.3g}")
 PY
 echo "== cobot-fmi run all vs $BASE_RESULTS (new CSV reformatted with %.12g)"
-python -m cobotfmi.cli run all --models $MODELS --out $OUT/new/runall --no-figures --quiet > /dev/null
+python -m cobotfmi.cli run all --models $OUT/models_new --out $OUT/new/runall --no-figures --quiet > /dev/null
 python -m cobotfmi.cli run all --engine reference --out $OUT/new/runref --no-figures --quiet > /dev/null
 python - $OUT $BASE_RESULTS <<'PY'
 import sys, glob, os, numpy as np
