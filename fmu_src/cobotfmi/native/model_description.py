@@ -1,0 +1,278 @@
+"""The native FMUs' interface, taken from the pythonfmu slaves' own declarations.
+
+The variables of a native FMU (names, value references, types, units, causalities,
+variabilities, initial, start, min/max, descriptions), its UnitDefinitions,
+LogCategories, ModelStructure and DefaultExperiment are those of the pythonfmu FMU of
+the same role and architecture: :func:`pythonfmu_description` instantiates the slave
+class of :mod:`cobotfmi.fmi.slaves` in this process, exactly as the generated slave
+script of :mod:`cobotfmi.fmi.build` declares it, and takes its ``to_xml()``.
+:func:`native_description` changes only what must differ (GUID, generation tool and
+date, ``needsExecutionTool="false"``, ``canBeInstantiatedOnlyOncePerProcess="false"``,
+``SourceFiles``). :func:`config_header` and :func:`variables_header` print the same
+variable set as C for the generic FMI layer (runtime/fmi2_functions.c) and the role
+models (the ``config.h`` contract of NATIVE_CONTRACT.md).
+
+Build time only (imports pythonfmu through the slaves).
+"""
+
+from __future__ import annotations
+
+import datetime
+import math
+import re
+from dataclasses import dataclass
+from typing import Optional
+from xml.etree import ElementTree as ET
+
+__all__ = ["ROLES", "Variable", "slave_class", "pythonfmu_description", "variables_of",
+           "native_description", "config_header", "variables_header", "c_name"]
+
+#: role -> (slave class in cobotfmi.fmi.slaves, model identifier suffix, title)
+ROLES = {
+    "cobot": ("CobotPlantSlave", "Cobot", "cobot plant"),
+    "controller": ("ControllerSlave", "Controller", "path-following controller"),
+    "operator": ("OperatorSlave", "", "human operator model"),
+}
+
+GENERATION_TOOL = "cobotfmi native (C99, libc and libm only)"
+
+#: FMI 2.0 default ``initial`` per (causality, variability), section 2.2.7.
+_DEFAULT_INITIAL = {
+    ("parameter", "fixed"): "exact", ("parameter", "tunable"): "exact",
+    ("calculatedParameter", "fixed"): "calculated", ("calculatedParameter", "tunable"): "calculated",
+    ("output", "constant"): "exact", ("output", "discrete"): "calculated",
+    ("output", "continuous"): "calculated", ("local", "constant"): "exact",
+    ("local", "fixed"): "calculated", ("local", "tunable"): "calculated",
+    ("local", "discrete"): "calculated", ("local", "continuous"): "calculated",
+}
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One ScalarVariable of the FMU, as the C layer needs it."""
+
+    name: str
+    value_reference: int
+    type: str                     # Real, Integer, Boolean, String
+    causality: str
+    variability: str
+    initial: Optional[str]        # exact, approx, calculated or None (inputs)
+    start: object                 # float, int, bool, str or None
+    min: Optional[float]
+    max: Optional[float]
+    unit: str
+    index: int                    # dense index within its type
+
+
+def model_identifier(role, architecture=None):
+    """``Operator``, ``<Name>Cobot`` or ``<Name>Controller``."""
+    if role == "operator":
+        return "Operator"
+    return f"{architecture.name}{ROLES[role][1]}"
+
+
+def slave_class(role, architecture=None):
+    """The pythonfmu slave class of a role, bound to the architecture's maps.
+
+    The same class :mod:`cobotfmi.fmi.build` writes into its slave script: its name is
+    the model identifier and its docstring gives the modelDescription's description.
+    """
+    from ..fmi import slaves
+    base_name, _, title = ROLES[role]
+    base = getattr(slaves, base_name)
+    name = model_identifier(role, architecture)
+    if role == "operator":
+        return type(name, (base,), {"__doc__": "Human operator: the path speed s_dot(t).",
+                                    "__module__": __name__})
+    doc = f"{architecture.name} {title}: " + base.__doc__.strip().splitlines()[0]
+    return type(name, (base,), {"__doc__": doc, "MAPS": architecture.maps(), "__module__": __name__})
+
+
+def pythonfmu_description(role, architecture=None):
+    """The ``fmiModelDescription`` element the pythonfmu FMU of this role carries."""
+    cls = slave_class(role, architecture)
+    instance = cls(instance_name="cobotfmi-native-build", resources=None)
+    return instance.to_xml()
+
+
+def _number(text):
+    return None if text is None else float(text)
+
+
+def variables_of(root):
+    """The ScalarVariables of a model description as :class:`Variable`, in vr order.
+
+    Raises
+    ------
+    ValueError
+        If the value references are not 0, 1, ..., n-1 in document order (the C
+        layer indexes its variable table by value reference).
+    """
+    variables, counts = [], {"Real": 0, "Integer": 0, "Boolean": 0, "String": 0}
+    for position, sv in enumerate(root.find("ModelVariables")):
+        typed = next(iter(sv))
+        vr = int(sv.get("valueReference"))
+        if vr != position:
+            raise ValueError(f"variable {sv.get('name')!r} has value reference {vr}, expected "
+                             f"{position}: the native layer needs dense value references")
+        causality = sv.get("causality", "local")
+        variability = sv.get("variability", "continuous")
+        initial = sv.get("initial") or _DEFAULT_INITIAL.get((causality, variability))
+        kind = typed.tag
+        raw = typed.get("start")
+        if raw is None:
+            start = None
+        elif kind == "Real":
+            start = float(raw)
+        elif kind == "Integer":
+            start = int(raw)
+        elif kind == "Boolean":
+            start = raw in ("true", "1")
+        else:
+            start = raw
+        variables.append(Variable(sv.get("name"), vr, kind, causality, variability, initial, start,
+                                  _number(typed.get("min")), _number(typed.get("max")),
+                                  typed.get("unit", ""), counts[kind]))
+        counts[kind] += 1
+    return variables
+
+
+def native_description(root, guid, source_files, date=None):
+    """A copy of the pythonfmu description ``root`` for the native FMU.
+
+    Changes: ``guid``, ``generationTool``, ``generationDateAndTime``; on
+    ``CoSimulation``: ``needsExecutionTool="false"``,
+    ``canBeInstantiatedOnlyOncePerProcess="false"`` and a ``SourceFiles`` element
+    listing ``source_files`` (the .c files in ``sources/``).
+    """
+    root = ET.fromstring(ET.tostring(root))
+    root.set("guid", guid)
+    root.set("generationTool", GENERATION_TOOL)
+    stamp = date or datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+    root.set("generationDateAndTime", stamp)
+    cosim = root.find("CoSimulation")
+    cosim.set("needsExecutionTool", "false")
+    cosim.set("canBeInstantiatedOnlyOncePerProcess", "false")
+    for old in cosim.findall("SourceFiles"):
+        cosim.remove(old)
+    files = ET.Element("SourceFiles")
+    for name in source_files:
+        ET.SubElement(files, "File", {"name": name})
+    cosim.insert(0, files)
+    return root
+
+
+def c_name(name):
+    """The C identifier of a variable: ``R[1]`` -> ``R_1``."""
+    ident = re.sub(r"\[(\d+)\]", r"_\1", name)
+    if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", ident):
+        raise ValueError(f"variable {name!r} gives no C identifier ({ident!r}); use letters, "
+                         "digits, '_' and [k] subscripts")
+    return ident
+
+
+def _vectors(variables):
+    """Vector base name -> its element variables in subscript order."""
+    vectors = {}
+    for v in variables:
+        match = re.fullmatch(r"(.+)\[(\d+)\]", v.name)
+        if match:
+            vectors.setdefault(match.group(1), []).append((int(match.group(2)), v))
+    return {base: [v for _, v in sorted(items)] for base, items in vectors.items()}
+
+
+def c_double(x):
+    """An exact C double literal."""
+    if math.isinf(x):
+        return "HUGE_VAL" if x > 0 else "(-HUGE_VAL)"
+    if math.isnan(x):
+        raise ValueError("NaN has no place in a variable table")
+    text = repr(float(x))
+    return text if ("." in text or "e" in text or "n" in text) else text + ".0"
+
+
+def c_string(text):
+    """A C string literal (UTF-8 bytes, escaped)."""
+    out = []
+    for byte in text.encode("utf-8"):
+        ch = chr(byte)
+        if ch in '"\\':
+            out.append("\\" + ch)
+        elif 32 <= byte < 127:
+            out.append(ch)
+        else:
+            out.append(f"\\{byte:03o}")
+    return '"' + "".join(out) + '"'
+
+
+def config_header(variables, identifier, guid, role, architecture=None):
+    """``config.h`` of one FMU, exactly as NATIVE_CONTRACT.md specifies it."""
+    counts = {kind: sum(v.type == kind for v in variables) for kind in ("Real", "Integer", "Boolean", "String")}
+    lines = ["/* config.h - generated by cobotfmi.native.model_description; do not edit. */",
+             "#ifndef COBOT_CONFIG_H", "#define COBOT_CONFIG_H", "",
+             f"#define MODEL_IDENTIFIER {identifier}",
+             f"#define INSTANTIATION_TOKEN {c_string(guid)}",
+             f"#define COBOT_ROLE_{'PLANT' if role == 'cobot' else role.upper()} 1"]
+    if architecture is not None:
+        maps = architecture.maps()
+        lines += [f"#define COBOT_TASK_DIMENSION {maps.TASK_DIMENSION}",
+                  f"#define COBOT_JOINT_DIMENSION {maps.JOINT_DIMENSION}",
+                  f"#define COBOT_CVT_COUNT {len(maps.CVTS)}",
+                  f"#define COBOT_PARAMETER_COUNT {len(maps.PARAMETERS)}"]
+    lines += [f"#define NUMBER_OF_REALS {counts['Real']}",
+              f"#define NUMBER_OF_INTEGERS {counts['Integer']}",
+              f"#define NUMBER_OF_BOOLEANS {counts['Boolean']}",
+              f"#define NUMBER_OF_STRINGS {counts['String']}", ""]
+    seen = {}
+    for v in variables:
+        ident = c_name(v.name)
+        if ident in seen:
+            raise ValueError(f"variables {seen[ident]!r} and {v.name!r} both map to VI_{ident}")
+        seen[ident] = v.name
+        lines.append(f"#define VI_{ident} {v.index}  /* {v.type} {v.name}, vr {v.value_reference} */")
+    lines.append("")
+    for base, elements in _vectors(variables).items():
+        items = ", ".join(f"VI_{c_name(v.name)}" for v in elements)
+        lines.append(f"static const int VI_{c_name(base)}[{len(elements)} + 1] = {{{items}, -1}};")
+    if architecture is not None:
+        names = [p[0] for p in architecture.maps().PARAMETERS]
+        items = "".join(f"VI_{c_name(n)}, " for n in names)
+        lines.append(f"static const int VI_ARCH_PARAMETERS[COBOT_PARAMETER_COUNT + 1] = {{{items}-1}};")
+    lines += ["", "#endif", ""]
+    return "\n".join(lines)
+
+
+_CAUSALITY = {"parameter": "CV_PARAMETER", "calculatedParameter": "CV_CALCULATED_PARAMETER",
+              "input": "CV_INPUT", "output": "CV_OUTPUT", "local": "CV_LOCAL",
+              "independent": "CV_INDEPENDENT"}
+_VARIABILITY = {"constant": "CV_CONSTANT", "fixed": "CV_FIXED", "tunable": "CV_TUNABLE",
+                "discrete": "CV_DISCRETE", "continuous": "CV_CONTINUOUS"}
+_INITIAL = {"exact": "CV_EXACT", "approx": "CV_APPROX", "calculated": "CV_CALCULATED", None: "CV_NO_INITIAL"}
+_TYPE = {"Real": "CV_REAL", "Integer": "CV_INTEGER", "Boolean": "CV_BOOLEAN", "String": "CV_STRING"}
+
+
+def variables_header(variables):
+    """``model_variables.h``: the variable table (by value reference) and start values."""
+    rows = []
+    for v in variables:
+        has_min, low = (0, "0.0") if v.min is None else (1, c_double(v.min))
+        has_max, high = (0, "0.0") if v.max is None else (1, c_double(v.max))
+        rows.append(f"    {{{c_string(v.name)}, {_TYPE[v.type]}, {v.index}, {_CAUSALITY[v.causality]}, "
+                    f"{_VARIABILITY[v.variability]}, {_INITIAL[v.initial]}, {has_min}, {has_max}, "
+                    f"{low}, {high}, {c_string(v.unit)}}},")
+
+    def starts(kind, fmt, default):
+        values = [fmt(v.start) if v.start is not None else default for v in variables if v.type == kind]
+        return ", ".join(values + [default])
+
+    lines = ["/* model_variables.h - generated by cobotfmi.native.model_description; do not edit.",
+             " * Included once, by fmi2_functions.c. */", "",
+             f"#define NUMBER_OF_VARIABLES {len(variables)}", "",
+             "static const CobotVariable COBOT_VARIABLES[NUMBER_OF_VARIABLES] = {", *rows, "};", "",
+             f"static const double REAL_START[NUMBER_OF_REALS + 1] = {{{starts('Real', c_double, '0.0')}}};",
+             f"static const int INTEGER_START[NUMBER_OF_INTEGERS + 1] = {{{starts('Integer', str, '0')}}};",
+             f"static const int BOOLEAN_START[NUMBER_OF_BOOLEANS + 1] = "
+             f"{{{starts('Boolean', lambda b: '1' if b else '0', '0')}}};",
+             f"static const char *const STRING_START[NUMBER_OF_STRINGS + 1] = "
+             f"{{{starts('String', c_string, chr(34) * 2)}}};", ""]
+    return "\n".join(lines)
