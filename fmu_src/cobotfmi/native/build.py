@@ -1,0 +1,311 @@
+"""Build the native FMUs: plain C99 FMI 2.0 co-simulation FMUs, no Python at run time.
+
+For each role (``cobot``, ``controller``, ``operator``) and architecture this writes
+into a staging directory ``sources/`` with
+
+* the generic runtime (``runtime/*.c``, ``*.h``) the role needs (NATIVE_CONTRACT.md),
+* the FMI 2.0 headers (from fmpy's ``c-code``),
+* ``config.h`` and ``model_variables.h`` generated from the pythonfmu slave's
+  declarations (:mod:`.model_description`),
+* ``arch_maps.c``, the architecture's kinematic maps printed as C
+  (:func:`cobotfmi.native.codegen.architecture_c_source`),
+
+compiles them with the system C compiler into ``binaries/linux64/<id>.so``
+(``-std=c99 -O2 -fPIC -shared -fvisibility=hidden``: only the ``fmi2*`` functions are
+exported; linked against libc and libm only), and zips them with the
+modelDescription.xml (listing the sources in ``SourceFiles``, so that any tool can
+compile the FMU for another platform) and ``documentation/index.html``.
+
+The GUID is derived from everything that goes into the FMU except the date, so an
+FMU is *stale* exactly when a rebuild would give it another GUID
+(:func:`native_fmu_is_current`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import html
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import uuid
+import zipfile
+from pathlib import Path
+from xml.etree import ElementTree as ET
+
+from . import model_description as md
+
+RUNTIME = Path(__file__).resolve().parent / "runtime"
+
+#: The C files compiled per role (NATIVE_CONTRACT.md), arch_maps.c generated.
+ROLE_SOURCES = {
+    "operator": ["fmi2_functions.c", "model_operator.c", "cobot_operator.c", "cobot_parse.c"],
+    "cobot": ["fmi2_functions.c", "model_plant.c", "cobot_plant.c", "cobot_kinematics.c",
+              "cobot_linalg.c", "cobot_parse.c", "arch_maps.c"],
+    "controller": ["fmi2_functions.c", "model_controller.c", "cobot_controller.c", "cobot_plant.c",
+                   "cobot_kinematics.c", "cobot_linalg.c", "cobot_paths.c", "cobot_parse.c",
+                   "arch_maps.c"],
+}
+FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
+GENERATED = ("config.h", "model_variables.h", "arch_maps.c")
+CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-fvisibility=hidden")
+PLATFORM = "linux64"
+
+
+class NativeBuildError(RuntimeError):
+    """A native FMU could not be built (no C compiler, a compile error, invalid FMU)."""
+
+
+def find_c_compiler():
+    """The C compiler to use: ``$CC``, else ``cc``, ``gcc`` or ``clang`` on the PATH.
+
+    Raises
+    ------
+    NativeBuildError
+        If none is found, saying what to install or set.
+    """
+    candidates = [os.environ["CC"]] if os.environ.get("CC") else ["cc", "gcc", "clang"]
+    for name in candidates:
+        found = shutil.which(name)
+        if found:
+            return found
+    raise NativeBuildError(
+        "no C compiler found (tried " + ", ".join(repr(c) for c in candidates) + " on the PATH); "
+        "the native FMUs are compiled at build time: install gcc or clang (e.g. "
+        "'apt-get install gcc'), or set CC to the compiler's path")
+
+
+def fmi_header_directory():
+    """fmpy's copy of the FMI 2.0 standard headers."""
+    import fmpy
+    return Path(fmpy.__file__).parent / "c-code"
+
+
+def _headers_for(role):
+    """The runtime headers shipped with a role: all of them (small, and any .c may need any)."""
+    return sorted(p.name for p in RUNTIME.glob("*.h"))
+
+
+def stage_sources(directory, role, architecture=None, guid="{00000000-0000-0000-0000-000000000000}",
+                  variables=None):
+    """Write the FMU's ``sources/`` into ``directory``; return the .c file names.
+
+    Raises
+    ------
+    NativeBuildError
+        If a runtime file of the role is missing from ``runtime/``.
+    """
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    sources = ROLE_SOURCES[role]
+    missing = [name for name in sources + _headers_for(role)
+               if name not in GENERATED and not (RUNTIME / name).is_file()]
+    if missing:
+        raise NativeBuildError(f"the native runtime lacks {missing} (expected in {RUNTIME})")
+    for name in sources + _headers_for(role):
+        if name not in GENERATED:
+            shutil.copyfile(RUNTIME / name, directory / name)
+    for name in FMI_HEADERS:
+        shutil.copyfile(fmi_header_directory() / name, directory / name)
+    identifier = md.model_identifier(role, architecture)
+    (directory / "config.h").write_text(md.config_header(variables, identifier, guid, role, architecture))
+    (directory / "model_variables.h").write_text(md.variables_header(variables))
+    if "arch_maps.c" in sources:
+        from .codegen import architecture_c_source
+        (directory / "arch_maps.c").write_text(architecture_c_source(architecture))
+    return list(sources)
+
+
+def compile_library(sources_dir, source_files, output, compiler=None):
+    """Compile the sources into the shared library ``output``.
+
+    Raises
+    ------
+    NativeBuildError
+        With the compiler's messages, if compilation fails.
+    """
+    compiler = compiler or find_c_compiler()
+    output = Path(output)
+    output.parent.mkdir(parents=True, exist_ok=True)
+    command = [compiler, *CFLAGS, f"-I{sources_dir}", "-o", str(output),
+               *[str(Path(sources_dir) / name) for name in source_files], "-lm"]
+    try:
+        subprocess.run(command, check=True, capture_output=True, text=True, timeout=300)
+    except subprocess.CalledProcessError as error:
+        raise NativeBuildError(f"compiling {output.name} failed ({' '.join(command)}):\n"
+                               f"{error.stderr[-4000:]}") from None
+    except OSError as error:
+        raise NativeBuildError(f"cannot run the C compiler {compiler}: {error}") from None
+    return output
+
+
+def documentation(role, architecture, identifier, root):
+    """``documentation/index.html``: what the FMU computes, where from, how to rebuild it."""
+    cls = md.slave_class(role, architecture)
+    doc = html.escape(type.mro(cls)[1].__doc__.strip())
+    parts = [f"<h1>{identifier}</h1>",
+             f"<p>The {html.escape(md.ROLES[role][2])} of the cobotfmi project, after Gillespie, "
+             "Colgate and Peshkin, <i>A General Framework for Cobot Control</i> (2001), as a "
+             "native FMI 2.0 co-simulation FMU: plain C99 that needs only the C library and "
+             "libm, no Python.</p>", f"<pre>{doc}</pre>"]
+    if architecture is not None:
+        parts.append(f"<h2>Architecture {html.escape(architecture.name)}</h2>"
+                     f"<p>{html.escape(architecture.description)}</p><p>Its kinematic maps, "
+                     "derived symbolically from the declaration, are printed as C in "
+                     "sources/arch_maps.c.</p>")
+    files = " ".join(f.get("name") for f in root.find("CoSimulation/SourceFiles"))
+    parts.append("<h2>Rebuilding on another platform</h2><p>The sources are in sources/ "
+                 "(listed in modelDescription.xml under SourceFiles). With fmpy: "
+                 "<code>fmpy.build.build_platform_binary(unzipped_fmu_dir)</code> (CMake). Or "
+                 f"by hand, in sources/: <code>cc -std=c99 -O2 -fPIC -shared -fvisibility=hidden "
+                 f"-I. -o {identifier}.so {files} -lm</code> (Windows: <code>cl /O2 /LD /I. "
+                 f"{files} /Fe{identifier}.dll</code>), then put the library into "
+                 "binaries/&lt;platform&gt;/.</p>")
+    parts.append("<p>Every variable's unit, description and range are in modelDescription.xml. "
+                 "Illegal calls, values that are not finite or out of [min, max], and invalid "
+                 "parameters return fmi2Error with a log message naming the variable.</p>")
+    return "<html><body>" + "\n".join(parts) + "</body></html>"
+
+
+def _fingerprint(role, architecture, root, stage):
+    """A digest of everything that goes into the FMU except GUID and date."""
+    digest = hashlib.sha256()
+    probe = ET.fromstring(ET.tostring(root))
+    probe.set("guid", "")
+    probe.set("generationDateAndTime", "")
+    digest.update(ET.tostring(probe))
+    for path in sorted(Path(stage).iterdir()):
+        if path.name != "config.h":
+            digest.update(path.name.encode())
+            digest.update(path.read_bytes())
+    digest.update(" ".join(CFLAGS).encode())
+    return digest.hexdigest()
+
+
+def expected_guid(role, architecture=None):
+    """The GUID a build of this FMU from the current sources gets."""
+    with tempfile.TemporaryDirectory(prefix="cobotfmi-native-") as tmp:
+        return _prepare(role, architecture, Path(tmp))[0]
+
+
+def _prepare(role, architecture, tmp):
+    """Stage sources and description; return (guid, description root, source files)."""
+    pythonfmu_root = md.pythonfmu_description(role, architecture)
+    variables = md.variables_of(pythonfmu_root)
+    stage = tmp / "sources"
+    files = stage_sources(stage, role, architecture, variables=variables)
+    fingerprint = _fingerprint(role, architecture, pythonfmu_root, stage)
+    guid = "{" + str(uuid.UUID(fingerprint[:32])) + "}"
+    identifier = md.model_identifier(role, architecture)
+    (stage / "config.h").write_text(md.config_header(variables, identifier, guid, role, architecture))
+    root = md.native_description(pythonfmu_root, guid, files)
+    return guid, root, files
+
+
+def build_native_fmu(role, out_dir, architecture=None, validate=True, compiler=None):
+    """Build one native FMU (``Operator.fmu``, ``<Name>Cobot.fmu`` or ``<Name>Controller.fmu``).
+
+    Parameters
+    ----------
+    role : {"operator", "cobot", "controller"}
+    out_dir : path-like
+        Directory for the FMU (created; an FMU of the same name is replaced).
+    architecture : Architecture, optional
+        Required for ``cobot`` and ``controller``.
+    validate : bool
+        Run ``fmpy.validation.validate_fmu`` on the result.
+
+    Returns
+    -------
+    pathlib.Path
+
+    Raises
+    ------
+    NativeBuildError
+        No C compiler, a compile error, or validation problems.
+    """
+    if role not in md.ROLES:
+        raise NativeBuildError(f"role {role!r}; expected one of {sorted(md.ROLES)}")
+    if (role == "operator") != (architecture is None):
+        raise NativeBuildError(f"the {role} FMU {'takes no' if role == 'operator' else 'needs an'} "
+                               "architecture")
+    compiler = compiler or find_c_compiler()
+    identifier = md.model_identifier(role, architecture)
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="cobotfmi-native-") as tmp:
+        tmp = Path(tmp)
+        guid, root, files = _prepare(role, architecture, tmp)
+        library = compile_library(tmp / "sources", files, tmp / "binaries" / PLATFORM / f"{identifier}.so",
+                                  compiler)
+        staged = tmp / f"{identifier}.fmu"
+        ET.indent(root)
+        with zipfile.ZipFile(staged, "w", zipfile.ZIP_DEFLATED) as archive:
+            archive.writestr("modelDescription.xml",
+                             ET.tostring(root, encoding="UTF-8", xml_declaration=True))
+            for path in sorted((tmp / "sources").iterdir()):
+                archive.write(path, f"sources/{path.name}")
+            archive.write(library, f"binaries/{PLATFORM}/{library.name}")
+            archive.writestr("documentation/index.html", documentation(role, architecture, identifier, root))
+        if validate:
+            from fmpy.validation import validate_fmu
+            problems = validate_fmu(str(staged))
+            if problems:
+                raise NativeBuildError(f"{staged.name} failed validation: {problems}")
+        target = out_dir / staged.name
+        shutil.move(str(staged), str(target))
+    return target
+
+
+def build_native_architecture_fmus(architecture, out_dir, **options):
+    """``<Name>Cobot.fmu`` and ``<Name>Controller.fmu`` of one architecture."""
+    return [build_native_fmu(role, out_dir, architecture, **options) for role in ("cobot", "controller")]
+
+
+def build_native_all(out_dir="models/native", architectures=None, progress=print):
+    """The Operator and, per architecture (default: the built-in ones), its two FMUs."""
+    from ..cobots import ARCHITECTURES
+    architectures = list(ARCHITECTURES.values()) if architectures is None else list(architectures)
+    compiler = find_c_compiler()
+    fmus = [build_native_fmu("operator", out_dir, compiler=compiler)]
+    if progress:
+        progress(f"built {fmus[-1]}")
+    for architecture in architectures:
+        for fmu in build_native_architecture_fmus(architecture, out_dir, compiler=compiler):
+            fmus.append(fmu)
+            if progress:
+                progress(f"built {fmu}")
+    return fmus
+
+
+def native_fmu_is_current(fmu, role, architecture=None):
+    """Whether ``fmu`` exists and is what a build from the current sources would give."""
+    fmu = Path(fmu)
+    if not fmu.is_file():
+        return False
+    try:
+        with zipfile.ZipFile(fmu) as archive:
+            guid = ET.fromstring(archive.read("modelDescription.xml")).get("guid")
+    except (zipfile.BadZipFile, KeyError, ET.ParseError):
+        return False
+    return guid == expected_guid(role, architecture)
+
+
+def ensure_native_fmus(architectures, out_dir, progress=None):
+    """Build the Operator and the architectures' FMUs into ``out_dir`` where missing or stale."""
+    out_dir = Path(out_dir)
+    wanted = [("operator", None)] + [(role, a) for a in architectures for role in ("cobot", "controller")]
+    built = []
+    for role, architecture in wanted:
+        fmu = out_dir / f"{md.model_identifier(role, architecture)}.fmu"
+        if not native_fmu_is_current(fmu, role, architecture):
+            built.append(build_native_fmu(role, out_dir, architecture))
+            if progress:
+                progress(f"built {built[-1]}")
+    return built
+
+
+if __name__ == "__main__":  # pragma: no cover - python -m cobotfmi.native.build OUT
+    build_native_all(sys.argv[1] if len(sys.argv) > 1 else "models/native")
