@@ -92,8 +92,21 @@ def ensure_fmus(scenarios, models):
         build_all(models, missing, progress=None)
 
 
+def _models_directory(args, attribute):
+    """The FMU directory: as given, else models/ (pythonfmu) or models/native/ (native)."""
+    given = getattr(args, attribute)
+    if given is not None:
+        return given
+    return "models/native" if getattr(args, "backend", "pythonfmu") == "native" else "models"
+
+
 def command_build(args):
-    from .fmi.build import build_all
+    args.out = _models_directory(args, "out")
+    if args.backend == "native":
+        from .native import build_native_all
+        build_all = build_native_all
+    else:
+        from .fmi.build import build_all
     fmus = build_all(args.out, _architectures(args.architecture), progress=None)
     for fmu in fmus:
         print(f"built {fmu}")
@@ -129,9 +142,16 @@ def command_run(args):
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     scenarios = resolve_scenarios(args.scenarios)
+    args.models = _models_directory(args, "models")
     if args.engine == "fmi":
         from .cosim import simulate_fmi
-        ensure_fmus(scenarios, args.models)
+        if args.backend == "native":
+            from .native import ensure_native_fmus
+            ensure_native_fmus({s.architecture.name: s.architecture for s in scenarios}.values(),
+                               args.models, progress=lambda text: print(f"cobot-fmi: {text}",
+                                                                        file=sys.stderr))
+        else:
+            ensure_fmus(scenarios, args.models)
     for scenario in scenarios:
         built = scenario.build()
         if args.engine == "fmi":
@@ -147,6 +167,10 @@ def command_run(args):
     return 0
 
 
+BACKEND_HELP = ("pythonfmu: FMUs that run the Python core (default); native: plain C FMUs that "
+                "need only libc and libm (for Modelica and system tools; same variables)")
+
+
 def build_parser():
     parser = argparse.ArgumentParser(
         prog="cobot-fmi",
@@ -155,9 +179,12 @@ def build_parser():
     p = sub.add_parser("list", help="list the built-in scenarios and cobots")
     p.set_defaults(func=command_list)
     p = sub.add_parser("build", help="build the FMUs")
-    p.add_argument("--out", default="models", help="output directory (default: models)")
+    p.add_argument("--out", default=None,
+                   help="output directory (default: models, or models/native with --backend native)")
     p.add_argument("--architecture", action="append", metavar="FILE.py",
                    help="also build the FMUs of the ARCHITECTURE declared in FILE.py (repeatable)")
+    p.add_argument("--backend", choices=("pythonfmu", "native"), default="pythonfmu",
+                   help=BACKEND_HELP)
     p.set_defaults(func=command_build)
     p = sub.add_parser("run", help="run scenarios and write CSV results and figures")
     p.add_argument("scenarios", nargs="+", metavar="SCENARIO",
@@ -166,8 +193,11 @@ def build_parser():
     p.add_argument("--engine", choices=("fmi", "reference"), default="fmi",
                    help="fmi: co-simulate the FMUs with the project's master (default); "
                         "reference: the scipy reference simulator")
-    p.add_argument("--models", default="models",
-                   help="directory of the FMUs; missing or stale ones are built (default: models)")
+    p.add_argument("--models", default=None,
+                   help="directory of the FMUs; missing or stale ones are built (default: models, "
+                        "or models/native with --backend native)")
+    p.add_argument("--backend", choices=("pythonfmu", "native"), default="pythonfmu",
+                   help=BACKEND_HELP)
     p.add_argument("--step", type=float, default=0.001,
                    help="communication step of the co-simulation in s (default: 0.001)")
     p.add_argument("--quiet", action="store_true", help="no progress line")
