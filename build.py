@@ -3,6 +3,7 @@
 
     python build.py                              # Operator + the built-in cobots
     python build.py --architecture my_cobot.py   # also a cobot declared in your own file
+    python build.py --backend native             # plain C FMUs (libc, libm only) into models/native/
 
 Same as ``cobot-fmi build``.
 """
