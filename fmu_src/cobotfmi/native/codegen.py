@@ -1,0 +1,304 @@
+"""C source of one architecture's kinematic maps (``arch_maps.c``), for native FMUs.
+
+The same sympy derivation as :class:`cobotfmi.architecture._Generator` (the same
+expressions, the same per-function common-subexpression elimination, the same
+internal symbol names, so sympy orders every sum and product the same way), printed
+as C99 instead of Python: the C runtime (``native/runtime/cobot_kinematics.c``) then
+evaluates every map in the same floating-point order as the generated Python module.
+The functions and tables have the fixed names declared in
+``native/runtime/cobot_arch.h`` (one architecture per FMU). Array layouts are the
+row-major flattening of the Python tuples: J[i][j] is ``J[i * n + j]``, and so on.
+
+Only sympy and printing here; the generated C needs libm alone.
+"""
+
+import math
+
+import sympy as sp
+from sympy.printing.c import C99CodePrinter
+
+from ..architecture import SymbolicCVT, _Generator
+from ..core.cvt import TetrahedralCVT, Wheel
+
+#: CVT kinds, as ``COBOT_CVT_*`` in cobot_arch.h.
+CVT_KINDS = {"wheel": 0, "tetrahedral": 1, "tangent_map": 2}
+
+_MATH_MACROS = """\
+/* sympy prints some constants as the POSIX math macros, which strict C99 lacks */
+#ifndef M_E
+#define M_E 2.718281828459045235360287471352662498
+#endif
+#ifndef M_LOG2E
+#define M_LOG2E 1.442695040888963407359924681001892137
+#endif
+#ifndef M_LOG10E
+#define M_LOG10E 0.434294481903251827651128918916605082
+#endif
+#ifndef M_LN2
+#define M_LN2 0.693147180559945309417232121458176568
+#endif
+#ifndef M_LN10
+#define M_LN10 2.302585092994045684017991454684364208
+#endif
+#ifndef M_PI
+#define M_PI 3.141592653589793238462643383279502884
+#endif
+#ifndef M_PI_2
+#define M_PI_2 1.570796326794896619231321691639751442
+#endif
+#ifndef M_PI_4
+#define M_PI_4 0.785398163397448309615660845819875721
+#endif
+#ifndef M_1_PI
+#define M_1_PI 0.318309886183790671537767526745028724
+#endif
+#ifndef M_2_PI
+#define M_2_PI 0.636619772367581343075535053490057448
+#endif
+#ifndef M_2_SQRTPI
+#define M_2_SQRTPI 1.128379167095512573896158903121545172
+#endif
+#ifndef M_SQRT2
+#define M_SQRT2 1.414213562373095048801688724209698079
+#endif
+#ifndef M_SQRT1_2
+#define M_SQRT1_2 0.707106781186547524400844362104849039
+#endif
+"""
+
+
+class _Printer(C99CodePrinter):
+    """C99 printer that renames the generator's internal symbols (``_R0``, ``_c3``:
+    reserved identifiers in C) to ``v_R0``, ``v_c3``, *after* sympy has ordered the
+    terms by the original names, so the order of operations matches the Python."""
+
+    def _print_Symbol(self, expr):
+        name = expr.name
+        return "v" + name if name.startswith("_") else super()._print_Symbol(expr)
+
+    def _print_Pow(self, expr, rational=False):
+        # As PythonCodePrinter: x**(1/2) -> sqrt(x), x**(-1/2) -> 1/sqrt(x) (not pow)
+        if expr.exp == sp.S.Half:
+            return f"sqrt({self._print(expr.base)})"
+        if expr.exp == -sp.S.Half:
+            return f"1.0/sqrt({self._print(expr.base)})"
+        return super()._print_Pow(expr)
+
+
+def _c_string(text):
+    """A C string literal for ``text`` (UTF-8, escaped)."""
+    out = []
+    for byte in str(text).encode("utf-8"):
+        c = chr(byte)
+        if c in '"\\':
+            out.append("\\" + c)
+        elif 32 <= byte < 127:
+            out.append(c)
+        else:
+            out.append(f"\\{byte:03o}")
+    return '"' + "".join(out) + '"'
+
+
+def _c_double(value):
+    """A C double literal that parses to exactly ``value``."""
+    value = float(value)
+    if not math.isfinite(value):
+        raise ValueError(f"cannot print the non-finite constant {value} as C")
+    text = repr(value)
+    return text if any(c in text for c in ".en") else text + ".0"
+
+
+class _CGenerator(_Generator):
+    """Prints an architecture's derived maps as C (see the module docstring)."""
+
+    def __init__(self, architecture):
+        super().__init__(architecture)
+        self.c_printer = _Printer()
+
+    def _c_function(self, name, arguments, expressions):
+        """One C function: ``void name(<const double *arg>..., double *out)``.
+
+        ``arguments`` is a list of (C parameter, its symbols); scalar arguments
+        (like ``phi``) have the symbol itself instead of a tuple.
+        """
+        flat = [sp.sympify(e) for e in expressions]
+        replacements, reduced = sp.cse(flat, symbols=sp.numbered_symbols("_c"), optimizations="basic")
+        used = set()
+        for _, value in replacements:
+            used |= value.free_symbols
+        for e in reduced:
+            used |= e.free_symbols
+        signature = []
+        lines = []
+        for argument, symbols in arguments:
+            if isinstance(symbols, sp.Symbol):
+                signature.append(f"double {argument}")
+                if symbols in used:
+                    lines.append(f"    const double {self.c_printer.doprint(symbols)} = {argument};")
+                continue
+            signature.append(f"const double *{argument}")
+            for k, s in enumerate(symbols):
+                if s in used:
+                    lines.append(f"    const double {self.c_printer.doprint(s)} = {argument}[{k}];")
+        body = [f"void {name}({', '.join(signature)}, double *out)", "{"]
+        body += [f"    (void){a};" for a, _ in arguments]
+        body += lines
+        for symbol, value in replacements:
+            body.append(f"    const double {self.c_printer.doprint(symbol)} = {self.c_printer.doprint(value)};")
+        for k, e in enumerate(reduced):
+            value = _c_double(float(e)) if e.is_number else self.c_printer.doprint(e)
+            body.append(f"    out[{k}] = {value};")
+        body.append("}")
+        return "\n".join(body) + "\n"
+
+    def _derivation(self):
+        """The expressions of every map, exactly as :meth:`_Generator.source` derives them."""
+        a = self.a
+        n, N, p = len(a.task), len(a.joint_symbols), len(a.couplings)
+        R, T, q = self.R, self.T, self.q
+        subs_RP = {**self.to_R, **self.to_P}
+        L = [e.subs(subs_RP) for e in a.joint_expressions()]
+        J = [[sp.diff(L[i], R[j]) for j in range(n)] for i in range(N)]
+        dJ = [[[sp.diff(J[i][j], R[k]) for k in range(n)] for j in range(n)] for i in range(N)]
+        M_q = [[e.subs({**self.to_q, **self.to_P}) for e in pair]
+               for pair in a.coupling_expressions_in_joints()]
+        D = [[[sp.diff(M_q[i][r], q[c]) for c in range(N)] for r in range(2)] for i in range(p)]
+        dD = [[[[sp.diff(D[i][r][c], q[k]) for k in range(N)] for c in range(N)] for r in range(2)]
+              for i in range(p)]
+        r = [[e.subs(subs_RP) for e in pair] for pair in a.coupling_expressions()]
+        Ji = [[[sp.diff(r[i][c], R[j]) for j in range(n)] for c in range(2)] for i in range(p)]
+        Hi = [[[[sp.diff(Ji[i][c][j], R[k]) for k in range(n)] for j in range(n)]
+               for c in range(2)] for i in range(p)]
+        h = [[sum(Hi[i][c][j][k] * T[j] * T[k] for j in range(n) for k in range(n))
+              for c in range(2)] for i in range(p)]
+        domain = [sp.sympify(e).subs(subs_RP) for e, _ in a.domain] or [sp.Integer(1)]
+        conditions = [sp.sympify(e).subs(self.to_P) for e, _ in a.parameter_conditions] or [sp.Integer(1)]
+        return dict(L=L, J=J, dJ=dJ, D=D, dD=dD, r=r, Ji=Ji, Hi=Hi, h=h, domain=domain,
+                    conditions=conditions)
+
+    def _cvt_functions(self):
+        """Tangent maps of the symbolic CVTs and the dispatchers over all CVTs."""
+        a = self.a
+        phi = sp.Symbol("_phi", real=True)
+        args_P = ("p", self.P if a.parameters else ())
+        functions, kinds, cases, derivative_cases = [], [], [], []
+        for i, coupling in enumerate(a.couplings):
+            cvt = coupling.cvt
+            if isinstance(cvt, Wheel):
+                kinds.append(("wheel", cvt.name, "m"))
+                continue
+            if isinstance(cvt, TetrahedralCVT):
+                kinds.append(("tetrahedral", cvt.name, "rad"))
+                continue
+            assert isinstance(cvt, SymbolicCVT)
+            t = [sp.sympify(e).subs({cvt.phi: phi, **self.to_P}) for e in cvt.tangent]
+            dt = [sp.diff(e, phi) for e in t]
+            arguments = [("phi", phi), args_P]
+            functions.append(self._c_function(f"cobot_arch_cvt{i}_tangent", arguments, t))
+            functions.append(self._c_function(f"cobot_arch_cvt{i}_tangent_derivative", arguments, dt))
+            kinds.append(("tangent_map", cvt.name, cvt.coupling_unit))
+            cases.append(f"    case {i}: cobot_arch_cvt{i}_tangent(phi, p, out); return;")
+            derivative_cases.append(
+                f"    case {i}: cobot_arch_cvt{i}_tangent_derivative(phi, p, out); return;")
+        for name, body in (("cobot_arch_cvt_tangent", cases),
+                           ("cobot_arch_cvt_tangent_derivative", derivative_cases)):
+            functions.append("\n".join([
+                f"void {name}(int i, double phi, const double *p, double *out)", "{",
+                "    (void)phi; (void)p;",
+                "    switch (i) {", *body, "    default: break;", "    }",
+                "    out[0] = 0.0;", "    out[1] = 0.0;", "}", ""]))
+        return functions, kinds
+
+    def _tables(self, kinds, domain_count, condition_count):
+        a = self.a
+        n, N, p = len(a.task), len(a.joint_symbols), len(a.couplings)
+
+        def array(ctype, name, values, pad):
+            return f"const {ctype} {name}[] = {{{', '.join(list(values) + [pad])}}};"
+
+        params = a.parameters
+        return [
+            f"const char cobot_arch_name[] = {_c_string(a.name)};",
+            f"const char cobot_arch_length_unit[] = {_c_string(a.length_unit)};",
+            f"const int cobot_arch_task_dimension = {n};",
+            f"const int cobot_arch_joint_dimension = {N};",
+            f"const int cobot_arch_cvt_count = {p};",
+            f"const int cobot_arch_parameter_count = {len(params)};",
+            f"const int cobot_arch_domain_count = {domain_count};",
+            f"const int cobot_arch_parameter_condition_count = {condition_count};",
+            "/* every table has one trailing entry so that none is empty */",
+            array("int", "cobot_arch_cvt_kinds", [str(CVT_KINDS[k]) for k, _, _ in kinds], "-1"),
+            array("char *const", "cobot_arch_cvt_names", [_c_string(x) for _, x, _ in kinds], "0"),
+            array("char *const", "cobot_arch_cvt_coupling_units",
+                  [_c_string(u) for _, _, u in kinds], "0"),
+            array("char *const", "cobot_arch_parameter_names",
+                  [_c_string(str(x.symbol)) for x in params], "0"),
+            array("char *const", "cobot_arch_parameter_units", [_c_string(x.unit) for x in params], "0"),
+            array("double", "cobot_arch_parameter_defaults",
+                  [_c_double(x.default) for x in params], "0.0"),
+            array("int", "cobot_arch_parameter_has_minimum",
+                  ["1" if x.minimum is not None else "0" for x in params], "0"),
+            array("double", "cobot_arch_parameter_minimum",
+                  [_c_double(x.minimum) if x.minimum is not None else "0.0" for x in params], "0.0"),
+            array("int", "cobot_arch_parameter_has_maximum",
+                  ["1" if x.maximum is not None else "0" for x in params], "0"),
+            array("double", "cobot_arch_parameter_maximum",
+                  [_c_double(x.maximum) if x.maximum is not None else "0.0" for x in params], "0.0"),
+            array("char *const", "cobot_arch_domain_messages",
+                  [_c_string(m) for _, m in a.domain] or [_c_string("always")], "0"),
+            array("char *const", "cobot_arch_parameter_condition_messages",
+                  [_c_string(m) for _, m in a.parameter_conditions] or [_c_string("always")], "0"),
+            "",
+        ]
+
+    def c_source(self):
+        a = self.a
+        d = self._derivation()
+        R, T, q, P = self.R, self.T, self.q, self.P
+        args_P = ("p", P if a.parameters else ())
+        args_R = [("R", R), args_P]
+
+        def flat(nested):
+            if isinstance(nested, list):
+                return [x for item in nested for x in flat(item)]
+            return [nested]
+
+        cvt_functions, kinds = self._cvt_functions()
+        parts = [
+            f"/* Kinematic maps of the {a.name} cobot, generated by cobotfmi.native.codegen.",
+            " * Do not edit: derived symbolically from the architecture declaration. */",
+            "#include <math.h>",
+            '#include "cobot_arch.h"',
+            "",
+            _MATH_MACROS,
+        ]
+        parts += self._tables(kinds, len(d["domain"]), len(d["conditions"]))
+        parts += cvt_functions
+        parts += [
+            self._c_function("cobot_arch_joint_map", args_R, d["L"]),
+            self._c_function("cobot_arch_joint_jacobian", args_R, flat(d["J"])),
+            self._c_function("cobot_arch_joint_jacobian_derivative", args_R, flat(d["dJ"])),
+            self._c_function("cobot_arch_transmission", [("q", q), args_P], flat(d["D"])),
+            self._c_function("cobot_arch_transmission_derivative", [("q", q), args_P], flat(d["dD"])),
+            self._c_function("cobot_arch_coupling_map", args_R, flat(d["r"])),
+            self._c_function("cobot_arch_coupling_jacobians", args_R, flat(d["Ji"])),
+            self._c_function("cobot_arch_coupling_hessians", args_R, flat(d["Hi"])),
+            self._c_function("cobot_arch_coupling_second_terms", [("R", R), ("T", T), args_P],
+                             flat(d["h"])),
+            self._c_function("cobot_arch_domain_margins", args_R, d["domain"]),
+            self._c_function("cobot_arch_parameter_margins", [args_P], d["conditions"]),
+        ]
+        return "\n".join(parts)
+
+
+def architecture_c_source(architecture):
+    """The C source (``arch_maps.c``) of an :class:`~cobotfmi.architecture.Architecture`'s
+    kinematic maps, with the names declared in ``native/runtime/cobot_arch.h``.
+
+    Raises
+    ------
+    ArchitectureError
+        As :meth:`Architecture.generated_source` does, for an inconsistent declaration.
+    """
+    architecture.generated_source()  # the Python generator's checks (stray symbols, ...)
+    return _CGenerator(architecture).c_source()
