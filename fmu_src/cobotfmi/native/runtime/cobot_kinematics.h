@@ -1,0 +1,82 @@
+/* cobot_kinematics.h - a cobot at run time: the generated maps (cobot_arch.h) plus its CVTs.
+ *
+ * Mirrors the Python core operation for operation: core/kinematics.py (CobotKinematics),
+ * core/transforms.py (task_tangent_from_couplings, orient) and core/cvt.py (Wheel,
+ * TetrahedralCVT, TangentMapCVT). Every function that can fail returns 0 on success and 1
+ * with a message in *m (which may be NULL) otherwise.
+ */
+#ifndef COBOT_KINEMATICS_H
+#define COBOT_KINEMATICS_H
+
+#include "cobot_arch.h"
+#include "cobot_linalg.h"
+
+/* Domain margins at or below this value count as outside the domain. */
+#define COBOT_DOMAIN_TOLERANCE 1e-12
+
+typedef struct CobotKinematics {
+    int n;                 /* task dimension */
+    int N;                 /* joint dimension */
+    int p;                 /* number of CVTs */
+    int parameter_count;
+    double parameters[COBOT_MAX_PARAMETERS + 1];
+    int kinds[COBOT_MAX_CVTS];   /* COBOT_CVT_* */
+    int redundant;               /* p >= n */
+    int unit_tangent_maps;       /* every CVT a Wheel */
+    int fast_null_vector;        /* p == n - 1 and n in (2, 3) */
+    int fast_redundant_3;        /* p == n == 3 */
+} CobotKinematics;
+
+/* The allowed direction T from the steering angles (TangentEstimate). */
+typedef struct CobotTangent {
+    double T[COBOT_MAX_TASK];
+    double disagreement;
+    double margin;
+} CobotTangent;
+
+/* Set up for parameter values (parameter_count of them, declaration order; NULL: the
+ * defaults). Checks finiteness, [min, max] and the parameter conditions. */
+int cobot_kinematics_init(CobotKinematics *k, const double *parameters, CobotMessage *m);
+
+/* R finite and inside the domain of the maps (SingularConfigurationError otherwise). */
+int cobot_check_configuration(const CobotKinematics *k, const double *R, CobotMessage *m);
+
+/* CVT i: the unnormalised tangent map t(phi) (TangentMapCVT._tangent), the unit tangent
+ * (TangentMapCVT.tangent; a Wheel's (cos, sin) as is), d beta / d phi, and the steering
+ * angle with t(phi) parallel to +direction (near: within pi of *near if not NULL). */
+void   cobot_cvt_raw_tangent(const CobotKinematics *k, int i, double phi, double *t);
+void   cobot_cvt_tangent(const CobotKinematics *k, int i, double phi, double *t);
+double cobot_cvt_beta_rate(const CobotKinematics *k, int i, double phi);
+int    cobot_cvt_steering_angle(const CobotKinematics *k, int i, const double *direction,
+                                const double *near, double *phi, CobotMessage *m);
+
+/* Python's wrap_angle: (angle + pi) % 2 pi - pi with Python's float modulo. */
+double cobot_wrap_angle(double angle);
+
+/* Unit tangents of every CVT (CobotKinematics.coupling_tangents), tangents[p][2]. */
+void cobot_coupling_tangents(const CobotKinematics *k, const double *phi, double *tangents);
+
+/* CobotKinematics.task_tangent: T from R and phi, oriented along reference (NULL: so
+ * that the first CVT rolls forward). */
+int cobot_task_tangent(const CobotKinematics *k, const double *R, const double *phi,
+                       const double *reference, CobotTangent *out, CobotMessage *m);
+
+/* transforms.task_tangent_from_couplings for given tangents[p][2] and J[p][2][n]:
+ * a unit null vector T (sign arbitrary), the disagreement and the margin. */
+int cobot_task_tangent_from_couplings(const CobotKinematics *k, const double *tangents,
+                                      const double *J, double *T, double *disagreement,
+                                      double *margin, CobotMessage *m);
+
+/* CobotKinematics.steering_angles: phi[p] whose CVTs all roll forward along the unit T. */
+int cobot_steering_angles(const CobotKinematics *k, const double *R, const double *T,
+                          const double *near, double *phi, CobotMessage *m);
+
+/* CobotKinematics.coupling_speeds: u[p] = t_i(phi_i)^T J_i T s_dot. */
+void cobot_coupling_speeds(const CobotKinematics *k, const double *R, const double *T,
+                           double s_dot, const double *phi, double *u);
+
+/* CobotKinematics.steering_rates: rates[p] realising the curvature kN (eqs. 17-19, 22, 26). */
+void cobot_steering_rates(const CobotKinematics *k, const double *R, const double *T,
+                          const double *kN, double s_dot, const double *phi, double *rates);
+
+#endif
