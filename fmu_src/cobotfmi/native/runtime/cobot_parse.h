@@ -48,6 +48,10 @@ CobotParseStatus cobot_parse_points(const char *text, size_t dimension, const ch
  * as snprintf does; the text is truncated to fit size (size 0 writes nothing). */
 int cobot_format_double(char *buffer, size_t size, double x);
 
+/* Python's repr() of a UTF-8 string ("'circle'", "\"it's\"", "'a\\tb'"), same return
+ * convention; used to quote parameter values in messages. */
+int cobot_repr_string(char *buffer, size_t size, const char *text);
+
 /* Python's repr of a list of floats, "[1.0, -2.5]", same return convention. */
 int cobot_format_double_list(char *buffer, size_t size, const double *x, size_t count);
 
