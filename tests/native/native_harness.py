@@ -1,0 +1,164 @@
+"""Drive one FMU through fmpy's FMU2Slave with a list of actions (run as a subprocess).
+
+    python native_harness.py '{"fmu": ..., "unzip": ..., "actions": [[kind, args...], ...]}'
+
+For each action it prints one JSON line: the action, the FMI status the master saw
+(0 OK ... 4 fatal; -1 for a Python-side failure, with its text as value), the value
+read (if any) and the log messages delivered during the call (logging is on). States
+and serialised states are kept in named slots. Used by tests/native/test_native_*.py,
+so that an FMU that crashes fails a test instead of killing pytest.
+"""
+
+import ctypes
+import json
+import sys
+
+import fmpy
+from fmpy import read_model_description
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2FMUstate)
+
+spec = json.loads(sys.argv[1])
+model = read_model_description(spec["fmu"])
+variables = {v.name: v for v in model.modelVariables}
+unzipped = fmpy.extract(spec["fmu"], spec["unzip"])
+messages = []
+
+
+def logger(environment, instance, status, category, message):
+    messages.append([status, (message or b"").decode(errors="replace").replace("%%", "%")])
+
+
+callbacks = fmi2CallbackFunctions()
+callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
+callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(fmpy.free)
+fmu = FMU2Slave(guid=model.guid, unzipDirectory=unzipped,
+                modelIdentifier=model.coSimulation.modelIdentifier, instanceName="misuse")
+states, blobs = {}, {}
+
+
+def number(x):
+    return {"nan": float("nan"), "inf": float("inf"), "-inf": float("-inf")}.get(x, x)
+
+
+def setter(kind):
+    return {"Real": fmu.setReal, "Integer": fmu.setInteger, "Boolean": fmu.setBoolean,
+            "String": fmu.setString}[kind]
+
+
+def getter(kind):
+    return {"Real": fmu.getReal, "Integer": fmu.getInteger, "Boolean": fmu.getBoolean,
+            "String": fmu.getString}[kind]
+
+
+def instantiate_raw(options):
+    """fmi2Instantiate with explicit arguments; value: whether it returned an instance."""
+    name = options.get("name", "misuse")
+    location = options.get("location", "unzipped-uri")
+    if location == "unzipped-uri":
+        from pathlib import Path
+        location = Path(unzipped).joinpath("resources").as_uri()
+    fmu.component = fmu.fmi2Instantiate(
+        None if name is None else name.encode(), options.get("type", 1),
+        options.get("guid", model.guid).encode(), None if location is None else location.encode(),
+        None if options.get("no_callbacks") else ctypes.byref(callbacks), 0, 1)
+    return bool(fmu.component)
+
+
+def deserialize(blob, slot):
+    state = states.get(slot, fmi2FMUstate())
+    fmu.fmi2DeSerializeFMUstate(fmu.component, (ctypes.c_char * len(blob)).from_buffer_copy(blob),
+                                len(blob), ctypes.byref(state))
+    states[slot] = state
+
+
+def mutate(blob, how):
+    """Bytes changed as the test asks: ["truncate", n], ["byte", i, v], None."""
+    if how is None:
+        return blob
+    data = bytearray(blob)
+    if how[0] == "truncate":
+        return bytes(data[:how[1]])
+    if how[0] == "byte":
+        data[how[1]] = how[2]
+        return bytes(data)
+    raise ValueError(f"unknown mutation {how!r}")
+
+
+def act(kind, args):
+    """Run one action; return the value read (or None)."""
+    if kind == "instantiate":
+        fmu.instantiate(visible=False, callbacks=callbacks, loggingOn=True)
+    elif kind == "instantiate_raw":
+        return instantiate_raw(args[0])
+    elif kind == "setup":
+        fmu.setupExperiment(startTime=args[0] if args else 0.0, stopTime=1.0)
+    elif kind == "set":
+        variable = variables[args[0]]
+        setter(variable.type)([variable.valueReference], [number(args[1])])
+    elif kind == "set_vr":  # ["set_vr", type, vr, value]
+        setter(args[0])([args[1]], [number(args[2])])
+    elif kind == "get":
+        variable = variables[args[0]]
+        value = getter(variable.type)([variable.valueReference])[0]
+        return value.decode() if isinstance(value, bytes) else value
+    elif kind == "get_vr":  # ["get_vr", vr] (Real) or ["get_vr", vr, type]
+        return getter(args[1] if len(args) > 1 else "Real")([args[0]])[0]
+    elif kind == "enter":
+        fmu.enterInitializationMode()
+    elif kind == "exit":
+        fmu.exitInitializationMode()
+    elif kind == "step":
+        fmu.doStep(number(args[0]), number(args[1]))
+    elif kind == "terminate":
+        fmu.terminate()
+    elif kind == "reset":
+        fmu.reset()
+    elif kind == "free":
+        fmu.freeInstance()
+    elif kind == "debug_logging":
+        fmu.setDebugLogging(True, args[0])
+    elif kind == "get_state":  # into slot args[0]; reuses it if it exists
+        state = states.get(args[0], fmi2FMUstate())
+        before = state.value
+        fmu.fmi2GetFMUstate(fmu.component, ctypes.byref(state))
+        states[args[0]] = state
+        return {"reused": before is not None and before == state.value}
+    elif kind == "set_state":
+        fmu.setFMUstate(states[args[0]])
+    elif kind == "free_state":
+        fmu.freeFMUstate(states.pop(args[0]))
+    elif kind == "serialize":  # state slot -> blob slot
+        blobs[args[1]] = bytes(fmu.serializeFMUstate(states[args[0]]))
+        return len(blobs[args[1]])
+    elif kind == "save_blob":
+        with open(args[1], "wb") as handle:
+            handle.write(blobs[args[0]])
+    elif kind == "load_blob":
+        with open(args[0], "rb") as handle:
+            blobs[args[1]] = handle.read()
+    elif kind == "deserialize":  # ["deserialize", blob slot, state slot, mutation or None]
+        deserialize(mutate(blobs[args[0]], args[2] if len(args) > 2 else None), args[1])
+    elif kind == "last_successful_time":
+        value = ctypes.c_double()
+        fmu.fmi2GetRealStatus(fmu.component, 2, ctypes.byref(value))
+        return value.value
+    else:
+        raise ValueError(f"unknown action {kind!r}")
+    return None
+
+
+for action in spec["actions"]:
+    status, value = 0, None
+    try:
+        value = act(action[0], action[1:])
+    except Exception as error:
+        status = getattr(error, "status", None)
+        if status is None:
+            status, value = -1, f"{type(error).__name__}: {error}"
+    if isinstance(value, float) and value != value:
+        value = "nan"
+    print(json.dumps({"action": action, "status": status, "value": value, "log": messages[:]}),
+          flush=True)
+    messages.clear()
