@@ -1,0 +1,410 @@
+/* cobot_controller.c - see cobot_controller.h. Comments name the Python it mirrors. */
+#include "cobot_controller.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "cobot_plant.h"
+
+#define REPEATED_POLE_TOLERANCE 1e-9
+
+/* -- outer loop ------------------------------------------------------------------------ */
+
+static void format_poles(char *text, size_t size, const double *re, const double *im, int count)
+{
+    size_t used = 0;
+    int k;
+    used += (size_t)snprintf(text, size, "[");
+    for (k = 0; k < count && used < size; k++) {
+        if (im[k] == 0.0) {
+            used += (size_t)snprintf(text + used, size - used, "%s%.6g", k ? ", " : "", re[k]);
+        } else {
+            used += (size_t)snprintf(text + used, size - used, "%s%.6g%+.6gj", k ? ", " : "",
+                                     re[k], im[k]);
+        }
+    }
+    if (used < size) {
+        snprintf(text + used, size - used, "]");
+    }
+}
+
+int cobot_check_pole_pair(const double re[2], const double im[2], double out_re[2],
+                          double out_im[2], CobotMessage *m)
+{
+    double bad_re[2], bad_im[2], scale;
+    char text[200];
+    int k, bad = 0;
+    for (k = 0; k < 2; k++) {
+        if (!isfinite(re[k]) || !isfinite(im[k])) {
+            format_poles(text, sizeof text, re, im, 2);
+            return cobot_fail(m, "poles must be finite, got %s", text);
+        }
+    }
+    for (k = 0; k < 2; k++) {
+        if (!(re[k] < 0.0)) {
+            bad_re[bad] = re[k];
+            bad_im[bad++] = im[k];
+        }
+    }
+    if (bad) {
+        format_poles(text, sizeof text, bad_re, bad_im, bad);
+        return cobot_fail(m, "poles must lie in the open left half-plane (real part < 0, in 1/m) "
+                          "for the error to decay along the path; got %s", text);
+    }
+    scale = 1.0;   /* max(1.0, abs(p[0]), abs(p[1])) */
+    if (hypot(re[0], im[0]) > scale) scale = hypot(re[0], im[0]);
+    if (hypot(re[1], im[1]) > scale) scale = hypot(re[1], im[1]);
+    if (im[0] != 0.0 || im[1] != 0.0) {
+        /* abs(p[0] - p[1].conjugate()) */
+        if (hypot(re[0] - re[1], im[0] - (-im[1])) > REPEATED_POLE_TOLERANCE * scale
+            || im[0] == 0.0) {
+            format_poles(text, sizeof text, re, im, 2);
+            return cobot_fail(m, "complex poles must come as a conjugate pair sigma +/- i omega, "
+                              "got %s", text);
+        }
+        out_re[0] = out_re[1] = 0.5 * (re[0] + re[1]);
+        out_im[0] = fabs(0.5 * (im[0] - im[1]));
+        out_im[1] = -out_im[0];
+        return 0;
+    }
+    out_re[0] = re[0] >= re[1] ? re[0] : re[1];   /* sorted(reverse=True) */
+    out_re[1] = re[0] >= re[1] ? re[1] : re[0];
+    out_im[0] = out_im[1] = 0.0;
+    return 0;
+}
+
+int cobot_gains_from_poles(const double re[2], const double im[2], double *k_p, double *k_d,
+                           CobotMessage *m)
+{
+    double r[2], i[2];
+    if (cobot_check_pole_pair(re, im, r, i, m)) {
+        return 1;
+    }
+    *k_p = r[0] * r[1] - i[0] * i[1];   /* (p1 p2).real */
+    *k_d = -(r[0] + r[1]);              /* -(p1 + p2).real */
+    return 0;
+}
+
+int cobot_path_controller_init(CobotPathController *c, CobotPath *path, double k_p, double k_d,
+                               double singularity_threshold, CobotMessage *m)
+{
+    memset(c, 0, sizeof *c);
+    if (!(k_p > 0.0 && k_d > 0.0)) {
+        return cobot_fail(m, "outer-loop gains must both be positive for a stable loop, got "
+                          "k_p = %.17g, k_d = %.17g", k_p, k_d);
+    }
+    if (!(0.0 < singularity_threshold && singularity_threshold < 1.0)) {
+        return cobot_fail(m, "singularity_threshold must lie in (0, 1), got %.17g",
+                          singularity_threshold);
+    }
+    c->path = path;
+    c->k_p = k_p;
+    c->k_d = k_d;
+    c->singularity_threshold = singularity_threshold;
+    return 0;
+}
+
+void cobot_linearizing_input(int n, const double *T, const double *T_p, const double *kN_p,
+                             double s_p_prime, const double *nu, double singularity_threshold,
+                             double *kN, double *s_p_ddot, double *margin, int *limited)
+{
+    double w[COBOT_MAX_TASK], v[COBOT_MAX_TASK], c_used, Tv;
+    const double c = cobot_dot(T, T_p, n);
+    const double s2 = s_p_prime * s_p_prime;
+    int j;
+    *limited = fabs(c) < singularity_threshold;
+    c_used = *limited ? copysign(singularity_threshold, c) : c;
+    for (j = 0; j < n; j++) {
+        w[j] = nu[j] + s2 * kN_p[j];   /* w = nu - b */
+    }
+    *s_p_ddot = -cobot_dot(T, w, n) / c_used;
+    for (j = 0; j < n; j++) {
+        v[j] = w[j] + *s_p_ddot * T_p[j];
+    }
+    Tv = cobot_dot(T, v, n);
+    for (j = 0; j < n; j++) {
+        kN[j] = v[j] - T[j] * Tv;
+    }
+    *margin = c;
+}
+
+void cobot_controller_command(const CobotPathController *c, int n, const double *R,
+                              const double *T, double s_p, double s_p_prime, CobotCommand *out)
+{
+    double nu[COBOT_MAX_TASK];
+    int j;
+    cobot_path_point(c->path, s_p, out->R_p, out->T_p, out->kN_p);
+    for (j = 0; j < n; j++) {
+        out->dR[j] = R[j] - out->R_p[j];
+        out->dR_prime[j] = T[j] - out->T_p[j] * s_p_prime;
+        nu[j] = -c->k_p * out->dR[j] - c->k_d * out->dR_prime[j];
+    }
+    cobot_linearizing_input(n, T, out->T_p, out->kN_p, s_p_prime, nu, c->singularity_threshold,
+                            out->kN, &out->s_p_ddot, &out->margin, &out->limited);
+}
+
+void cobot_controller_initial_state(const CobotPathController *c, int n, const double *R,
+                                    const double *T, const double *s_p_given,
+                                    const double *s_p_prime_given, double *s_p,
+                                    double *s_p_prime)
+{
+    double Rp[COBOT_MAX_TASK], Tp[COBOT_MAX_TASK], kNp[COBOT_MAX_TASK];
+    *s_p = s_p_given ? *s_p_given : cobot_path_closest(c->path, R, NULL, NULL);
+    if (s_p_prime_given) {
+        *s_p_prime = *s_p_prime_given;
+    } else {
+        cobot_path_point(c->path, *s_p, Rp, Tp, kNp);
+        *s_p_prime = cobot_dot(T, Tp, n);
+    }
+}
+
+/* -- steering controller ------------------------------------------------------------------- */
+
+int cobot_steering_init(CobotSteering *s, const CobotKinematics *kinematics,
+                        const CobotPathController *controller, double agreement_gain,
+                        double steering_rate_limit, CobotMessage *m)
+{
+    memset(s, 0, sizeof *s);
+    if (!(agreement_gain >= 0.0 && isfinite(agreement_gain))) {
+        return cobot_fail(m, "agreement_gain must be finite and >= 0, got %.17g", agreement_gain);
+    }
+    if (!(steering_rate_limit > 0.0)) {
+        return cobot_fail(m, "steering_rate_limit must be > 0 rad/s, got %.17g",
+                          steering_rate_limit);
+    }
+    if (cobot_path_dimension(controller->path) != kinematics->n) {
+        return cobot_fail(m, "the path is %d-dimensional but the %s task space has dimension %d",
+                          cobot_path_dimension(controller->path), cobot_arch_name, kinematics->n);
+    }
+    s->kinematics = kinematics;
+    s->controller = *controller;
+    s->agreement_gain = agreement_gain;
+    s->steering_rate_limit = steering_rate_limit;
+    return 0;
+}
+
+int cobot_agreement_errors(const CobotSteering *s, const double *R, const double *T,
+                           const double *phi, double *errors, CobotMessage *m)
+{
+    const CobotKinematics *k = s->kinematics;
+    double J[2 * COBOT_MAX_CVTS * COBOT_MAX_TASK];
+    const int n = k->n;
+    int i;
+    cobot_arch_coupling_jacobians(R, k->parameters, J);
+    for (i = 0; i < k->p; i++) {
+        const double *Ji = J + 2 * n * i;
+        double direction[2], t[2], angle;
+        direction[0] = cobot_dot(Ji, T, n);
+        direction[1] = cobot_dot(Ji + n, T, n);
+        errors[i] = 0.0;
+        if (hypot(direction[0], direction[1]) < 1e-12) {
+            continue;
+        }
+        cobot_cvt_tangent(k, i, phi[i], t);
+        if (t[0] * direction[0] + t[1] * direction[1] < 0.0) {
+            direction[0] = -direction[0];
+            direction[1] = -direction[1];
+        }
+        if (cobot_cvt_steering_angle(k, i, direction, phi + i, &angle, m)) {
+            return 1;
+        }
+        errors[i] = angle - phi[i];
+    }
+    return 0;
+}
+
+int cobot_steering_evaluate(const CobotSteering *s, const double *R, const double *phi,
+                            double s_dot, double s_p, double s_p_prime,
+                            const double *T_reference, CobotSteeringOutput *out, CobotMessage *m)
+{
+    const CobotKinematics *k = s->kinematics;
+    const int n = k->n, p = k->p;
+    CobotTangent estimate;
+    double sensed_T[COBOT_MAX_TASK], sense;
+    const double limit = s->steering_rate_limit;
+    int i, j;
+    if (cobot_task_tangent(k, R, phi, T_reference, &estimate, m)) {
+        return 1;
+    }
+    memcpy(out->T, estimate.T, sizeof(double) * n);
+    sense = s_dot < 0.0 ? -1.0 : 1.0;
+    for (j = 0; j < n; j++) {
+        sensed_T[j] = sense * out->T[j];
+    }
+    cobot_controller_command(&s->controller, n, R, sensed_T, s_p, sense * s_p_prime, &out->command);
+    cobot_steering_rates(k, R, out->T, out->command.kN, s_dot, phi, out->steering_rates);
+    if (k->redundant && s->agreement_gain > 0.0) {
+        double errors[COBOT_MAX_CVTS];
+        const double gain = s->agreement_gain * fabs(s_dot);
+        if (cobot_agreement_errors(s, R, out->T, phi, errors, m)) {
+            return 1;
+        }
+        for (i = 0; i < p; i++) {
+            out->steering_rates[i] = out->steering_rates[i] + gain * errors[i];
+        }
+    }
+    out->rate_limited = 0;
+    if (limit < INFINITY) {
+        for (i = 0; i < p; i++) {
+            if (fabs(out->steering_rates[i]) > limit) {
+                out->rate_limited = 1;
+            }
+        }
+        if (out->rate_limited) {
+            for (i = 0; i < p; i++) {   /* numpy.clip */
+                const double r = out->steering_rates[i];
+                out->steering_rates[i] = r < -limit ? -limit : (r > limit ? limit : r);
+            }
+        }
+    }
+    out->disagreement = estimate.disagreement;
+    out->s_p_rate = s_p_prime * s_dot;
+    out->s_p_prime_rate = out->command.s_p_ddot * s_dot;
+    return 0;
+}
+
+/* -- co-simulation component --------------------------------------------------------------- */
+
+void cobot_controller_component_init(CobotControllerComponent *c, const CobotSteering *steering,
+                                     int path_is_helix, const double *s_p0,
+                                     const double *s_p_prime0)
+{
+    memset(c, 0, sizeof *c);
+    c->steering = *steering;
+    c->path_is_helix = path_is_helix;
+    if (s_p0) {
+        c->state.has_s_p = 1;
+        c->state.s_p = *s_p0;
+    }
+    if (s_p_prime0) {
+        c->state.has_s_p_prime = 1;
+        c->state.s_p_prime = *s_p_prime0;
+    }
+}
+
+int cobot_controller_component_set_inputs(CobotControllerComponent *c, const double *R,
+                                          const double *phi, double s_dot, CobotMessage *m)
+{
+    const CobotKinematics *k = c->steering.kinematics;
+    char text[COBOT_MESSAGE_SIZE / 2];
+    int j;
+    for (j = 0; j < k->n; j++) {
+        if (!isfinite(R[j])) {
+            cobot_format_vector(text, sizeof text, R, k->n);
+            return cobot_fail(m, "controller input R must be finite, got %s", text);
+        }
+    }
+    for (j = 0; j < k->p; j++) {
+        if (!isfinite(phi[j])) {
+            cobot_format_vector(text, sizeof text, phi, k->p);
+            return cobot_fail(m, "controller input phi must be finite, got %s", text);
+        }
+    }
+    if (!isfinite(s_dot)) {
+        return cobot_fail(m, "controller input operator_speed must be finite, got %g", s_dot);
+    }
+    memmove(c->state.R, R, sizeof(double) * k->n);
+    memmove(c->state.phi, phi, sizeof(double) * k->p);
+    c->state.s_dot = s_dot;
+    c->state.has_output = 0;
+    c->state.has_prediction = 0;
+    return 0;
+}
+
+int cobot_controller_component_initialize(CobotControllerComponent *c, CobotMessage *m)
+{
+    const CobotKinematics *k = c->steering.kinematics;
+    CobotControllerState *s = &c->state;
+    CobotTangent estimate;
+    if (cobot_check_configuration(k, s->R, m)) return 1;
+    if (cobot_task_tangent(k, s->R, s->phi, NULL, &estimate, m)) return 1;
+    cobot_controller_initial_state(&c->steering.controller, k->n, s->R, estimate.T,
+                                   s->has_s_p ? &s->s_p : NULL,
+                                   s->has_s_p_prime ? &s->s_p_prime : NULL, &s->s_p,
+                                   &s->s_p_prime);
+    s->has_s_p = s->has_s_p_prime = 1;
+    memcpy(s->T_reference, estimate.T, sizeof(double) * k->n);
+    s->has_T_reference = 1;
+    s->has_output = 0;
+    return 0;
+}
+
+int cobot_controller_component_output(CobotControllerComponent *c,
+                                      const CobotSteeringOutput **out, CobotMessage *m)
+{
+    CobotControllerState *s = &c->state;
+    if (!s->has_output) {
+        if (!s->has_s_p || !s->has_s_p_prime) {
+            return cobot_fail(m, "the controller is not initialised");
+        }
+        if (cobot_check_configuration(c->steering.kinematics, s->R, m)) return 1;
+        if (cobot_steering_evaluate(&c->steering, s->R, s->phi, s->s_dot, s->s_p, s->s_p_prime,
+                                    s->has_T_reference ? s->T_reference : NULL, &s->output, m)) {
+            return 1;
+        }
+        s->has_output = 1;
+    }
+    *out = &s->output;
+    return 0;
+}
+
+double cobot_controller_component_path_distance(CobotControllerComponent *c)
+{
+    CobotControllerState *s = &c->state;
+    const double *guess = c->path_is_helix && s->has_closest ? &s->closest_s : NULL;
+    double distance = 0.0;
+    const double closest = cobot_path_closest(c->steering.controller.path, s->R, guess, &distance);
+    s->closest_s = closest;
+    s->has_closest = 1;
+    return distance;
+}
+
+int cobot_controller_component_advance(CobotControllerComponent *c, double h,
+                                       const double *applied_rates, CobotMessage *m)
+{
+    const CobotKinematics *k = c->steering.kinematics;
+    CobotControllerState *s = &c->state;
+    const CobotSteeringOutput *out;
+    double ds, s_p_ddot;
+    if (cobot_controller_component_output(c, &out, m)) return 1;
+    ds = s->s_dot * h;
+    s_p_ddot = out->command.s_p_ddot;
+    s->s_p += s->s_p_prime * ds + 0.5 * s_p_ddot * ds * ds;
+    s->s_p_prime += s_p_ddot * ds;
+    memcpy(s->T_reference, out->T, sizeof(double) * k->n);
+    s->has_T_reference = 1;
+    memcpy(s->prediction_R, s->R, sizeof(double) * k->n);
+    memcpy(s->prediction_phi, s->phi, sizeof(double) * k->p);
+    memcpy(s->prediction_T, out->T, sizeof(double) * k->n);
+    memmove(s->prediction_rates, applied_rates ? applied_rates : out->steering_rates,
+            sizeof(double) * k->p);
+    s->prediction_s_dot = s->s_dot;
+    s->prediction_h = h;
+    s->has_prediction = 1;
+    s->has_output = 0;
+    return 0;
+}
+
+int cobot_controller_component_predict_inputs(CobotControllerComponent *c, CobotMessage *m)
+{
+    const CobotKinematics *k = c->steering.kinematics;
+    CobotControllerState *s = &c->state;
+    CobotTangent estimate;
+    double R[COBOT_MAX_TASK], phi[COBOT_MAX_CVTS];
+    if (!s->has_prediction) {
+        return 0;
+    }
+    if (cobot_integrate_motion(k, s->prediction_R, s->prediction_phi, s->prediction_T,
+                               s->prediction_rates, s->prediction_s_dot, s->prediction_h, 1, R,
+                               phi, &estimate, m)) {
+        return -1;
+    }
+    memcpy(s->R, R, sizeof(double) * k->n);
+    memcpy(s->phi, phi, sizeof(double) * k->p);
+    memcpy(s->T_reference, estimate.T, sizeof(double) * k->n);
+    s->has_T_reference = 1;
+    s->has_prediction = 0;
+    s->has_output = 0;
+    return 1;
+}

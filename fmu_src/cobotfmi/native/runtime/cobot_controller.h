@@ -1,0 +1,136 @@
+/* cobot_controller.h - the path-following steering controller in C.
+ *
+ * Mirrors, operation for operation, core/controller.py (check_pole_pair, gains_from_poles,
+ * linearizing_input, PathFollowingController), core/loop.py (SteeringController with the
+ * wheel agreement of redundant cobots and the steering-rate limit) and
+ * core/components.py (ControllerComponent with its dynamic extension s_p, s_p' and the
+ * prediction for Jacobi masters). Paths come from cobot_paths.h. Functions that can fail
+ * return 0 on success, 1 with a message in *m otherwise.
+ */
+#ifndef COBOT_CONTROLLER_H
+#define COBOT_CONTROLLER_H
+
+#include "cobot_kinematics.h"
+#include "cobot_paths.h"
+
+/* -- outer loop (controller.py) ------------------------------------------------------ */
+
+/* check_pole_pair: two poles (re[k] + i im[k]) in the open left half-plane, real or a
+ * conjugate pair; the canonical pair into out_re, out_im. */
+int cobot_check_pole_pair(const double re[2], const double im[2], double out_re[2],
+                          double out_im[2], CobotMessage *m);
+
+/* gains_from_poles: k_p (1/m^2) and k_d (1/m) of nu = -k_p dR - k_d dR'. */
+int cobot_gains_from_poles(const double re[2], const double im[2], double *k_p, double *k_d,
+                           CobotMessage *m);
+
+typedef struct CobotPathController {
+    CobotPath *path;                 /* not owned */
+    double k_p, k_d;
+    double singularity_threshold;    /* smallest |T . T_p| used in M^-1 */
+} CobotPathController;
+
+/* What the controller computes at one instant (ControlCommand). */
+typedef struct CobotCommand {
+    double kN[COBOT_MAX_TASK];       /* commanded curvature vector, eq. (37) */
+    double s_p_ddot;                 /* eq. (36) */
+    double R_p[COBOT_MAX_TASK], T_p[COBOT_MAX_TASK], kN_p[COBOT_MAX_TASK];
+    double dR[COBOT_MAX_TASK], dR_prime[COBOT_MAX_TASK];   /* eq. (34) */
+    double margin;                   /* T . T_p */
+    int limited;                     /* |T . T_p| below the threshold */
+} CobotCommand;
+
+int cobot_path_controller_init(CobotPathController *c, CobotPath *path, double k_p, double k_d,
+                               double singularity_threshold, CobotMessage *m);
+
+/* linearizing_input, eqs. (36)-(39). */
+void cobot_linearizing_input(int n, const double *T, const double *T_p, const double *kN_p,
+                             double s_p_prime, const double *nu, double singularity_threshold,
+                             double *kN, double *s_p_ddot, double *margin, int *limited);
+
+/* PathFollowingController.command, eqs. (34)-(40). */
+void cobot_controller_command(const CobotPathController *c, int n, const double *R,
+                              const double *T, double s_p, double s_p_prime, CobotCommand *out);
+
+/* PathFollowingController.initial_state: s_p (closest point unless given) and
+ * s_p' (T . T_p unless given); NULL means "not given". */
+void cobot_controller_initial_state(const CobotPathController *c, int n, const double *R,
+                                    const double *T, const double *s_p_given,
+                                    const double *s_p_prime_given, double *s_p,
+                                    double *s_p_prime);
+
+/* -- steering controller (loop.SteeringController) ------------------------------------ */
+
+typedef struct CobotSteering {
+    const CobotKinematics *kinematics;   /* not owned */
+    CobotPathController controller;
+    double agreement_gain;               /* 1/m */
+    double steering_rate_limit;          /* rad/s; INFINITY for none */
+} CobotSteering;
+
+typedef struct CobotSteeringOutput {
+    double steering_rates[COBOT_MAX_CVTS];
+    double T[COBOT_MAX_TASK];
+    CobotCommand command;
+    double disagreement;
+    double s_p_rate, s_p_prime_rate;
+    int rate_limited;
+} CobotSteeringOutput;
+
+int cobot_steering_init(CobotSteering *s, const CobotKinematics *kinematics,
+                        const CobotPathController *controller, double agreement_gain,
+                        double steering_rate_limit, CobotMessage *m);
+
+/* SteeringController.evaluate (T_reference may be NULL). */
+int cobot_steering_evaluate(const CobotSteering *s, const double *R, const double *phi,
+                            double s_dot, double s_p, double s_p_prime,
+                            const double *T_reference, CobotSteeringOutput *out, CobotMessage *m);
+
+/* SteeringController.agreement_errors: phi_i* - phi_i (rad). */
+int cobot_agreement_errors(const CobotSteering *s, const double *R, const double *T,
+                           const double *phi, double *errors, CobotMessage *m);
+
+/* -- co-simulation component (components.ControllerComponent) ------------------------- */
+
+/* Everything that changes over time: plain values, so that it can be copied as bytes. */
+typedef struct CobotControllerState {
+    double R[COBOT_MAX_TASK], phi[COBOT_MAX_CVTS], s_dot;
+    int has_s_p, has_s_p_prime;          /* None in Python until initialize() */
+    double s_p, s_p_prime;
+    int has_T_reference;
+    double T_reference[COBOT_MAX_TASK];
+    int has_closest;
+    double closest_s;
+    int has_prediction;                  /* what predict_inputs needs */
+    double prediction_R[COBOT_MAX_TASK], prediction_phi[COBOT_MAX_CVTS];
+    double prediction_T[COBOT_MAX_TASK], prediction_rates[COBOT_MAX_CVTS];
+    double prediction_s_dot, prediction_h;
+    int has_output;                      /* the cached output for the current inputs */
+    CobotSteeringOutput output;
+} CobotControllerState;
+
+typedef struct CobotControllerComponent {
+    CobotSteering steering;
+    int path_is_helix;                   /* the closest-point search starts from the last one */
+    CobotControllerState state;
+} CobotControllerComponent;
+
+/* s_p0, s_p_prime0: NULL for the defaults taken from the first inputs. */
+void cobot_controller_component_init(CobotControllerComponent *c, const CobotSteering *steering,
+                                     int path_is_helix, const double *s_p0,
+                                     const double *s_p_prime0);
+int  cobot_controller_component_set_inputs(CobotControllerComponent *c, const double *R,
+                                           const double *phi, double s_dot, CobotMessage *m);
+int  cobot_controller_component_initialize(CobotControllerComponent *c, CobotMessage *m);
+/* The output for the current inputs (computed once, then cached). */
+int  cobot_controller_component_output(CobotControllerComponent *c,
+                                       const CobotSteeringOutput **out, CobotMessage *m);
+double cobot_controller_component_path_distance(CobotControllerComponent *c);
+/* applied_rates: the steering rates the cobot holds over the step (NULL: the output's). */
+int  cobot_controller_component_advance(CobotControllerComponent *c, double h,
+                                        const double *applied_rates, CobotMessage *m);
+/* 1 if the inputs were replaced by the predicted state, 0 if nothing to predict from,
+ * -1 on an error (message in *m). */
+int  cobot_controller_component_predict_inputs(CobotControllerComponent *c, CobotMessage *m);
+
+#endif

@@ -1,0 +1,130 @@
+/* cobot_plant.c - see cobot_plant.h. Comments name the Python it mirrors. */
+#include "cobot_plant.h"
+
+#include <math.h>
+#include <string.h>
+
+/* R + (a) k, elementwise, as numpy's R + a * k. */
+static void shifted(const double *R, double a, const double *k, int n, double *out)
+{
+    int j;
+    for (j = 0; j < n; j++) {
+        out[j] = R[j] + a * k[j];
+    }
+}
+
+int cobot_integrate_motion(const CobotKinematics *k, const double *R, const double *phi,
+                           const double *T, const double *steering_rates, double s_dot, double h,
+                           int substeps, double *R_out, double *phi_out, CobotTangent *estimate,
+                           CobotMessage *m)
+{
+    const int n = k->n, p = k->p;
+    const double dt = h / substeps;
+    double Rc[COBOT_MAX_TASK], phic[COBOT_MAX_CVTS], Tc[COBOT_MAX_TASK];
+    double half[COBOT_MAX_CVTS], end[COBOT_MAX_CVTS], stage[COBOT_MAX_TASK];
+    CobotTangent k2, k3, k4, final;
+    int step, j;
+    memcpy(Rc, R, sizeof(double) * n);
+    memcpy(phic, phi, sizeof(double) * p);
+    memcpy(Tc, T, sizeof(double) * n);
+    final.disagreement = 0.0;
+    final.margin = 0.0;
+    memcpy(final.T, T, sizeof(double) * n);
+    for (step = 0; step < substeps; step++) {
+        const double a = 0.5 * dt * s_dot, b = dt * s_dot, c = dt * s_dot / 6.0;
+        for (j = 0; j < p; j++) {
+            half[j] = phic[j] + steering_rates[j] * (0.5 * dt);
+            end[j] = phic[j] + steering_rates[j] * dt;
+        }
+        shifted(Rc, a, Tc, n, stage);
+        if (cobot_task_tangent(k, stage, half, Tc, &k2, m)) return 1;
+        shifted(Rc, a, k2.T, n, stage);
+        if (cobot_task_tangent(k, stage, half, Tc, &k3, m)) return 1;
+        shifted(Rc, b, k3.T, n, stage);
+        if (cobot_task_tangent(k, stage, end, Tc, &k4, m)) return 1;
+        for (j = 0; j < n; j++) {   /* R + (dt s_dot / 6) (k1 + 2 k2 + 2 k3 + k4) */
+            Rc[j] = Rc[j] + c * (Tc[j] + 2.0 * k2.T[j] + 2.0 * k3.T[j] + k4.T[j]);
+        }
+        memcpy(phic, end, sizeof(double) * p);
+        if (cobot_check_configuration(k, Rc, m)) return 1;
+        if (cobot_task_tangent(k, Rc, phic, k4.T, &final, m)) return 1;
+        memcpy(Tc, final.T, sizeof(double) * n);
+    }
+    memcpy(R_out, Rc, sizeof(double) * n);
+    memcpy(phi_out, phic, sizeof(double) * p);
+    *estimate = final;
+    return 0;
+}
+
+void cobot_plant_component_update_outputs(CobotPlantComponent *c, double s_dot)
+{
+    CobotPlantState *s = &c->state;
+    cobot_arch_joint_map(s->R, c->kinematics->parameters, s->q);
+    cobot_coupling_speeds(c->kinematics, s->R, s->T, s_dot, s->phi, s->u);
+}
+
+int cobot_plant_component_init(CobotPlantComponent *c, const CobotKinematics *k,
+                               const double *R0, const double *phi0, int substeps,
+                               CobotMessage *m)
+{
+    CobotTangent estimate;
+    int i;
+    memset(c, 0, sizeof *c);
+    c->kinematics = k;
+    if (cobot_check_configuration(k, R0, m)) return 1;
+    for (i = 0; i < k->p; i++) {
+        if (!isfinite(phi0[i])) {
+            char text[COBOT_MESSAGE_SIZE / 2];
+            cobot_format_vector(text, sizeof text, phi0, k->p);
+            return cobot_fail(m, "initial steering angles phi must be finite, got %s", text);
+        }
+    }
+    if (substeps < 1) {
+        return cobot_fail(m, "substeps must be a positive integer, got %d", substeps);
+    }
+    c->substeps = substeps;
+    memcpy(c->state.R, R0, sizeof(double) * k->n);
+    memcpy(c->state.phi, phi0, sizeof(double) * k->p);
+    if (cobot_task_tangent(k, c->state.R, c->state.phi, NULL, &estimate, m)) return 1;
+    memcpy(c->state.T, estimate.T, sizeof(double) * k->n);
+    c->state.disagreement = estimate.disagreement;
+    cobot_plant_component_update_outputs(c, 0.0);
+    return 0;
+}
+
+int cobot_plant_component_set_inputs(CobotPlantComponent *c, const double *steering_rates,
+                                     double s_dot, CobotMessage *m)
+{
+    const int p = c->kinematics->p;
+    int i;
+    for (i = 0; i < p; i++) {
+        if (!isfinite(steering_rates[i])) {
+            char text[COBOT_MESSAGE_SIZE / 2];
+            cobot_format_vector(text, sizeof text, steering_rates, p);
+            return cobot_fail(m, "plant input steering_rate must be finite, got %s", text);
+        }
+    }
+    if (!isfinite(s_dot)) {
+        return cobot_fail(m, "plant input operator_speed must be finite, got %g", s_dot);
+    }
+    memcpy(c->state.steering_rates, steering_rates, sizeof(double) * p);
+    c->state.s_dot = s_dot;
+    return 0;
+}
+
+int cobot_plant_component_advance(CobotPlantComponent *c, double h, CobotMessage *m)
+{
+    CobotPlantState *s = &c->state;
+    CobotTangent estimate;
+    double R[COBOT_MAX_TASK], phi[COBOT_MAX_CVTS];
+    if (cobot_integrate_motion(c->kinematics, s->R, s->phi, s->T, s->steering_rates, s->s_dot, h,
+                               c->substeps, R, phi, &estimate, m)) {
+        return 1;
+    }
+    memcpy(s->R, R, sizeof(double) * c->kinematics->n);
+    memcpy(s->phi, phi, sizeof(double) * c->kinematics->p);
+    memcpy(s->T, estimate.T, sizeof(double) * c->kinematics->n);
+    s->disagreement = estimate.disagreement;
+    cobot_plant_component_update_outputs(c, s->s_dot);
+    return 0;
+}
