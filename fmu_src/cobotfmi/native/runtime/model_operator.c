@@ -162,7 +162,6 @@ void model_state_write(const ModelInstance *mi, void *buffer)
 
 ModelStatus model_state_read(ModelInstance *mi, const void *buffer, size_t size)
 {
-    OperatorModel *m = (OperatorModel *)mi->model;
     double values[STATE_VALUES];
     if (size != sizeof values) {
         model_log(mi, MODEL_ERROR, "Operator: an FMU state of %lu bytes; expected %lu bytes",
