@@ -1,0 +1,374 @@
+/* model_controller.c - the path-following controller FMU's role model (model.h), the C
+ * mirror of fmi/slaves.py ControllerSlave over components.ControllerComponent
+ * (cobot_controller.h).
+ *
+ * From the measured steering angles phi and configuration R it forms the allowed
+ * direction T (eqs. 27-31), the feedback-linearising command (eqs. 34-40) and the
+ * steering rates (eqs. 17-19, 22, 26), and integrates s_p, s_p' itself (dynamic
+ * extension). Parameters: the architecture's, the path (path_type, path_point,
+ * path_direction, path_center, path_radius, path_rise_per_radian, path_axis1..3,
+ * path_waypoints, path_closed), the poles, the initial state options, agreement_gain,
+ * steering_rate_limit (0: none) and singularity_threshold.
+ *
+ * Jacobi masters read the outputs after a step without setting inputs first; as the
+ * Python slave, the outputs written by model_do_step are those of the cobot state
+ * predicted at t + h (the plant's integrator from the held steering rates). The
+ * prediction is kept aside ("pending") and becomes the component's state only if the
+ * next step comes without new inputs; new inputs discard it (model_calculate_outputs),
+ * exactly as the Python slave's lazy prediction does.
+ */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "cobot_controller.h"
+#include "cobot_parse.h"
+#include "cobot_paths.h"
+#include "model.h"
+
+#ifndef COBOT_ROLE_CONTROLLER
+#error "model_controller.c is the controller role: config.h must define COBOT_ROLE_CONTROLLER"
+#endif
+
+#define STRINGIFY2(x) #x
+#define STRINGIFY(x) STRINGIFY2(x)
+#define NAME STRINGIFY(MODEL_IDENTIFIER)
+
+typedef struct ControllerModel {
+    CobotKinematics kinematics;
+    CobotPath *path;                     /* owned */
+    CobotControllerComponent component;  /* its steering points at kinematics and path */
+    int built;                           /* 0 until initialised (Python: component is None) */
+    int was_limited;                     /* command_limited at the last step */
+    int has_delivered;                   /* the steering rates last written as outputs: */
+    double delivered[COBOT_MAX_CVTS];    /* the ones the cobot holds over the next step */
+    int pending;                         /* outputs written for the predicted state ... */
+    CobotControllerState pending_state;  /* ... which is this */
+} ControllerModel;
+
+/* Serialised state: a tag, then everything of ControllerModel but the pointers. */
+typedef struct ControllerStateRecord {
+    char tag[8];
+    int built, was_limited, has_delivered, pending;
+    double delivered[COBOT_MAX_CVTS];
+    CobotControllerState state, pending_state;
+} ControllerStateRecord;
+
+static const char STATE_TAG[8] = "cnctrl1";
+
+static void gather(const ModelInstance *mi, const int *indices, int count, double *out)
+{
+    int k;
+    for (k = 0; k < count; k++) {
+        out[k] = mi->reals[indices[k]];
+    }
+}
+
+static void scatter(ModelInstance *mi, const int *indices, int count, const double *values)
+{
+    int k;
+    for (k = 0; k < count; k++) {
+        mi->reals[indices[k]] = values[k];
+    }
+}
+
+static void release_path(ControllerModel *m)
+{
+    cobot_path_free(m->path);
+    m->path = NULL;
+}
+
+/* ControllerSlave._path_spec + make_path: the path from its parameters. */
+static int build_path(ModelInstance *mi, ControllerModel *m, CobotMessage *message)
+{
+    enum { n = COBOT_TASK_DIMENSION };
+    double point[n], direction[n], center[n], axis1[n], axis2[n], axis3[n];
+    double *waypoints = NULL;
+    size_t count = 0;
+    CobotPathSpec spec;
+    int status;
+    memset(&spec, 0, sizeof spec);
+    gather(mi, VI_path_point, n, point);
+    gather(mi, VI_path_direction, n, direction);
+    gather(mi, VI_path_center, n, center);
+    gather(mi, VI_path_axis1, n, axis1);
+    gather(mi, VI_path_axis2, n, axis2);
+    spec.type = mi->strings[VI_path_type];
+    spec.dimension = n;
+    spec.point = point;
+    spec.direction = direction;
+    spec.center = center;
+    spec.radius = mi->reals[VI_path_radius];
+    spec.rise_per_radian = mi->reals[VI_path_rise_per_radian];
+    spec.axis1 = axis1;
+    spec.axis2 = axis2;
+#ifdef VI_path_axis3_1
+    gather(mi, VI_path_axis3, n, axis3);
+    spec.axis3 = axis3;
+#else
+    (void)axis3;
+    spec.axis3 = NULL;
+#endif
+    spec.closed = mi->booleans[VI_path_closed] != 0;
+    if (strcmp(spec.type, "spline") == 0) {
+        if (cobot_parse_points(mi->strings[VI_path_waypoints], n, "path_waypoints", &waypoints,
+                               &count, message->text, sizeof message->text) != COBOT_PARSE_OK) {
+            return 1;
+        }
+        spec.waypoints = waypoints;
+        spec.waypoint_count = count;
+    }
+    status = cobot_path_create(&spec, &m->path, message->text, sizeof message->text);
+    free(waypoints);
+    return status != COBOT_PATH_OK;
+}
+
+/* ControllerSlave._build: kinematics, path, gains, steering controller and component,
+ * initialised from the current inputs. */
+static int build(ModelInstance *mi, ControllerModel *m, CobotMessage *message)
+{
+    double parameters[COBOT_PARAMETER_COUNT + 1], re[2], im[2], k_p, k_d;
+    double R[COBOT_TASK_DIMENSION + 1], phi[COBOT_CVT_COUNT + 1];
+    const double s_p_start = mi->reals[VI_s_p_start];
+    const double s_p_prime_start = mi->reals[VI_s_p_prime_start];
+    const double limit = mi->reals[VI_steering_rate_limit];
+    CobotPathController controller;
+    CobotSteering steering;
+    m->built = 0;
+    release_path(m);
+    gather(mi, VI_ARCH_PARAMETERS, COBOT_PARAMETER_COUNT, parameters);
+    if (cobot_kinematics_init(&m->kinematics, parameters, message)) return 1;
+    if (build_path(mi, m, message)) return 1;
+    re[0] = mi->reals[VI_pole_1_real];
+    im[0] = mi->reals[VI_pole_1_imag];
+    re[1] = mi->reals[VI_pole_2_real];
+    im[1] = mi->reals[VI_pole_2_imag];
+    if (cobot_gains_from_poles(re, im, &k_p, &k_d, message)
+        || cobot_path_controller_init(&controller, m->path, k_p, k_d,
+                                      mi->reals[VI_singularity_threshold], message)
+        || cobot_steering_init(&steering, &m->kinematics, &controller, mi->reals[VI_agreement_gain],
+                               limit > 0.0 ? limit : INFINITY, message)) {
+        return 1;
+    }
+    cobot_controller_component_init(&m->component, &steering,
+                                    strcmp(mi->strings[VI_path_type], "helix") == 0,
+                                    mi->booleans[VI_s_p_start_closest] ? NULL : &s_p_start,
+                                    mi->booleans[VI_s_p_prime_start_from_tangent] ? NULL
+                                                                                  : &s_p_prime_start);
+    gather(mi, VI_R, COBOT_TASK_DIMENSION, R);
+    gather(mi, VI_phi, COBOT_CVT_COUNT, phi);
+    if (cobot_controller_component_set_inputs(&m->component, R, phi, mi->reals[VI_operator_speed],
+                                              message)
+        || cobot_controller_component_initialize(&m->component, message)) {
+        return 1;
+    }
+    m->built = 1;
+    return 0;
+}
+
+/* Every output from the component's output and state (the slave's getters). */
+static void write_outputs(ModelInstance *mi, ControllerModel *m, CobotControllerComponent *c,
+                          const CobotSteeringOutput *out)
+{
+    scatter(mi, VI_steering_rate, COBOT_CVT_COUNT, out->steering_rates);
+    scatter(mi, VI_R_p, COBOT_TASK_DIMENSION, out->command.R_p);
+    scatter(mi, VI_dR, COBOT_TASK_DIMENSION, out->command.dR);
+    scatter(mi, VI_T, COBOT_TASK_DIMENSION, out->T);
+    mi->reals[VI_s_p] = c->state.s_p;
+    mi->reals[VI_s_p_prime] = c->state.s_p_prime;
+    mi->reals[VI_path_distance] = cobot_controller_component_path_distance(c);
+    mi->reals[VI_singularity_margin] = out->command.margin;
+    mi->booleans[VI_command_limited] = out->command.limited || out->rate_limited;
+    memcpy(m->delivered, out->steering_rates, sizeof(double) * COBOT_CVT_COUNT);
+    m->has_delivered = 1;
+}
+
+/* The outputs for the inputs as set (the slave's _out() with fresh inputs). */
+static int outputs_for_inputs(ModelInstance *mi, ControllerModel *m, CobotMessage *message)
+{
+    double R[COBOT_TASK_DIMENSION + 1], phi[COBOT_CVT_COUNT + 1];
+    const CobotSteeringOutput *out;
+    m->pending = 0;
+    gather(mi, VI_R, COBOT_TASK_DIMENSION, R);
+    gather(mi, VI_phi, COBOT_CVT_COUNT, phi);
+    if (cobot_controller_component_set_inputs(&m->component, R, phi, mi->reals[VI_operator_speed],
+                                              message)
+        || cobot_controller_component_output(&m->component, &out, message)) {
+        return 1;
+    }
+    write_outputs(mi, m, &m->component, out);
+    return 0;
+}
+
+void *model_instantiate(ModelInstance *mi)
+{
+    (void)mi;
+    return calloc(1, sizeof(ControllerModel));
+}
+
+void model_free(ModelInstance *mi)
+{
+    ControllerModel *m = (ControllerModel *)mi->model;
+    if (m != NULL) {
+        release_path(m);
+        free(m);
+    }
+    mi->model = NULL;
+}
+
+void model_reset(ModelInstance *mi)
+{
+    ControllerModel *m = (ControllerModel *)mi->model;
+    if (m != NULL) {
+        release_path(m);
+        memset(m, 0, sizeof *m);
+    }
+}
+
+ModelStatus model_exit_initialization(ModelInstance *mi)
+{
+    ControllerModel *m = (ControllerModel *)mi->model;
+    CobotMessage message;
+    if (build(mi, m, &message)) {
+        model_log(mi, MODEL_ERROR, "%s: invalid set-up: %s", NAME, message.text);
+        return MODEL_ERROR;
+    }
+    m->was_limited = 0;
+    m->has_delivered = 0;
+    if (outputs_for_inputs(mi, m, &message)) {
+        model_log(mi, MODEL_ERROR, "%s: %s", NAME, message.text);
+        return MODEL_ERROR;
+    }
+    return MODEL_OK;
+}
+
+ModelStatus model_calculate_outputs(ModelInstance *mi)
+{
+    ControllerModel *m = (ControllerModel *)mi->model;
+    CobotMessage message;
+    if (!m->built) {
+        return MODEL_OK;   /* before initialisation: the start values (Python: zeros) */
+    }
+    if (outputs_for_inputs(mi, m, &message)) {
+        model_log(mi, MODEL_ERROR, "%s: %s", NAME, message.text);
+        return MODEL_ERROR;
+    }
+    return MODEL_OK;
+}
+
+/* After a step: the outputs for the predicted state, kept aside in m->pending_state. */
+static int predicted_outputs(ModelInstance *mi, ControllerModel *m, CobotMessage *message)
+{
+    CobotControllerComponent predicted = m->component;
+    const CobotSteeringOutput *out;
+    if (cobot_controller_component_predict_inputs(&predicted, message) < 0
+        || cobot_controller_component_output(&predicted, &out, message)) {
+        return 1;
+    }
+    write_outputs(mi, m, &predicted, out);
+    m->pending_state = predicted.state;
+    m->pending = 1;
+    return 0;
+}
+
+ModelStatus model_do_step(ModelInstance *mi, double t, double h)
+{
+    ControllerModel *m = (ControllerModel *)mi->model;
+    const CobotSteeringOutput *out;
+    CobotMessage message;
+    if (!m->built) {
+        model_log(mi, MODEL_ERROR, "%s: not initialised", NAME);
+        return MODEL_ERROR;
+    }
+    if (mi->outputs_dirty) {          /* inputs set since the outputs were written */
+        double R[COBOT_TASK_DIMENSION + 1], phi[COBOT_CVT_COUNT + 1];
+        m->pending = 0;
+        gather(mi, VI_R, COBOT_TASK_DIMENSION, R);
+        gather(mi, VI_phi, COBOT_CVT_COUNT, phi);
+        if (cobot_controller_component_set_inputs(&m->component, R, phi,
+                                                  mi->reals[VI_operator_speed], &message)) {
+            model_log(mi, MODEL_ERROR, "%s at t = %.6g s: %s", NAME, t, message.text);
+            return MODEL_ERROR;
+        }
+    } else if (m->pending) {          /* the outputs read were the prediction's */
+        m->component.state = m->pending_state;
+        m->pending = 0;
+    }
+    if (cobot_controller_component_output(&m->component, &out, &message)) {
+        model_log(mi, MODEL_ERROR, "%s at t = %.6g s: %s", NAME, t, message.text);
+        return MODEL_ERROR;
+    }
+    if (out->command.limited != m->was_limited) {
+        m->was_limited = out->command.limited;
+        if (out->command.limited) {
+            model_log(mi, MODEL_WARNING, "t = %.6g s: T . T_p = %.3g is below the singularity "
+                      "threshold %g; the command is bounded", t, out->command.margin,
+                      m->component.steering.controller.singularity_threshold);
+        } else {
+            model_log(mi, MODEL_OK, "t = %.6g s: the singularity margin has recovered", t);
+        }
+    }
+    if (cobot_controller_component_advance(&m->component, h,
+                                           m->has_delivered ? m->delivered : NULL, &message)
+        || predicted_outputs(mi, m, &message)) {
+        model_log(mi, MODEL_ERROR, "%s at t = %.6g s: %s", NAME, t + h, message.text);
+        return MODEL_ERROR;
+    }
+    return MODEL_OK;
+}
+
+size_t model_state_size(const ModelInstance *mi)
+{
+    (void)mi;
+    return sizeof(ControllerStateRecord);
+}
+
+void model_state_write(const ModelInstance *mi, void *buffer)
+{
+    const ControllerModel *m = (const ControllerModel *)mi->model;
+    ControllerStateRecord record;
+    memset(&record, 0, sizeof record);
+    memcpy(record.tag, STATE_TAG, sizeof record.tag);
+    record.built = m->built;
+    record.was_limited = m->was_limited;
+    record.has_delivered = m->has_delivered;
+    record.pending = m->pending;
+    memcpy(record.delivered, m->delivered, sizeof record.delivered);
+    record.state = m->component.state;
+    record.pending_state = m->pending_state;
+    memcpy(buffer, &record, sizeof record);
+}
+
+ModelStatus model_state_read(ModelInstance *mi, const void *buffer, size_t size)
+{
+    ControllerModel *m = (ControllerModel *)mi->model;
+    ControllerStateRecord record;
+    CobotMessage message;
+    if (size != sizeof record) {
+        model_log(mi, MODEL_ERROR, "%s: the FMU state has %lu bytes of model state; expected %lu",
+                  NAME, (unsigned long)size, (unsigned long)sizeof record);
+        return MODEL_ERROR;
+    }
+    memcpy(&record, buffer, sizeof record);
+    if (memcmp(record.tag, STATE_TAG, sizeof record.tag) != 0 || (record.built != 0 && record.built != 1)) {
+        model_log(mi, MODEL_ERROR, "%s: the FMU state is not a state of this controller", NAME);
+        return MODEL_ERROR;
+    }
+    if (!record.built) {
+        release_path(m);
+        memset(m, 0, sizeof *m);
+        return MODEL_OK;
+    }
+    /* from the restored parameters: path, gains and kinematics may differ */
+    if (build(mi, m, &message)) {
+        model_log(mi, MODEL_ERROR, "%s: cannot restore the FMU state: %s", NAME, message.text);
+        return MODEL_ERROR;
+    }
+    m->component.state = record.state;
+    m->was_limited = record.was_limited;
+    m->has_delivered = record.has_delivered;
+    m->pending = record.pending;
+    memcpy(m->delivered, record.delivered, sizeof m->delivered);
+    m->pending_state = record.pending_state;
+    return MODEL_OK;
+}

@@ -1,0 +1,210 @@
+/* model_plant.c - the cobot (plant) FMU's role model (model.h), the C mirror of
+ * fmi/slaves.py CobotPlantSlave over components.PlantComponent (cobot_plant.h).
+ *
+ * The cobot in steering space (paper Fig. 7, right): phi(t) = phi + phi_dot (t - t0) and
+ * R_dot = T(R, phi) s_dot (eq. 2) by fourth-order Runge-Kutta over each communication
+ * step with the inputs held. Parameters: the architecture's (VI_ARCH_PARAMETERS), R_start,
+ * phi_start (rad), substeps. Inputs: steering_rate (rad/s), operator_speed. Outputs: R,
+ * phi, T, q, u (over the last step), wheel_disagreement, path_length (integral of
+ * |s_dot| dt). No output depends directly on an input.
+ */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "cobot_plant.h"
+#include "model.h"
+
+#ifndef COBOT_ROLE_PLANT
+#error "model_plant.c is the cobot (plant) role: config.h must define COBOT_ROLE_PLANT"
+#endif
+
+#define STRINGIFY2(x) #x
+#define STRINGIFY(x) STRINGIFY2(x)
+#define NAME STRINGIFY(MODEL_IDENTIFIER)
+
+typedef struct PlantModel {
+    CobotKinematics kinematics;
+    CobotPlantComponent component;   /* component.kinematics points at kinematics above */
+    int built;                       /* 0 until initialised (Python: component is None) */
+} PlantModel;
+
+/* Serialised state: a tag, then built, substeps and the component's CobotPlantState. */
+typedef struct PlantStateRecord {
+    char tag[8];
+    int built, substeps;
+    CobotPlantState state;
+} PlantStateRecord;
+
+static const char STATE_TAG[8] = "cnplnt1";
+
+static void gather(const ModelInstance *mi, const int *indices, int count, double *out)
+{
+    int k;
+    for (k = 0; k < count; k++) {
+        out[k] = mi->reals[indices[k]];
+    }
+}
+
+static void scatter(ModelInstance *mi, const int *indices, int count, const double *values)
+{
+    int k;
+    for (k = 0; k < count; k++) {
+        mi->reals[indices[k]] = values[k];
+    }
+}
+
+/* CobotPlantSlave._kinematics: the architecture parameters as set. */
+static int build_kinematics(ModelInstance *mi, PlantModel *m, CobotMessage *message)
+{
+    double parameters[COBOT_PARAMETER_COUNT + 1];
+    gather(mi, VI_ARCH_PARAMETERS, COBOT_PARAMETER_COUNT, parameters);
+    return cobot_kinematics_init(&m->kinematics, parameters, message);
+}
+
+/* CobotPlantSlave._publish */
+static void publish(ModelInstance *mi, const PlantModel *m)
+{
+    const CobotPlantState *s = &m->component.state;
+    scatter(mi, VI_R, COBOT_TASK_DIMENSION, s->R);
+    scatter(mi, VI_phi, COBOT_CVT_COUNT, s->phi);
+    scatter(mi, VI_T, COBOT_TASK_DIMENSION, s->T);
+    scatter(mi, VI_q, COBOT_JOINT_DIMENSION, s->q);
+    scatter(mi, VI_u, COBOT_CVT_COUNT, s->u);
+    mi->reals[VI_wheel_disagreement] = s->disagreement;
+}
+
+/* CobotPlantSlave._build: a PlantComponent from the parameters; publishes its outputs. */
+static int build(ModelInstance *mi, PlantModel *m, CobotMessage *message)
+{
+    double R0[COBOT_TASK_DIMENSION + 1], phi0[COBOT_CVT_COUNT + 1];
+    m->built = 0;
+    if (build_kinematics(mi, m, message)) return 1;
+    gather(mi, VI_R_start, COBOT_TASK_DIMENSION, R0);
+    gather(mi, VI_phi_start, COBOT_CVT_COUNT, phi0);
+    if (cobot_plant_component_init(&m->component, &m->kinematics, R0, phi0,
+                                   mi->integers[VI_substeps], message)) {
+        return 1;
+    }
+    m->built = 1;
+    publish(mi, m);
+    return 0;
+}
+
+void *model_instantiate(ModelInstance *mi)
+{
+    (void)mi;
+    return calloc(1, sizeof(PlantModel));
+}
+
+void model_free(ModelInstance *mi)
+{
+    free(mi->model);
+    mi->model = NULL;
+}
+
+void model_reset(ModelInstance *mi)
+{
+    PlantModel *m = (PlantModel *)mi->model;
+    if (m != NULL) {
+        memset(m, 0, sizeof *m);
+    }
+}
+
+ModelStatus model_exit_initialization(ModelInstance *mi)
+{
+    PlantModel *m = (PlantModel *)mi->model;
+    CobotMessage message;
+    mi->reals[VI_path_length] = 0.0;
+    if (build(mi, m, &message)) {
+        model_log(mi, MODEL_ERROR, "%s: %s", NAME, message.text);
+        return MODEL_ERROR;
+    }
+    return MODEL_OK;
+}
+
+ModelStatus model_calculate_outputs(ModelInstance *mi)
+{
+    PlantModel *m = (PlantModel *)mi->model;
+    if (!m->built) {
+        /* initialisation mode: the outputs of the start values, as the Python slave
+           publishes them on entering it; a bad set-up is reported on leaving it */
+        CobotMessage message;
+        if (build(mi, m, &message)) {
+            m->built = 0;
+        }
+    }
+    return MODEL_OK;   /* no output depends directly on an input */
+}
+
+ModelStatus model_do_step(ModelInstance *mi, double t, double h)
+{
+    PlantModel *m = (PlantModel *)mi->model;
+    double rates[COBOT_CVT_COUNT + 1];
+    const double s_dot = mi->reals[VI_operator_speed];
+    CobotMessage message;
+    if (!m->built) {
+        model_log(mi, MODEL_ERROR, "%s: not initialised", NAME);
+        return MODEL_ERROR;
+    }
+    gather(mi, VI_steering_rate, COBOT_CVT_COUNT, rates);
+    if (cobot_plant_component_set_inputs(&m->component, rates, s_dot, &message)
+        || cobot_plant_component_advance(&m->component, h, &message)) {
+        model_log(mi, MODEL_ERROR, "%s at t = %.6g s: %s", NAME, t, message.text);
+        return MODEL_ERROR;
+    }
+    mi->reals[VI_path_length] += fabs(s_dot) * h;
+    publish(mi, m);
+    return MODEL_OK;
+}
+
+size_t model_state_size(const ModelInstance *mi)
+{
+    (void)mi;
+    return sizeof(PlantStateRecord);
+}
+
+void model_state_write(const ModelInstance *mi, void *buffer)
+{
+    const PlantModel *m = (const PlantModel *)mi->model;
+    PlantStateRecord record;
+    memset(&record, 0, sizeof record);
+    memcpy(record.tag, STATE_TAG, sizeof record.tag);
+    record.built = m->built;
+    record.substeps = m->component.substeps;
+    record.state = m->component.state;
+    memcpy(buffer, &record, sizeof record);
+}
+
+ModelStatus model_state_read(ModelInstance *mi, const void *buffer, size_t size)
+{
+    PlantModel *m = (PlantModel *)mi->model;
+    PlantStateRecord record;
+    CobotMessage message;
+    if (size != sizeof record) {
+        model_log(mi, MODEL_ERROR, "%s: the FMU state has %lu bytes of model state; expected %lu",
+                  NAME, (unsigned long)size, (unsigned long)sizeof record);
+        return MODEL_ERROR;
+    }
+    memcpy(&record, buffer, sizeof record);
+    if (memcmp(record.tag, STATE_TAG, sizeof record.tag) != 0 || (record.built != 0 && record.built != 1)
+        || record.substeps < 0) {
+        model_log(mi, MODEL_ERROR, "%s: the FMU state is not a state of this cobot model", NAME);
+        return MODEL_ERROR;
+    }
+    if (!record.built) {
+        memset(m, 0, sizeof *m);
+        return MODEL_OK;
+    }
+    /* rebuild from the restored parameter values, then restore the dynamic state */
+    if (build_kinematics(mi, m, &message)) {
+        model_log(mi, MODEL_ERROR, "%s: cannot restore the FMU state: %s", NAME, message.text);
+        return MODEL_ERROR;
+    }
+    m->component.kinematics = &m->kinematics;
+    m->component.substeps = record.substeps >= 1 ? record.substeps : 1;
+    m->component.state = record.state;
+    m->built = 1;
+    publish(mi, m);
+    return MODEL_OK;
+}
