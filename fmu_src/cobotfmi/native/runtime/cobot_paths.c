@@ -59,11 +59,14 @@ static CobotPathStatus fail(char *message, size_t size, const char *format, ...)
     return COBOT_PATH_INVALID;
 }
 
+/* numpy's a @ b of 1-D float arrays (and so np.linalg.norm's x . x): numpy calls BLAS
+ * ddot, whose OpenBLAS kernels on x86-64 (Haswell and later) accumulate with fused
+ * multiply-adds from 0; fma() gives that sum exactly on every platform. */
 static double dot(const double *a, const double *b, int n)
 {
     double sum = 0.0;
     int i;
-    for (i = 0; i < n; i++) sum += a[i] * b[i];
+    for (i = 0; i < n; i++) sum = fma(a[i], b[i], sum);
     return sum;
 }
 
@@ -177,10 +180,10 @@ static double line_closest(const CobotPath *p, const double *R, double *distance
 {
     int i, n = p->n;
     double s = 0.0, sum = 0.0;
-    for (i = 0; i < n; i++) s += (R[i] - p->origin[i]) * p->direction[i];
+    for (i = 0; i < n; i++) s = fma(R[i] - p->origin[i], p->direction[i], s);
     for (i = 0; i < n; i++) {
         double e = (R[i] - p->origin[i]) - s * p->direction[i];
-        sum += e * e;
+        sum = fma(e, e, sum);
     }
     *distance = sqrt(sum);
     return s;
@@ -279,16 +282,17 @@ static double frame_angle(const CobotPath *p, const double *R)
     int i;
     for (i = 0; i < p->n; i++) {
         double d = R[i] - p->center[i];
-        y += d * p->e2[i];
+        y = fma(d, p->e2[i], y);
     }
     for (i = 0; i < p->n; i++) {
         double d = R[i] - p->center[i];
-        x += d * p->e1[i];
+        x = fma(d, p->e1[i], x);
     }
     return atan2(y, x);
 }
 
 /* |R_p(s) - R|, with the path point computed into the scratch space. */
+static double distance_between(CobotPath *p, double s, const double *R, int fused);
 static double distance_at(CobotPath *p, double s, const double *R);
 
 static double circle_closest(CobotPath *p, const double *R, double *distance)
@@ -366,7 +370,7 @@ static double helix_closest(CobotPath *p, const double *R, double *distance)
     int k, i;
     if (p->rise != 0.0) {
         double along = 0.0;
-        for (i = 0; i < p->n; i++) along += (R[i] - p->center[i]) * p->e3[i];
+        for (i = 0; i < p->n; i++) along = fma(R[i] - p->center[i], p->e3[i], along);
         angle += TWO_PI * nearbyint((along / p->rise - angle) / TWO_PI);
     }
     for (k = -1; k <= 1; k++) {
@@ -637,7 +641,7 @@ static double spline_closest(CobotPath *p, const double *R, const double *s_gues
         size_t k, best = 0;
         double best_distance = INFINITY;
         for (k = 0; k < p->table_count; k += CLOSEST_SAMPLE_STRIDE) {
-            double d = distance_at(p, p->s_table[k], R);
+            double d = distance_between(p, p->s_table[k], R, 0);
             if (d < best_distance) {
                 best_distance = d;
                 best = k;
@@ -662,13 +666,23 @@ void cobot_path_point(const CobotPath *path, double s, double *R, double *T, dou
     }
 }
 
-static double distance_at(CobotPath *p, double s, const double *R)
+/* np.linalg.norm(R_p(s) - R) (fused, as dot) or, with fused = 0, one row of
+ * np.linalg.norm(points - R, axis=1) (a plain sum of squares). */
+static double distance_between(CobotPath *p, double s, const double *R, int fused)
 {
     double *Rp = p->scratch, sum = 0.0;
     int i;
     cobot_path_point(p, s, Rp, p->scratch + p->n, p->scratch + 2 * p->n);
-    for (i = 0; i < p->n; i++) sum += (Rp[i] - R[i]) * (Rp[i] - R[i]);
+    for (i = 0; i < p->n; i++) {
+        double d = Rp[i] - R[i];
+        sum = fused ? fma(d, d, sum) : sum + d * d;
+    }
     return sqrt(sum);
+}
+
+static double distance_at(CobotPath *p, double s, const double *R)
+{
+    return distance_between(p, s, R, 1);
 }
 
 static double refine_closest(CobotPath *p, const double *R, double s, double *distance)
@@ -678,8 +692,8 @@ static double refine_closest(CobotPath *p, const double *R, double s, double *di
     for (iteration = 0; iteration < 30; iteration++) {
         double f = 0.0, curvature = 0.0, fp, step;
         cobot_path_point(p, s, Rp, T, kN);
-        for (i = 0; i < p->n; i++) f += (Rp[i] - R[i]) * T[i];
-        for (i = 0; i < p->n; i++) curvature += (Rp[i] - R[i]) * kN[i];
+        for (i = 0; i < p->n; i++) f = fma(Rp[i] - R[i], T[i], f);
+        for (i = 0; i < p->n; i++) curvature = fma(Rp[i] - R[i], kN[i], curvature);
         fp = 1.0 + curvature;
         step = fp > 0.1 ? f / fp : f;
         s -= step;
