@@ -21,7 +21,6 @@ def native_models(tmp_path_factory):
     from cobotfmi.cobots import ARCHITECTURES
     from cobotfmi.native import build_native_all
     directory = tmp_path_factory.mktemp("native_models")
-    from cobotfmi.native import build_native_fmu
-    build_native_fmu("operator", directory)  # DEV ONLY
+    build_native_all(directory, list(ARCHITECTURES.values()) + [load_cart()[0]], progress=None)
     return directory
 
