@@ -222,12 +222,12 @@ def test_unknown_log_category_is_an_error(native_models, tmp_path):
 def test_strings_are_copied_in_and_out(native_models, tmp_path):
     actions = [["instantiate"], ["get", "path_waypoints"], ["setup"],
                ["set", "path_type", "spline"], ["set", "path_waypoints", "0 0; 1 0; 1 1; 0 1"],
-               ["get", "path_waypoints"], ["set", "path_closed", True], ["enter"], ["exit"],
+               ["set", "path_closed", True], ["enter"], ["get", "path_waypoints"], ["exit"],
                ["get", "path_type"], ["step", 0.0, 0.001], ["get", "path_distance"]] + END
     reports = drive(native_models / "UnicycleController.fmu", tmp_path, actions)
     assert reports[1]["status"] == ERROR  # no getter before initialisation mode
     assert statuses(reports)[2:] == [OK] * (len(actions) - 2)
-    assert reports[5]["value"] == "0 0; 1 0; 1 1; 0 1" and reports[9]["value"] == "spline"
+    assert reports[7]["value"] == "0 0; 1 0; 1 1; 0 1" and reports[9]["value"] == "spline"
 
 
 MEMORY_CHECK = textwrap.dedent(r'''
@@ -250,8 +250,8 @@ MEMORY_CHECK = textwrap.dedent(r'''
     def cycle(fmu):
         fmu.instantiate(loggingOn=False)
         fmu.setupExperiment(startTime=0.0)
-        fmu.setString([variables["path_type"].valueReference], [b"spline"])
-        fmu.setString([variables["path_waypoints"].valueReference], [b"2 0; 0 2; -2 0; 0 -2"])
+        fmu.setString([variables["path_type"].valueReference], ["spline"])
+        fmu.setString([variables["path_waypoints"].valueReference], ["2 0; 0 2; -2 0; 0 -2"])
         fmu.setBoolean([variables["path_closed"].valueReference], [True])
         fmu.enterInitializationMode()
         fmu.exitInitializationMode()
@@ -263,7 +263,7 @@ MEMORY_CHECK = textwrap.dedent(r'''
         fmu.freeFMUstate(state)
         fmu.freeFMUstate(other)
         fmu.reset()
-        fmu.freeInstance()
+        fmu.fmi2FreeInstance(fmu.component)  # fmpy's freeInstance() also unloads the library
 
     fmu = FMU2Slave(guid=model.guid, unzipDirectory=directory, modelIdentifier=identifier,
                     instanceName="cycle")
@@ -279,6 +279,7 @@ MEMORY_CHECK = textwrap.dedent(r'''
                           instanceName="reload")
         cycle(other)
         other.freeLibrary()
+        del other
     print(json.dumps({"before": before, "after_cycles": after_cycles, "after_reloads": rss_kib()}))
 ''')
 

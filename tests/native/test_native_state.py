@@ -41,7 +41,7 @@ def test_restoring_a_state_saved_before_an_error_clears_the_error(fmus):
     by another system's controller before brings it back, and the run goes on."""
     import numpy as np
     from cobotfmi.ssp import SteppedSystem
-    from fmpy.fmi1 import FMICallException
+    from cobotfmi.ssp import FmuCallError
     system_description = description(fmus, "jib-line", 1.0)
     with SteppedSystem(system_description, instance_prefix="good.") as good:
         good.start_run().step(100)
@@ -52,8 +52,8 @@ def test_restoring_a_state_saved_before_an_error_clears_the_error(fmus):
     with SteppedSystem(system_description, instance_prefix="bad.") as bad:
         bad.instantiate()
         controller = bad.instances["controller"]
-        controller.fmu.setString([controller.variables["path_type"].valueReference], [b"ellipse"])
-        with pytest.raises(FMICallException) as raised:
+        controller.fmu.setString([controller.variables["path_type"].valueReference], ["ellipse"])
+        with pytest.raises(FmuCallError) as raised:
             bad.initialize()
         assert raised.value.status == ERROR
         restored = bad.deserialize_state(serialized)

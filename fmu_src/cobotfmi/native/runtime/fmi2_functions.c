@@ -298,13 +298,21 @@ static int settable(ModelInstance *mi, const CobotVariable *v, const char *funct
     return 0;
 }
 
+/* The shortest of %.15g, %.16g, %.17g that reads back as ``value`` (Python's repr). */
+static void format_double(char *out, size_t size, double value) {
+    for (int digits = 15; digits <= 17; digits++) {
+        snprintf(out, size, "%.*g", digits, value);
+        if (strtod(out, NULL) == value) return;
+    }
+}
+
 static void format_bound(char *out, size_t size, int has, double value, int low) {
-    if (has) snprintf(out, size, "%.17g", value);
+    if (has) format_double(out, size, value);
     else snprintf(out, size, "%s", low ? "-inf" : "+inf");
 }
 
 static int check_real(ModelInstance *mi, const CobotVariable *v, double value, const char *function) {
-    char low[32], high[32];
+    char low[32], high[32], text[32];
     if (!isfinite(value)) {
         model_log(mi, MODEL_ERROR, "%s: '%s' = %g is not a finite number; value ignored", function,
                   v->name, value);
@@ -313,8 +321,9 @@ static int check_real(ModelInstance *mi, const CobotVariable *v, double value, c
     if ((v->has_min && value < v->min) || (v->has_max && value > v->max)) {
         format_bound(low, sizeof low, v->has_min, v->min, 1);
         format_bound(high, sizeof high, v->has_max, v->max, 0);
-        model_log(mi, MODEL_ERROR, "%s: '%s' = %.17g is outside [min, max] = [%s, %s] %s; value "
-                  "ignored", function, v->name, value, low, high, v->unit);
+        format_double(text, sizeof text, value);
+        model_log(mi, MODEL_ERROR, "%s: '%s' = %s is outside [min, max] = [%s, %s] %s; value "
+                  "ignored", function, v->name, text, low, high, v->unit);
         return 0;
     }
     return 1;
@@ -903,7 +912,7 @@ static int read_state(ModelInstance *mi, const unsigned char *bytes, size_t size
     if (!cur.ok || n >= sizeof other) return !refuse(mi, "%s: truncated or corrupt state", what);
     get(&cur, other, n);
     other[cur.ok ? n : 0] = '\0';
-    if (!cur.ok) return !refuse(mi, "%s: truncated state (%u bytes)", what, (unsigned)size);
+    if (!cur.ok) return !refuse(mi, "%s: truncated or corrupt state (%u bytes)", what, (unsigned)size);
     if (strcmp(other, guid) != 0)
         return !refuse(mi, "%s: the state belongs to the FMU with GUID %s, not to this one (%s)",
                        what, other, guid);
@@ -1010,10 +1019,13 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
     Layer *L = layer_of(mi);
     ModelStatus status;
     (void)noSetFMUStatePriorToCurrentPoint;
-    if (!isfinite(currentCommunicationPoint) || !is_close(currentCommunicationPoint, mi->time))
-        return refuse(mi, "fmi2DoStep: currentCommunicationPoint = %.17g, but the FMU is at "
-                      "t = %.17g (the end of the last step); step refused",
-                      currentCommunicationPoint, mi->time);
+    if (!isfinite(currentCommunicationPoint) || !is_close(currentCommunicationPoint, mi->time)) {
+        char given[32], expected[32];
+        format_double(given, sizeof given, currentCommunicationPoint);
+        format_double(expected, sizeof expected, mi->time);
+        return refuse(mi, "fmi2DoStep: currentCommunicationPoint = %s, but the FMU is at t = %s "
+                      "(the end of the last step); step refused", given, expected);
+    }
     if (!(communicationStepSize > 0.0) || !isfinite(communicationStepSize))
         return refuse(mi, "fmi2DoStep: communicationStepSize = %g; expected a positive finite "
                       "step; step refused", communicationStepSize);
