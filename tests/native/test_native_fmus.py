@@ -144,8 +144,8 @@ STANDALONE = {
 def standalone(fmu, start_values, **options):
     outputs = [v.name for v in read_model_description(str(fmu)).modelVariables
                if v.causality == "output" and v.type == "Real"]
-    result = simulate_fmu(str(fmu), stop_time=0.5, step_size=0.001, start_values=start_values,
-                          output=outputs, **options)
+    result = simulate_fmu(str(fmu), stop_time=0.5, step_size=0.001, output_interval=0.001,
+                          start_values=start_values, output=outputs, **options)
     return result, outputs
 
 
@@ -238,7 +238,7 @@ def test_libcosim_runs_the_native_fmus_from_an_ssp(native_models, tmp_path):
 # -- the C host, with no Python to be found -----------------------------------------------------
 
 
-PROBE = r'''
+PROBE = r"""
 #include <dlfcn.h>
 #include <stdio.h>
 int main(int argc, char **argv) {
@@ -247,11 +247,39 @@ int main(int argc, char **argv) {
     }
     return 0;
 }
-'''
+"""
+
+#: where a loader or a Python installation keeps a libpython
+LIBRARY_DIRECTORIES = ("/lib", "/lib64", "/usr/lib", "/usr/lib64", "/lib/x86_64-linux-gnu",
+                       "/usr/lib/x86_64-linux-gnu", "/usr/local/lib", "/usr/local/lib64")
+
+
+def python_libraries():
+    """(every libpython file on this machine's library directories and the running
+    Python's LIBDIR, resolved; the names a host could dlopen)."""
+    import glob
+    import sysconfig
+    directories = set(LIBRARY_DIRECTORIES) | {sysconfig.get_config_var("LIBDIR") or "/"}
+    files = {os.path.realpath(p) for d in directories for p in glob.glob(f"{d}/libpython*.so*")}
+    names = {sysconfig.get_config_var("INSTSONAME"), sysconfig.get_config_var("LDLIBRARY"),
+             f"libpython{sys.version_info.major}.{sys.version_info.minor}.so",
+             f"libpython{sys.version_info.major}.so"} | {os.path.basename(p) for p in files}
+    return sorted(f for f in files if os.path.isfile(f)), sorted(n for n in names if n)
+
+
+def without_python(command, probe):
+    """``command`` in a private mount namespace where every libpython is /dev/null, after
+    ``probe`` proved there that none of their names can be dlopen'ed; environment without
+    LD_PRELOAD, LD_LIBRARY_PATH, PYTHONPATH, PYTHONHOME."""
+    import shlex
+    files, names = python_libraries()
+    hide = "".join(f"mount --bind /dev/null {shlex.quote(f)} && " for f in files)
+    script = (f"{hide}{shlex.quote(str(probe))} {' '.join(shlex.quote(n) for n in names)} && "
+              f"exec {' '.join(shlex.quote(str(c)) for c in command)}")
+    return ["unshare", "--mount", "--propagation", "private", "sh", "-c", script]
 
 
 def python_free_environment():
-    """The environment minus everything that could lead a loader to a libpython."""
     drop = ("LD_PRELOAD", "LD_LIBRARY_PATH", "PYTHONPATH", "PYTHONHOME")
     environment = {k: v for k, v in os.environ.items() if k not in drop}
     environment["PATH"] = "/usr/bin:/bin"
@@ -260,9 +288,13 @@ def python_free_environment():
 
 @pytest.fixture(scope="module")
 def c_host(tmp_path_factory):
+    """(host, probe) compiled; skips where no private mount namespace can be made."""
     compiler = shutil.which("gcc") or shutil.which("cc")
     if compiler is None:
         pytest.skip("no C compiler")
+    if shutil.which("unshare") is None or subprocess.run(
+            ["unshare", "--mount", "true"], capture_output=True).returncode != 0:
+        pytest.skip("cannot make a mount namespace (unshare --mount) to hide libpython")
     work = tmp_path_factory.mktemp("native_c_host")
     headers = Path(fmpy.__file__).parent / "c-code"
     host, probe = work / "host", work / "probe"
@@ -273,12 +305,14 @@ def c_host(tmp_path_factory):
     return host, probe
 
 
-def python_library_names():
-    import sysconfig
-    names = {sysconfig.get_config_var("INSTSONAME"), sysconfig.get_config_var("LDLIBRARY"),
-             f"libpython{sys.version_info.major}.{sys.version_info.minor}.so",
-             f"libpython{sys.version_info.major}.so"}
-    return sorted(n for n in names if n)
+def test_the_probe_finds_libpython_outside_the_namespace(c_host):
+    """The probe can fail: without the namespace it finds this machine's libpython."""
+    files, names = python_libraries()
+    if not files:
+        pytest.skip("this machine has no libpython to hide")
+    found = subprocess.run([str(c_host[1]), *names], capture_output=True, text=True,
+                           env={**os.environ, "LD_LIBRARY_PATH": os.path.dirname(files[0])})
+    assert found.returncode == 1 and "found libpython" in found.stdout
 
 
 @pytest.mark.parametrize("key", ["jib-line", "scooter-helix", "unicycle-spline"])
@@ -286,16 +320,13 @@ def test_c_host_runs_the_native_fmus_where_no_libpython_can_be_found(native_mode
     from cobotfmi.master import run_system
     from test_c_host import host_configuration
     host, probe = c_host
-    environment = python_free_environment()
-    found = subprocess.run([str(probe), *python_library_names()], env=environment, capture_output=True,
-                           text=True)
-    assert found.returncode == 0, f"the test environment still finds a libpython: {found.stdout}"
     description = scenario_system(SCENARIOS[key], 0.001, None, native_models)
     config = tmp_path / "host.cfg"
     config.write_text(host_configuration(description, tmp_path))
-    process = subprocess.run([str(host), str(config)], capture_output=True, text=True, cwd=tmp_path,
-                             env=environment, timeout=300)
-    assert process.returncode == 0, process.stderr[-3000:]
+    process = subprocess.run(without_python([host, config], probe), capture_output=True, text=True,
+                             cwd=tmp_path, env=python_free_environment(), timeout=300)
+    assert "found libpython" not in process.stdout, "the namespace did not hide every libpython"
+    assert process.returncode == 0, process.stdout[-2000:] + process.stderr[-3000:]
     assert process.stderr == ""
     master = run_system(description, quiet=True)
     data = np.loadtxt(tmp_path / "host.csv", delimiter=",", skiprows=1, ndmin=2)
