@@ -1,0 +1,185 @@
+"""The generated C maps and the C kinematics (cobot_kinematics.c) against the Python core.
+
+For jib, Scooter, unicycle, the two-wheel cart and two test architectures with symbolic
+CVTs (one non-redundant, one redundant, which takes the SVD route): every generated map
+at random configurations, the CVT tangent maps, the allowed direction T (with and
+without a reference; Scooter's power iteration and its SVD fallback), the steering
+angles, coupling speeds and steering rates, all to 1e-12 relative; and the errors
+(parameters out of range, singular configurations) with messages naming what is wrong.
+"""
+
+import math
+
+import numpy as np
+import pytest
+import sympy as sp
+
+from cobotfmi.architecture import Architecture, Coordinate, Coupling, Parameter, SymbolicCVT
+from cobotfmi.core.cvt import Wheel
+from cobotfmi.core.errors import ArchitectureError
+from conftest import ARCHITECTURES, random_motion, random_unit
+from native_core_build import NativeError, compiler, library
+
+pytestmark = pytest.mark.skipif(compiler() is None,
+                                reason="no C compiler (gcc or cc) on PATH: the native runtime "
+                                       "cannot be compiled")
+
+TOLERANCE = 1e-12
+
+
+def _symbolic_architectures():
+    x, y, phi = sp.symbols("x y phi", real=True)
+    k, b = sp.Symbol("k", positive=True), sp.Symbol("b", positive=True)
+    elliptic = SymbolicCVT(phi, (sp.cos(phi), k * sp.sin(phi)), name="elliptic CVT", coupling_unit="m")
+    ellipse = Architecture(
+        name="Ellipse", task=[Coordinate(x, "m"), Coordinate(y, "m")],
+        couplings=[Coupling(elliptic, (x + sp.Rational(1, 5) * y**2, y))],
+        parameters=[Parameter(k, 0.5, "1", "axis ratio", minimum=1e-3)])
+    skid = Architecture(
+        name="Skid", task=[Coordinate(x, "m"), Coordinate(y, "m")],
+        couplings=[Coupling(Wheel("wheel"), (x, y)),
+                   Coupling(elliptic, (b * x, y + sp.Rational(1, 5) * x**2))],
+        parameters=[Parameter(k, 0.5, "1", "axis ratio", minimum=1e-3),
+                    Parameter(b, 1.5, "1", "scale", minimum=1e-3)],
+        parameter_conditions=[(b - sp.Rational(1, 100), "b must exceed 0.01")])
+    return {"ellipse": (ellipse, lambda rng: rng.uniform(-2, 2, 2)),
+            "skid": (skid, lambda rng: rng.uniform(-2, 2, 2))}
+
+
+ALL = {**ARCHITECTURES, **_symbolic_architectures()}
+
+
+@pytest.fixture(params=sorted(ALL), ids=sorted(ALL))
+def native_cobot(request, tmp_path_factory):
+    """(architecture, Python kinematics, native wrapper, C kinematics, sampler)."""
+    architecture, sampler = ALL[request.param]
+    native = library(architecture, tmp_path_factory.getbasetemp() / "native-core")
+    return architecture, architecture.kinematics(), native, native.kinematics(), sampler
+
+
+def close(actual, expected, what):
+    actual, expected = np.asarray(actual, dtype=float), np.asarray(expected, dtype=float)
+    assert actual.shape == expected.shape, what
+    scale = np.maximum(1.0, np.abs(expected))
+    error = np.max(np.abs(actual - expected) / scale) if actual.size else 0.0
+    assert error <= TOLERANCE, f"{what}: relative difference {error:.3g}\nC  {actual}\nPy {expected}"
+
+
+def test_every_map_agrees_at_random_configurations(native_cobot):
+    architecture, kin, native, _, sampler = native_cobot
+    rng = np.random.default_rng(7)
+    maps, P = kin.maps, kin.parameters
+    n, N, p = kin.n, kin.N, kin.p
+    for _ in range(40):
+        R = sampler(rng)
+        T, _ = random_motion(rng, n)
+        q = kin.joint_coordinates(R) + rng.normal(scale=0.1, size=N)
+        close(native.map("joint_map", (N,), R, P), maps.joint_map(R, P), "L")
+        close(native.map("joint_jacobian", (N, n), R, P), maps.joint_jacobian(R, P), "J")
+        close(native.map("joint_jacobian_derivative", (N, n, n), R, P),
+              maps.joint_jacobian_derivative(R, P), "dJ/dR")
+        close(native.map("transmission", (p, 2, N), q, P), maps.transmission(q, P), "D_i")
+        close(native.map("transmission_derivative", (p, 2, N, N), q, P),
+              maps.transmission_derivative(q, P), "dD_i/dq")
+        close(native.map("coupling_map", (p, 2), R, P), maps.coupling_map(R, P), "r_i")
+        close(native.map("coupling_jacobians", (p, 2, n), R, P), maps.coupling_jacobians(R, P), "J_i")
+        close(native.map("coupling_hessians", (p, 2, n, n), R, P), maps.coupling_hessians(R, P), "dJ_i/dR")
+        close(native.map("coupling_second_terms", (p, 2), R, T, P), maps.coupling_second_terms(R, T, P),
+              "h_i")
+        domain = maps.domain_margins(R, P)
+        close(native.map("domain_margins", (len(domain),), R, P), domain, "domain margins")
+    conditions = maps.parameter_margins(P)
+    close(native.map("parameter_margins", (len(conditions),), P), conditions, "parameter margins")
+
+
+def test_cvt_tangent_maps_and_beta_rates_agree(native_cobot):
+    architecture, kin, native, ckin, _ = native_cobot
+    for i, (spec, cvt) in enumerate(zip(kin.maps.CVTS, kin.cvts)):
+        for phi in np.linspace(-7.0, 7.0, 57):
+            assert native.beta_rate(ckin, i, phi) == pytest.approx(cvt.beta_rate(phi), rel=TOLERANCE, abs=0)
+            if spec[0] == "tangent_map":
+                close(native.cvt_tangent(i, phi, list(kin.parameters)), spec[3](phi, kin.parameters), "t")
+                close(native.cvt_tangent(i, phi, list(kin.parameters), derivative=True),
+                      spec[4](phi, kin.parameters), "dt/dphi")
+
+
+def test_allowed_direction_agrees(native_cobot):
+    """Random steering angles (CVTs that disagree, for redundant cobots) and angles near
+    agreement, with and without a reference direction."""
+    _, kin, native, ckin, sampler = native_cobot
+    rng = np.random.default_rng(11)
+    for trial in range(60):
+        R = sampler(rng)
+        if trial % 2:
+            phi = rng.uniform(-math.pi, math.pi, kin.p)
+        else:
+            phi = kin.steering_angles(R, random_unit(rng, kin.n)) + rng.normal(scale=1e-3, size=kin.p)
+        reference = random_unit(rng, kin.n) if trial % 3 == 0 else None
+        expected = kin.task_tangent(R, phi, reference)
+        T, disagreement, margin = native.task_tangent(ckin, R, phi, reference)
+        close(T, expected.T, "T")
+        close(disagreement, expected.disagreement, "disagreement")
+        close(margin, expected.margin, "margin")
+
+
+def test_scooter_takes_both_routes_and_agrees(tmp_path_factory):
+    """Scooter's power iteration (wheels nearly agreeing) and its SVD fallback (wheels far
+    from agreeing) both give Python's T, disagreement and margin."""
+    architecture, sampler = ARCHITECTURES["scooter"]
+    kin = architecture.kinematics()
+    native = library(architecture, tmp_path_factory.getbasetemp() / "native-core")
+    ckin = native.kinematics()
+    rng = np.random.default_rng(3)
+    R = sampler(rng)
+    agreeing = kin.steering_angles(R, random_unit(rng, 3))
+    for phi in (agreeing, agreeing + [0.0, 1e-6, -2e-6], agreeing + [0.0, 1.5, -2.0]):
+        expected = kin.task_tangent(R, phi)
+        T, disagreement, margin = native.task_tangent(ckin, R, phi)
+        close(T, expected.T, "T")
+        close([disagreement, margin], [expected.disagreement, expected.margin], "singular values")
+
+
+def test_steering_angles_speeds_and_rates_agree(native_cobot):
+    _, kin, native, ckin, sampler = native_cobot
+    rng = np.random.default_rng(5)
+    for _ in range(40):
+        R = sampler(rng)
+        T, kN = random_motion(rng, kin.n)
+        near = rng.uniform(-4, 4, kin.p)
+        close(native.steering_angles(ckin, R, T), kin.steering_angles(R, T), "phi")
+        close(native.steering_angles(ckin, R, T, near), kin.steering_angles(R, T, near), "phi near")
+        phi = rng.uniform(-math.pi, math.pi, kin.p)
+        s_dot = rng.uniform(-2, 2)
+        close(native.coupling_speeds(ckin, R, T, s_dot, phi), kin.coupling_speeds(R, T, s_dot, phi), "u")
+        close(native.steering_rates(ckin, R, T, kN, s_dot, phi),
+              kin.steering_rates(R, T, kN, s_dot, phi), "phi_dot")
+
+
+def test_bad_parameters_are_reported_by_name(tmp_path_factory):
+    jib, _ = ARCHITECTURES["jib"]
+    native = library(jib, tmp_path_factory.getbasetemp() / "native-core")
+    with pytest.raises(ArchitectureError, match="rho"):
+        jib.kinematics({"rho": 0.0})
+    with pytest.raises(NativeError, match=r"parameter rho = 0 m/rad is outside its range"):
+        native.kinematics([0.0])
+    with pytest.raises(NativeError, match="parameter rho must be finite"):
+        native.kinematics([math.nan])
+    skid, _ = _symbolic_architectures()["skid"]
+    native_skid = library(skid, tmp_path_factory.getbasetemp() / "native-core")
+    with pytest.raises(ArchitectureError, match="b must exceed 0.01"):
+        skid.kinematics({"b": 0.005})
+    with pytest.raises(NativeError, match="invalid parameters: b must exceed 0.01"):
+        native_skid.kinematics([0.5, 0.005])
+
+
+def test_singular_and_non_finite_configurations_are_reported(tmp_path_factory):
+    jib, _ = ARCHITECTURES["jib"]
+    native = library(jib, tmp_path_factory.getbasetemp() / "native-core")
+    ckin = native.kinematics()
+    native.check_configuration(ckin, [0.5, 0.0])
+    with pytest.raises(NativeError, match=r"configuration R = \[0, 0\] is singular: the cart is on the boom"):
+        native.check_configuration(ckin, [0.0, 0.0])
+    with pytest.raises(NativeError, match="configuration R must be finite"):
+        native.check_configuration(ckin, [math.inf, 0.0])
+    with pytest.raises(NativeError, match="T must be a unit vector"):
+        native.steering_angles(ckin, [1.0, 0.0], [2.0, 0.0])
