@@ -10,6 +10,7 @@ phi, s_p, s_p' and the steering rates).
 """
 
 import dataclasses
+import re
 import math
 
 import numpy as np
@@ -263,3 +264,91 @@ def test_closed_loop_of_2000_steps_agrees(name, tmp_path_factory):
         assert error <= LOOP_TOLERANCE, f"{name}: {what} differs by up to {error:.3g}"
     # the loop did something: the cobot moved along the path
     assert np.max(np.abs(expected[-1, :n] - built.R0)) > 0.1
+
+
+# -- the role models behind model.h: errors as fmi2Error with a message naming the variable --
+
+@pytest.fixture(scope="module")
+def jib_native_fmus(tmp_path_factory):
+    """JibController.fmu and JibCobot.fmu, native (built with native-fmi's build)."""
+    from cobotfmi.native.build import build_native_fmu
+    directory = tmp_path_factory.mktemp("native-jib")
+    jib = ARCHITECTURES["jib"][0]
+    return {role: build_native_fmu(role, directory, jib, validate=False) for role in ("controller", "cobot")}
+
+
+def run_native(fmu_path, directory, parameters=(), inputs=(), steps=0):
+    """Instantiate in-process (a native FMU needs no Python), set parameters, initialise,
+    step; returns (the first FMI call that failed or None, the logged messages)."""
+    import fmpy
+    from fmpy import read_model_description
+    from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                           fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+    model = read_model_description(str(fmu_path))
+    variables = {v.name: v for v in model.modelVariables}
+    messages = []
+
+    def logger(environment, instance, status, category, message):
+        messages.append((status, (message or b"").decode(errors="replace")))
+
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
+    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(fmpy.free)
+    fmu = FMU2Slave(guid=model.guid, unzipDirectory=fmpy.extract(str(fmu_path), str(directory)),
+                    modelIdentifier=model.coSimulation.modelIdentifier, instanceName="errors")
+    fmu.instantiate(callbacks=callbacks, loggingOn=True)
+    failed = None
+
+    def assign(name, value):
+        v = variables[name]
+        setter = {"Real": fmu.setReal, "Boolean": fmu.setBoolean, "String": fmu.setString,
+                  "Integer": fmu.setInteger}[v.type]
+        setter([v.valueReference], [value])
+
+    try:
+        fmu.setupExperiment(startTime=0.0)
+        for name, value in parameters:
+            assign(name, value)
+        fmu.enterInitializationMode()
+        for name, value in inputs:
+            assign(name, value)
+        failed = "fmi2ExitInitializationMode"
+        fmu.exitInitializationMode()
+        for k in range(steps):
+            failed = f"fmi2DoStep {k}"
+            fmu.doStep(0.01 * k, 0.01)
+        failed = None
+    except Exception:  # fmpy raises on fmi2Error
+        pass
+    finally:
+        fmu.freeInstance()
+    return failed, [text for status, text in messages if status >= 3]
+
+
+@pytest.mark.parametrize("parameters, inputs, message", [
+    ([("pole_1_real", 1.0)], [], r"pole_1_real, pole_1_imag, pole_2_real, pole_2_imag: poles must lie in the open left"),
+    ([("pole_1_imag", 1.0)], [], "pole_1_real, pole_1_imag, pole_2_real, pole_2_imag: complex poles"),
+    ([("path_type", "zigzag")], [], r"path parameters: path_type = 'zigzag'; expected one of"),
+    ([("path_type", "spline"), ("path_waypoints", "1 2; 3")], [], r"path_waypoints: point\(s\) \[2\]"),
+    ([], [("R[1]", 0.0), ("R[2]", 0.0)], r"inputs R, phi at initialisation: Jib: configuration R = \[0, 0\] is singular"),
+])
+def test_controller_model_reports_bad_set_up_by_name(jib_native_fmus, tmp_path, parameters, inputs, message):
+    failed, errors = run_native(jib_native_fmus["controller"], tmp_path, parameters, inputs)
+    assert failed == "fmi2ExitInitializationMode", errors
+    assert any(re.search(message, text) for text in errors), errors
+
+
+def test_models_report_errors_during_steps_and_run_when_set_up_well(jib_native_fmus, tmp_path):
+    failed, errors = run_native(jib_native_fmus["controller"], tmp_path / "good", [], [("operator_speed", 1.0)],
+                                steps=20)
+    assert failed is None and not errors
+    failed, errors = run_native(jib_native_fmus["cobot"], tmp_path / "plant", [("R_start[1]", 0.0)])
+    assert failed == "fmi2ExitInitializationMode"
+    assert any("R_start: Jib: configuration R = [0, 0] is singular" in text for text in errors), errors
+    failed, errors = run_native(jib_native_fmus["cobot"], tmp_path / "plant-good",
+                                [("R_start[1]", 0.5), ("R_start[2]", 0.0), ("phi_start[1]", math.atan(-math.sqrt(2)))],
+                                [("operator_speed", 1.0)], steps=60)
+    # phi = atan(-sqrt 2) steers the cart straight towards the boom axis: r = 0 after 0.5 s
+    assert failed is not None and failed.startswith("fmi2DoStep"), "the cobot should reach r = 0"
+    assert any(re.search(r"JibCobot at t = 0\.4\d* s: .*(is singular|must be finite)", text) for text in errors), errors

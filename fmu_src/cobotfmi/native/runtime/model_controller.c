@@ -138,13 +138,17 @@ static int build(ModelInstance *mi, ControllerModel *m, CobotMessage *message)
     release_path(m);
     gather(mi, VI_ARCH_PARAMETERS, COBOT_PARAMETER_COUNT, parameters);
     if (cobot_kinematics_init(&m->kinematics, parameters, message)) return 1;
-    if (build_path(mi, m, message)) return 1;
+    if (build_path(mi, m, message)) {
+        return cobot_fail_prefix(message, "path parameters: ");
+    }
     re[0] = mi->reals[VI_pole_1_real];
     im[0] = mi->reals[VI_pole_1_imag];
     re[1] = mi->reals[VI_pole_2_real];
     im[1] = mi->reals[VI_pole_2_imag];
-    if (cobot_gains_from_poles(re, im, &k_p, &k_d, message)
-        || cobot_path_controller_init(&controller, m->path, k_p, k_d,
+    if (cobot_gains_from_poles(re, im, &k_p, &k_d, message)) {
+        return cobot_fail_prefix(message, "pole_1_real, pole_1_imag, pole_2_real, pole_2_imag: ");
+    }
+    if (cobot_path_controller_init(&controller, m->path, k_p, k_d,
                                       mi->reals[VI_singularity_threshold], message)
         || cobot_steering_init(&steering, &m->kinematics, &controller, mi->reals[VI_agreement_gain],
                                limit > 0.0 ? limit : INFINITY, message)) {
@@ -160,7 +164,7 @@ static int build(ModelInstance *mi, ControllerModel *m, CobotMessage *message)
     if (cobot_controller_component_set_inputs(&m->component, R, phi, mi->reals[VI_operator_speed],
                                               message)
         || cobot_controller_component_initialize(&m->component, message)) {
-        return 1;
+        return cobot_fail_prefix(message, "inputs R, phi at initialisation: ");
     }
     m->built = 1;
     return 0;

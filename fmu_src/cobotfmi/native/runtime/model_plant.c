@@ -82,9 +82,12 @@ static int build(ModelInstance *mi, PlantModel *m, CobotMessage *message)
     if (build_kinematics(mi, m, message)) return 1;
     gather(mi, VI_R_start, COBOT_TASK_DIMENSION, R0);
     gather(mi, VI_phi_start, COBOT_CVT_COUNT, phi0);
+    if (cobot_check_configuration(&m->kinematics, R0, message)) {
+        return cobot_fail_prefix(message, "R_start: ");
+    }
     if (cobot_plant_component_init(&m->component, &m->kinematics, R0, phi0,
                                    mi->integers[VI_substeps], message)) {
-        return 1;
+        return cobot_fail_prefix(message, "R_start, phi_start, substeps: ");
     }
     m->built = 1;
     publish(mi, m);
