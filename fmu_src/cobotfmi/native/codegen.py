@@ -76,6 +76,12 @@ class _Printer(C99CodePrinter):
         name = expr.name
         return "v" + name if name.startswith("_") else super()._print_Symbol(expr)
 
+    def _print_Integer(self, expr):
+        # beyond int range an integer literal would overflow; Python converts it to float
+        if abs(int(expr)) >= 2**31:
+            return _c_double(float(expr))
+        return super()._print_Integer(expr)
+
     def _print_Pow(self, expr, rational=False):
         # As PythonCodePrinter: x**(1/2) -> sqrt(x), x**(-1/2) -> 1/sqrt(x) (not pow)
         if expr.exp == sp.S.Half:
