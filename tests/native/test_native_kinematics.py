@@ -183,3 +183,32 @@ def test_singular_and_non_finite_configurations_are_reported(tmp_path_factory):
         native.check_configuration(ckin, [math.inf, 0.0])
     with pytest.raises(NativeError, match="T must be a unit vector"):
         native.steering_angles(ckin, [1.0, 0.0], [2.0, 0.0])
+
+
+@pytest.mark.parametrize("rows, cols", [(3, 3), (2, 3), (4, 3), (1, 2), (5, 4), (6, 6)])
+def test_jacobi_svd_matches_numpy(rows, cols, tmp_path_factory):
+    """cobot_svd (one-sided Jacobi, cobot_linalg.c) against numpy.linalg.svd: singular
+    values to 1e-14 of the largest, and the right singular vectors up to sign, also for
+    nearly rank-deficient matrices (a row that is almost a combination of two others)."""
+    import ctypes
+    native = library(ARCHITECTURES["unicycle"][0], tmp_path_factory.getbasetemp() / "native-core")
+    rng = np.random.default_rng(rows * 10 + cols)
+    for trial in range(30):
+        A = rng.normal(size=(rows, cols))
+        if trial % 2 and rows >= 3:
+            A[2] = 0.3 * A[0] - 1.7 * A[1] + 1e-9 * rng.normal(size=cols)
+        A = np.ascontiguousarray(A)
+        sv, Vt = np.zeros(cols), np.zeros((cols, cols))
+        status = native.lib.cobot_svd(A.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), rows, cols,
+                                      sv.ctypes.data_as(ctypes.POINTER(ctypes.c_double)),
+                                      Vt.ctypes.data_as(ctypes.POINTER(ctypes.c_double)))
+        assert status == 0
+        _, expected, expected_Vt = np.linalg.svd(A)
+        expected = np.concatenate([expected, np.zeros(cols - len(expected))])
+        np.testing.assert_allclose(sv, expected, rtol=0, atol=1e-14 * expected[0])
+        np.testing.assert_allclose(Vt @ Vt.T, np.eye(cols), atol=1e-14)
+        gaps = np.abs(np.diff(expected))
+        for k in range(cols):
+            separated = (k == 0 or gaps[k - 1] > 1e-6) and (k == cols - 1 or gaps[k] > 1e-6)
+            if separated:
+                assert abs(abs(Vt[k] @ expected_Vt[k]) - 1.0) < 1e-12, (k, Vt[k], expected_Vt[k])

@@ -58,8 +58,9 @@ double cobot_dot(const double *a, const double *b, int count)
 
 #define SVD_MAX_ROWS (2 * COBOT_MAX_CVTS > COBOT_MAX_JOINTS ? 2 * COBOT_MAX_CVTS : COBOT_MAX_JOINTS)
 
-/* One Jacobi rotation of columns i and j of U (m rows) and V (n rows); 1 if it rotated. */
-static int rotate_pair(double *U, int m, double *V, int n, int i, int j)
+/* One Jacobi rotation of columns i and j of U (m rows) and V (n rows); 1 if it rotated.
+ * Columns below `negligible` (squared norm) are numerically zero: left alone. */
+static int rotate_pair(double *U, int m, double *V, int n, int i, int j, double negligible)
 {
     double alpha = 0.0, beta = 0.0, gamma = 0.0, zeta, t, c, s;
     int r;
@@ -69,7 +70,8 @@ static int rotate_pair(double *U, int m, double *V, int n, int i, int j)
         beta += b * b;
         gamma += a * b;
     }
-    if (gamma == 0.0 || fabs(gamma) <= DBL_EPSILON * sqrt(alpha * beta)) {
+    if (gamma == 0.0 || fabs(gamma) <= DBL_EPSILON * sqrt(alpha * beta) || alpha <= negligible
+        || beta <= negligible) {
         return 0;
     }
     zeta = (beta - alpha) / (2.0 * gamma);
@@ -97,14 +99,17 @@ int cobot_svd(const double *A, int rows, int cols, double *singular_values, doub
     int order[COBOT_MAX_JOINTS];
     const int n = cols, m = rows > cols ? rows : cols;
     int i, j, r, sweep, rotated = 1;
+    double negligible = 0.0;
     if (cols < 1 || rows < 1 || cols > COBOT_MAX_JOINTS || rows > SVD_MAX_ROWS) {
         return 1;
     }
     for (r = 0; r < m; r++) {
         for (j = 0; j < n; j++) {
             U[r * n + j] = r < rows ? A[r * n + j] : 0.0;
+            negligible += U[r * n + j] * U[r * n + j];
         }
     }
+    negligible *= DBL_EPSILON * DBL_EPSILON;   /* |column| below eps |A|_F */
     for (i = 0; i < n; i++) {
         for (j = 0; j < n; j++) {
             V[i * n + j] = i == j ? 1.0 : 0.0;
@@ -114,7 +119,7 @@ int cobot_svd(const double *A, int rows, int cols, double *singular_values, doub
         rotated = 0;
         for (i = 0; i < n - 1; i++) {
             for (j = i + 1; j < n; j++) {
-                rotated |= rotate_pair(U, m, V, n, i, j);
+                rotated |= rotate_pair(U, m, V, n, i, j, negligible);
             }
         }
     }
