@@ -96,17 +96,7 @@ def test_non_ascii_digits_are_rejected(lib):
 POINTS = [("2 0; 1 1.5; -1 1.5", 2), ("2 0; 1 1.5; -1 1.5;", 2), (";;2,0;;1 1.5 ;  ; ", 2),
           ("", 2), ("  ;  ", 2), ("0 0 0; 1 2 3", 3), ("1;2;3", 1), ("1_0 2e1\u00a0; 3 4", 2)]
 
-BAD_def test_non_ascii_digits_are_rejected(lib):
-    """The one documented difference (cobot_parse.h): Python's float() reads fullwidth
-    and other Unicode decimal digits; the native parser rejects them, with the message
-    Python gives for any malformed list."""
-    assert parse_numbers("\uff11", "speed") == [1.0]
-    status, values, message = _native_numbers(lib, "\uff11", "speed")
-    assert status == 1 and values == []
-    assert message == "speed must be numbers separated by spaces or commas, got '\uff11'"
-
-
-POINTS = [("2 0; 1", 2), ("1 2 3; 4 5; 6", 2), ("1 2; , ; 3 4", 2), ("1 2; x y", 2),
+BAD_POINTS = [("2 0; 1", 2), ("1 2 3; 4 5; 6", 2), ("1 2; , ; 3 4", 2), ("1 2; x y", 2),
               ("1 2 3", 2), ("1 2; 3 4; 5 6 7; 8", 2), ("a; 1 2 3", 2), ("1 2; 3 4 5; b", 2)]
 
 
