@@ -118,23 +118,26 @@ def test_points_rejected_with_python_message(lib, text, dimension):
 
 
 def test_parsing_does_not_depend_on_the_c_locale(lib):
-    """With a locale whose decimal point is ',' strtod would stop at '.'."""
-    libc = ctypes.CDLL(None)
-    libc.setlocale.restype = ctypes.c_char_p
-    libc.setlocale.argtypes = [ctypes.c_int, ctypes.c_char_p]
-    LC_NUMERIC = 1
-    previous = libc.setlocale(LC_NUMERIC, None)
-    for name in (b"de_DE.UTF-8", b"de_DE.utf8", b"fr_FR.UTF-8", b"C.UTF-8"):
-        if libc.setlocale(LC_NUMERIC, name):
-            break
+    """With a locale whose decimal point is ',' a plain strtod would stop at '.'."""
+    import locale
+    previous = locale.setlocale(locale.LC_NUMERIC)
     try:
+        for name in ("de_DE.UTF-8", "de_DE.utf8", "fr_FR.UTF-8", "nl_NL.UTF-8", "ru_RU.UTF-8"):
+            try:
+                locale.setlocale(locale.LC_NUMERIC, name)
+            except locale.Error:
+                continue
+            if locale.localeconv()["decimal_point"] == ",":
+                break
+        else:
+            pytest.skip("no locale with a ',' decimal point is installed (locale -a)")
         status, values, _ = _native_numbers(lib, "1.5 2.25e-1")
         assert status == 0 and values == [1.5, 0.225]
         buffer = ctypes.create_string_buffer(64)
         lib.cobot_format_double(buffer, 64, 0.1)
         assert buffer.value == b"0.1"
     finally:
-        libc.setlocale(LC_NUMERIC, previous)
+        locale.setlocale(locale.LC_NUMERIC, previous)
 
 
 FLOATS = [0.0, -0.0, 1.0, -1.5, 0.1, 1 / 3, 2 / 3, 1e16, 1e15, 123456789012345.6, 1234567890123456.0,
