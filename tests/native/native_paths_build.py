@@ -106,6 +106,8 @@ def declare(lib):
                                               ctypes.POINTER(S), ctypes.c_char_p, S]),
         "cobot_format_double": (ctypes.c_int, [ctypes.c_char_p, S, D]),
         "cobot_repr_string": (ctypes.c_int, [ctypes.c_char_p, S, ctypes.c_char_p]),
+        "harness_repeat_points": (D, [P, D, D, ctypes.c_long]),
+        "harness_repeat_closest": (D, [P, DP, ctypes.c_long, ctypes.c_int]),
         "harness_instance_new": (P, []),
         "harness_instance_free": (None, [P]),
         "harness_set_string": (ctypes.c_int, [P, ctypes.c_int, ctypes.c_char_p]),

@@ -105,6 +105,32 @@ int harness_operator_defaults(ModelInstance *mi)
            || harness_set_string(mi, VI_table_speeds, "1");
 }
 
+/* Timing loops for benchmarks/bench_native_paths.py: `count` calls in C, one ctypes call.
+ * Return a checksum so that the calls cannot be optimised away. */
+double harness_repeat_points(const CobotPath *path, double s0, double ds, long count)
+{
+    double R[16], T[16], kN[16], sum = 0.0;
+    long k;
+    if (cobot_path_dimension(path) > 16) return NAN;
+    for (k = 0; k < count; k++) {
+        cobot_path_point(path, s0 + ds * (double)k, R, T, kN);
+        sum += R[0] + T[0] + kN[0];
+    }
+    return sum;
+}
+
+double harness_repeat_closest(CobotPath *path, const double *R, long count, int with_guess)
+{
+    double sum = 0.0, distance, guess = 0.0;
+    long k;
+    for (k = 0; k < count; k++) {
+        double s = cobot_path_closest(path, R, with_guess ? &guess : NULL, &distance);
+        sum += s + distance;
+        guess = s;
+    }
+    return sum;
+}
+
 #ifdef HARNESS_MAIN
 
 static int failures = 0;
