@@ -189,3 +189,25 @@ class NativePath:
         guess = None if s_guess is None else ctypes.byref(ctypes.c_double(s_guess))
         s = self.lib.cobot_path_closest(self.handle, doubles(R), guess, ctypes.byref(distance))
         return s, distance.value
+
+
+def compile_failing_alloc_driver(directory):
+    """The harness as a program whose runtime allocations fail one after the other
+    (the runtime compiled with -Dmalloc=harness_malloc etc.), for the out-of-memory paths."""
+    cc = compiler()
+    directory = Path(directory)
+    operator_config(directory)
+    flags = [f for f in CFLAGS if f != "-fPIC"] + ["-g", f"-I{directory}", f"-I{RUNTIME}"]
+    renames = ["-Dmalloc=harness_malloc", "-Dcalloc=harness_calloc", "-Drealloc=harness_realloc"]
+    objects = []
+    for source in sources():
+        target = directory / (source.stem + ".o")
+        extra = ["-DHARNESS_FAILING_ALLOC"] if source == HARNESS else renames
+        command = [cc, *flags, *extra, "-c", "-o", str(target), str(source)]
+        result = subprocess.run(command, capture_output=True, text=True)
+        assert result.returncode == 0 and not result.stderr, f"{' '.join(command)}\n{result.stderr}"
+        objects.append(str(target))
+    target = directory / "native_paths_failing_alloc"
+    result = subprocess.run([cc, "-o", str(target), *objects, "-lm"], capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    return target

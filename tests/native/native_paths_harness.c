@@ -131,7 +131,7 @@ double harness_repeat_closest(CobotPath *path, const double *R, long count, int 
     return sum;
 }
 
-#ifdef HARNESS_MAIN
+#if defined(HARNESS_MAIN) || defined(HARNESS_FAILING_ALLOC)
 
 static int failures = 0;
 
@@ -250,6 +250,9 @@ static void exercise_operator(void)
     }
 }
 
+#endif
+
+#ifdef HARNESS_MAIN
 int main(void)
 {
     exercise_paths();
@@ -258,5 +261,101 @@ int main(void)
     printf("%s (%d failures)\n", failures ? "FAILED" : "OK", failures);
     return failures ? 1 : 0;
 }
+#endif
 
+#ifdef HARNESS_FAILING_ALLOC
+/* The runtime files are compiled with -Dmalloc=harness_malloc (calloc, realloc alike):
+ * every allocation after the first `allocations_left` fails, so that each failure path
+ * is taken once. The scenario must then report COBOT_*_NO_MEMORY / MODEL_ERROR with a
+ * message, never crash or leak (valgrind). */
+static long allocations_left = -1;  /* -1: no limit */
+
+static int allocation_allowed(void)
+{
+    if (allocations_left == 0) return 0;
+    if (allocations_left > 0) allocations_left--;
+    return 1;
+}
+
+void *harness_malloc(size_t size) { return allocation_allowed() ? malloc(size) : NULL; }
+void *harness_calloc(size_t count, size_t size) { return allocation_allowed() ? calloc(count, size) : NULL; }
+void *harness_realloc(void *block, size_t size) { return allocation_allowed() ? realloc(block, size) : NULL; }
+
+/* Returns the number of operations that ran out of memory. */
+static int scenario_under_memory_limit(void)
+{
+    static const double point2[2] = {1, 2}, dir2[2] = {1, -1}, e1[3] = {1, 0.2, 0}, e2[3] = {0.1, 1, 0};
+    static const double e3[3] = {0, 0.3, 1}, center3[3] = {0, 0, 0};
+    const char *types[5] = {"line", "circle", "helix", "spline", "spline"};
+    const char *long_list = "1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 20 21 22 23 24 25";
+    const char *points = "0 0; 2 0.3; 2.5 2; 0 2.2; -1 1; -1.5 0.4; -1 -1; 0 -1.5; 0.5 -1; 1 -0.2";
+    char message[256];
+    double *values = NULL, R[3] = {0.3, 0.2, 0.1}, T[3], kN[3], d;
+    size_t count = 0;
+    int k, out = 0;
+    CobotParseStatus parsed = cobot_parse_points(points, 2, "path_waypoints", &values, &count, message,
+                                                 sizeof message);
+    if (parsed == COBOT_PARSE_NO_MEMORY) { out++; check(values == NULL && message[0] != '\0', "parse oom"); }
+    for (k = 0; k < 5 && parsed == COBOT_PARSE_OK; k++) {
+        CobotPathSpec spec;
+        CobotPath *path = NULL;
+        CobotPathStatus status;
+        memset(&spec, 0, sizeof spec);
+        spec.type = types[k];
+        spec.dimension = k == 2 ? 3 : 2;
+        spec.point = point2; spec.direction = dir2; spec.center = k == 2 ? center3 : point2; spec.radius = 1.0;
+        spec.rise_per_radian = 0.1;
+        if (k == 2) { spec.axis1 = e1; spec.axis2 = e2; spec.axis3 = e3; }
+        spec.waypoints = values; spec.waypoint_count = count; spec.closed = k == 4;
+        message[0] = '\0';
+        status = cobot_path_create(&spec, &path, message, sizeof message);
+        if (status == COBOT_PATH_NO_MEMORY) {
+            out++;
+            check(path == NULL && strstr(message, "out of memory") != NULL, message);
+            continue;
+        }
+        check(status == COBOT_PATH_OK, message);
+        cobot_path_point(path, 0.5, R, T, kN);
+        cobot_path_closest(path, R, NULL, &d);
+        cobot_path_free(path);
+    }
+    free(values);
+    if (cobot_parse_numbers(long_list, "table_times", &values, &count, message, sizeof message)
+        == COBOT_PARSE_NO_MEMORY) {
+        out++;
+        check(values == NULL && strstr(message, "table_times") != NULL, message);
+    }
+    free(values);
+    {
+        ModelInstance *mi = harness_instance_new();
+        if (mi == NULL) return out + 1;
+        harness_operator_defaults(mi);
+        harness_set_string(mi, VI_profile, "table");
+        harness_set_string(mi, VI_table_times, long_list);
+        harness_set_string(mi, VI_table_speeds, long_list);
+        if (model_exit_initialization(mi) != MODEL_OK) {
+            out++;
+            check(strstr(harness_message(mi), "out of memory") != NULL, harness_message(mi));
+        }
+        harness_instance_free(mi);
+    }
+    return out;
+}
+
+int main(void)
+{
+    long budget;
+    for (budget = 0; budget < 10000; budget++) {
+        int out;
+        allocations_left = budget;
+        out = scenario_under_memory_limit();
+        if (out == 0) break;
+    }
+    allocations_left = -1;  /* and everything once more without a limit */
+    exercise_paths();
+    exercise_parse();
+    exercise_operator();
+    printf("%s (%d failures, %ld allocation limits tried)\n", failures ? "FAILED" : "OK", failures, budget + 1);
+    return failures || budget == 10000 ? 1 : 0;
+}
 #endif
