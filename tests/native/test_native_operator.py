@@ -106,6 +106,27 @@ def test_speed_at_every_step_is_pythons(lib, name, start_time):
         native.close()
 
 
+@pytest.mark.parametrize("name", ["ramp-custom", "table-negative-times", "constant"])
+def test_output_in_initialization_mode_is_pythons(lib, name):
+    """The master reads outputs between enter and exit initialization mode."""
+    slave = OperatorSlave(instance_name="operator")
+    for key, value in PROFILES[name].items():
+        setattr(slave, key, value)
+    slave.setup_experiment(0.35)
+    slave.enter_initialization_mode()
+    native = NativeOperator(lib, 0.35, **PROFILES[name])
+    try:
+        assert lib.model_calculate_outputs(native.mi) == MODEL_OK
+        assert native.speed == slave.operator_speed
+        assert native.speed != 1.0  # not the start value
+        native.set(profile="table", table_times="0 1", table_speeds="2")
+        assert lib.model_calculate_outputs(native.mi) == MODEL_ERROR
+        assert native.message == ("Operator: speed table needs equally long 1-D times and speeds, "
+                                  "got shapes (2,) and (1,)")
+    finally:
+        native.close()
+
+
 def test_knots_and_ends_are_exact(lib):
     native = NativeOperator(lib, profile="table", table_times="0 1 2", table_speeds="1 3 2")
     try:

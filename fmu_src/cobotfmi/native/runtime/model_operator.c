@@ -126,10 +126,27 @@ ModelStatus model_exit_initialization(ModelInstance *mi)
     return build(mi, mi->time);
 }
 
+/* Before initialisation is complete (a get in initialization mode), the output is
+ * s_dot(start time) from the parameters as they are, as OperatorSlave builds its profile
+ * on entering initialization mode; bad parameters are an error then too. */
 ModelStatus model_calculate_outputs(ModelInstance *mi)
 {
     OperatorModel *m = (OperatorModel *)mi->model;
-    if (m->built) mi->reals[VI_operator_speed] = cobot_operator_speed(&m->profile, m->time);
+    CobotSpeedProfile profile;
+    char message[MESSAGE_SIZE];
+    if (m->built) {
+        mi->reals[VI_operator_speed] = cobot_operator_speed(&m->profile, m->time);
+        return MODEL_OK;
+    }
+    memset(&profile, 0, sizeof profile);
+    message[0] = '\0';
+    if (parameter_profile(mi, &profile, message) != COBOT_OPERATOR_OK) {
+        cobot_operator_clear(&profile);
+        model_log(mi, MODEL_ERROR, "Operator: %s", message);
+        return MODEL_ERROR;
+    }
+    mi->reals[VI_operator_speed] = cobot_operator_speed(&profile, mi->time);
+    cobot_operator_clear(&profile);
     return MODEL_OK;
 }
 
