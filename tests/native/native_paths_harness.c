@@ -231,6 +231,7 @@ static void exercise_operator(void)
         harness_set_string(mi, VI_profile, profiles[k]);
         harness_set_string(mi, VI_table_times, "0 1 2");
         harness_set_string(mi, VI_table_speeds, "1, 2, 0.5");
+        check((model_calculate_outputs(mi) == MODEL_OK) == (k != 3), "outputs in initialization mode");
         if (model_exit_initialization(mi) == MODEL_OK) {
             check(model_do_step(mi, 0.0, 0.5) == MODEL_OK, "step");
             size = model_state_size(mi);
