@@ -71,7 +71,7 @@ void cobot_path_point(const CobotPath *path, double s, double *R, double *T, dou
 
 /* The path length s of the point of S_P closest to R (n doubles), by the same search as
  * Path.closest in core/paths.py (Newton refinement from s_guess, or from the method's
- * own starting points when s_guess is NULL). Returns s (wrapped into [0, length) for
+ * own starting points when s_guess is NULL). Returns s (wrapped into [0, length] for
  * closed paths); *distance (if not NULL) gets |R_p(s) - R|. Uses the path's scratch. */
 double cobot_path_closest(CobotPath *path, const double *R, const double *s_guess,
                           double *distance);
