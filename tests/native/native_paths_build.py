@@ -106,6 +106,8 @@ def declare(lib):
                                               ctypes.POINTER(S), ctypes.c_char_p, S]),
         "cobot_format_double": (ctypes.c_int, [ctypes.c_char_p, S, D]),
         "cobot_repr_string": (ctypes.c_int, [ctypes.c_char_p, S, ctypes.c_char_p]),
+        "harness_repeat_points": (D, [P, D, D, ctypes.c_long]),
+        "harness_repeat_closest": (D, [P, DP, ctypes.c_long, ctypes.c_int]),
         "harness_instance_new": (P, []),
         "harness_instance_free": (None, [P]),
         "harness_set_string": (ctypes.c_int, [P, ctypes.c_int, ctypes.c_char_p]),
@@ -187,3 +189,25 @@ class NativePath:
         guess = None if s_guess is None else ctypes.byref(ctypes.c_double(s_guess))
         s = self.lib.cobot_path_closest(self.handle, doubles(R), guess, ctypes.byref(distance))
         return s, distance.value
+
+
+def compile_failing_alloc_driver(directory):
+    """The harness as a program whose runtime allocations fail one after the other
+    (the runtime compiled with -Dmalloc=harness_malloc etc.), for the out-of-memory paths."""
+    cc = compiler()
+    directory = Path(directory)
+    operator_config(directory)
+    flags = [f for f in CFLAGS if f != "-fPIC"] + ["-g", f"-I{directory}", f"-I{RUNTIME}"]
+    renames = ["-Dmalloc=harness_malloc", "-Dcalloc=harness_calloc", "-Drealloc=harness_realloc"]
+    objects = []
+    for source in sources():
+        target = directory / (source.stem + ".o")
+        extra = ["-DHARNESS_FAILING_ALLOC"] if source == HARNESS else renames
+        command = [cc, *flags, *extra, "-c", "-o", str(target), str(source)]
+        result = subprocess.run(command, capture_output=True, text=True)
+        assert result.returncode == 0 and not result.stderr, f"{' '.join(command)}\n{result.stderr}"
+        objects.append(str(target))
+    target = directory / "native_paths_failing_alloc"
+    result = subprocess.run([cc, "-o", str(target), *objects, "-lm"], capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    return target
