@@ -388,3 +388,27 @@ def test_build_without_a_c_compiler_says_so(tmp_path):
     assert process.returncode == 2
     assert "no C compiler found" in process.stderr and "install gcc" in process.stderr, process.stderr
     assert "Traceback" not in process.stderr
+
+
+def test_build_and_run_choose_the_native_backend_and_its_directory(monkeypatch, tmp_path):
+    """``build --backend native`` and ``python build.py --backend native`` go to the native
+    build, into models/native by default; ``run --backend native`` ensures native FMUs."""
+    import cobotfmi.native
+    from cobotfmi.cli import main
+    calls = []
+    monkeypatch.setattr(cobotfmi.native, "build_native_all",
+                        lambda out, architectures, progress=None: calls.append((out, architectures)) or [])
+    monkeypatch.chdir(tmp_path)
+    assert main(["build", "--backend", "native"]) == 0
+    assert main(["build", "--backend", "native", "--out", "elsewhere", "--architecture", str(CART_FILE)]) == 0
+    assert [out for out, _ in calls] == ["models/native", "elsewhere"]
+    assert "TwoWheelCart" in [a.name for a in calls[1][1]]
+    script = subprocess.run([sys.executable, str(ROOT / "build.py"), "--help"], capture_output=True, text=True)
+    assert "--backend {pythonfmu,native}" in script.stdout
+    ensured = []
+    monkeypatch.setattr(cobotfmi.native, "ensure_native_fmus",
+                        lambda architectures, out, progress=None: ensured.append((list(architectures), out)))
+    monkeypatch.setattr("cobotfmi.cosim.simulate_fmi", lambda *a, **k: (_ for _ in ()).throw(
+        FileNotFoundError("stop here")))
+    assert main(["run", "jib-line", "--backend", "native", "--no-figures"]) == 2
+    assert [(a[0].name, out) for a, out in ensured] == [("Jib", "models/native")]
