@@ -1,10 +1,25 @@
-"""Helpers shared by the native-FMU tests (tests/native/test_native_*.py of native-fmi)."""
+"""Helpers and the session build shared by the native-FMU tests of native-fmi
+(tests/native/test_native_fmus.py, test_native_misuse.py, test_native_state.py).
+
+``native_models`` holds ``Operator.fmu`` and the Cobot and Controller FMUs of every
+built-in architecture and of the example cart, built once per test session with
+:func:`cobotfmi.native.build_native_all` into a session tmp dir. It is a fixture
+here, imported by each test module, rather than in a tests/native/conftest.py: a
+second ``conftest`` module would shadow tests/conftest.py, which tests import by name
+(``from conftest import ...``). Importing the fixture into several modules gives one
+fixture definition per module, so the build itself is cached here, per session
+base directory. The pythonfmu FMUs of the same session are tests/conftest.py's
+``models``.
+"""
 
 import json
+import shutil
 import signal
 import subprocess
 import sys
 from pathlib import Path
+
+import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 CART_FILE = ROOT / "examples" / "two_wheel_cart.py"
@@ -22,6 +37,24 @@ def load_cart():
     """(architecture, module) of the example cart."""
     from cobotfmi.architecture import load_architecture
     return load_architecture(CART_FILE)
+
+
+_BUILDS = {}
+
+
+@pytest.fixture(scope="session")
+def native_models(tmp_path_factory):
+    """Every native FMU of the project and of the example cart, built once per session."""
+    if shutil.which("cc") is None and shutil.which("gcc") is None:
+        pytest.skip("no C compiler: the native FMUs cannot be built")
+    key = str(tmp_path_factory.getbasetemp())
+    if key not in _BUILDS:
+        from cobotfmi.cobots import ARCHITECTURES
+        from cobotfmi.native import build_native_all
+        directory = tmp_path_factory.mktemp("native_models")
+        build_native_all(directory, list(ARCHITECTURES.values()) + [load_cart()[0]], progress=None)
+        _BUILDS[key] = directory
+    return _BUILDS[key]
 
 
 def drive(fmu, tmp_path, actions, timeout=120):

@@ -28,6 +28,7 @@ from fmpy.validation import validate_fmu
 from cobotfmi.cosim import RECORDED, scenario_system, simulate_fmi
 from cobotfmi.scenarios import PAPER_SCENARIOS, SCENARIOS
 from cobotfmi.simulate import simulate_reference
+from native_fmi_support import native_models  # noqa: F401  (session fixture)
 from native_fmi_support import CART_FILE, NATIVE_FMUS, ROOT, load_cart
 
 CART, CART_MODULE = load_cart()

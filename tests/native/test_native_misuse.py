@@ -16,6 +16,7 @@ import textwrap
 
 import pytest
 
+from native_fmi_support import native_models  # noqa: F401  (session fixture)
 from native_fmi_support import ERROR, OK, drive, errors_in
 
 INITIALIZE = [["instantiate"], ["setup"], ["enter"], ["exit"]]

@@ -11,9 +11,12 @@ rejects bytes of another FMU, of another format version, truncated or corrupted,
 with fmi2Error (in a subprocess, native_harness.py).
 """
 
+from pathlib import Path
+
 import pytest
 
 import test_fmu_state as python_state
+from native_fmi_support import native_models  # noqa: F401  (session fixture)
 from native_fmi_support import ERROR, OK, drive, errors_in
 from test_fmu_state import (FMU_NAMES, description, rows_after, run,  # noqa: F401  (fixture)
                             test_every_fmu_declares_fmu_state_support,
@@ -139,3 +142,36 @@ def test_deserialization_rejects_the_state_of_another_fmu(native_models, tmp_pat
     assert reports[2]["status"] == ERROR
     assert any("belongs to the FMU with GUID" in m for m in errors_in(reports[2])), reports[2]["log"]
 
+
+
+LAYER_DRIVER = Path(__file__).with_name("native_fmi_layer_driver.c")
+
+
+@pytest.mark.parametrize("name, string", [("Operator.fmu", ("profile", "ramp")),
+                                          ("JibController.fmu", ("path_type", "circle")),
+                                          ("ScooterCobot.fmu", None)],
+                         ids=["Operator", "JibController", "ScooterCobot"])
+def test_fmi_layer_is_memory_clean_under_valgrind(native_models, tmp_path, name, string):
+    """Every truncation and every one-byte corruption of a serialised state is rejected,
+    and valgrind finds no invalid access and no leak on these paths."""
+    import shutil
+    import subprocess
+    import fmpy
+    from fmpy import read_model_description
+    compiler = shutil.which("gcc") or shutil.which("cc")
+    if compiler is None or shutil.which("valgrind") is None:
+        pytest.skip("needs gcc and valgrind")
+    driver = tmp_path / "driver"
+    subprocess.run([compiler, "-std=c99", "-g", "-O1", f"-I{Path(fmpy.__file__).parent / 'c-code'}", "-o",
+                    str(driver), str(LAYER_DRIVER), "-ldl", "-lm"], check=True, capture_output=True)
+    model = read_model_description(str(native_models / name))
+    unzipped = Path(fmpy.extract(str(native_models / name), str(tmp_path / "fmu")))
+    library = unzipped / "binaries" / "linux64" / f"{model.coSimulation.modelIdentifier}.so"
+    variables = {v.name: v for v in model.modelVariables}
+    vr, value = ("-", "") if string is None else (str(variables[string[0]].valueReference), string[1])
+    process = subprocess.run(["valgrind", "--leak-check=full", "--errors-for-leak-kinds=definite,indirect",
+                              "--error-exitcode=99", "-q", str(driver), str(library), model.guid, vr, value],
+                             capture_output=True, text=True, timeout=600)
+    assert process.returncode == 0, process.stdout + process.stderr[-4000:]
+    accepted, rejected = map(int, process.stdout.split()[1::2])
+    assert accepted == 0 and rejected > 200, process.stdout
