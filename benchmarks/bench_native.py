@@ -13,9 +13,9 @@ For each paper scenario at a 1 ms communication step:
   such call into a native FMU (fmi2GetReal of one value), against the time the FMUs
   themselves spend (the C host's figure);
 
-and for the jib the controller's fmi2DoStep alone: a C loop feeding the controller
-the inputs of the native jib-line run (R, phi, s_dot per step), timing each
-fmi2DoStep with clock_gettime. Goals (issue 9): >= 100 x real time through the
+and for the jib the controller's (and the plant's) fmi2DoStep alone: a C loop feeding
+the FMU the inputs of the native jib-line run (controller: R, phi, s_dot; plant:
+steering rate, s_dot per step), timing each fmi2DoStep with clock_gettime. Goals (issue 9): >= 100 x real time through the
 master, >= 1000 x through the C host, the jib controller's fmi2DoStep < 1 us.
 
     python benchmarks/bench_native.py [--pythonfmu-models DIR] [--native-models DIR]
@@ -147,26 +147,33 @@ def parameter_lines(description, component):
     return "\n".join(lines) + "\n", variables
 
 
-def controller_do_step_time(bench, description, result, work, native_models):
-    """(steps, s per fmi2DoStep, s per step of the loop) of the controller alone."""
+#: per role: the inputs fed from the recorded run, and the output read before each step
+BENCH_INPUTS = {"controller": (("R[", "phi["), "steering_rate[1]"),
+                "plant": (("steering_rate[",), "R[1]")}
+
+
+def do_step_time(bench, description, result, work, component):
+    """(steps, s per fmi2DoStep, s per step of the loop) of one FMU alone, fed the
+    inputs the recorded native run gave it."""
     import fmpy
     from fmpy import read_model_description
-    params, variables = parameter_lines(description, "controller")
-    (work / "params.txt").write_text(params)
-    names = sorted(n for n in variables if n.startswith(("R[", "phi["))) + ["operator_speed"]
-    columns = {"operator_speed": "operator_speed"}
-    data = np.column_stack([result[columns.get(n, n)] for n in names])
+    from cobotfmi.master import System
+    params, variables = parameter_lines(description, component)
+    (work / f"{component}-params.txt").write_text(params)
+    prefixes, output = BENCH_INPUTS[component]
+    names = sorted(n for n in variables if n.startswith(prefixes) and variables[n].causality == "input")
+    names.append("operator_speed")
+    data = np.column_stack([result[n] for n in names])
     header = np.array([len(names)], dtype=np.int32).tobytes()
     header += np.array([variables[n].valueReference for n in names] +
-                       [variables["steering_rate[1]"].valueReference], dtype=np.uint32).tobytes()
-    (work / "inputs.bin").write_bytes(header + data.astype(np.float64).tobytes())
-    from cobotfmi.master import System
-    fmu = System.from_description(description).fmu_paths["controller"]
+                       [variables[output].valueReference], dtype=np.uint32).tobytes()
+    (work / f"{component}-inputs.bin").write_bytes(header + data.astype(np.float64).tobytes())
+    fmu = System.from_description(description).fmu_paths[component]
     model = read_model_description(str(fmu))
-    unzipped = Path(fmpy.extract(str(fmu), str(work / "controller")))
+    unzipped = Path(fmpy.extract(str(fmu), str(work / component)))
     library = unzipped / "binaries" / "linux64" / f"{model.coSimulation.modelIdentifier}.so"
-    output = subprocess.run([str(bench), str(library), model.guid, str(work / "params.txt"),
-                             str(work / "inputs.bin"), repr(description.step_size)],
+    output = subprocess.run([str(bench), str(library), model.guid, str(work / f"{component}-params.txt"),
+                             str(work / f"{component}-inputs.bin"), repr(description.step_size)],
                             check=True, capture_output=True, text=True).stdout.split()
     return int(output[0]), float(output[1]), float(output[2])
 
@@ -250,8 +257,9 @@ def main(argv=None):
             if jib is None and scenario.architecture.name == "Jib":
                 every = scenario_system(scenario, h, h, native_models)
                 full = simulate_fmi(scenario, native_models, step_size=h, output_interval=h)
-                jib = min((controller_do_step_time(bench, every, full, work, native_models)
-                           for _ in range(args.repeat)), key=lambda r: r[1])
+                jib = {role: min((do_step_time(bench, every, full, work, role)
+                                  for _ in range(args.repeat)), key=lambda r: r[1])
+                       for role in ("controller", "plant")}
         call = ctypes_call_cost(native_models)
         calls = master_connections(scenario_system(SCENARIOS[args.scenarios[0]], h, None, native_models))
     print(f"communication step {h * 1e3:g} ms, best of {args.repeat}, {sys.platform}, "
@@ -261,9 +269,9 @@ def main(argv=None):
     for name, native, python, c_host in rows:
         print(f"{name:16s} {native * 1e6:15.2f} {python * 1e6:10.1f} {python / native:9.1f} "
               f"{h / native:12.0f} {c_host * 1e6:10.2f} {h / c_host:14.0f}")
-    if jib is not None:
-        print(f"jib controller alone, {jib[0]} steps of jib-line: fmi2DoStep {jib[1] * 1e9:.0f} ns, "
-              f"fmi2GetReal + fmi2DoStep + fmi2SetReal {jib[2] * 1e9:.0f} ns per step")
+    for role, (steps, stepping, loop) in (jib or {}).items():
+        print(f"jib {role} alone, {steps} steps of jib-line: fmi2DoStep {stepping * 1e9:.0f} ns, "
+              f"fmi2GetReal + fmi2DoStep + fmi2SetReal {loop * 1e9:.0f} ns per step")
     print(f"master: one ctypes call into a native FMU (fmi2GetReal, 1 value) {call * 1e9:.0f} ns; "
           f"{args.scenarios[0]}: {calls[0]} fmi2DoStep and {calls[1]} connections per step; "
           "master minus C host per step: " + ", ".join(
