@@ -73,7 +73,10 @@ int main(int argc, char **argv) {
     }
     CHECK(22, other == NULL);                       /* nothing mutated was accepted */
     CHECK(23, DeSerializeFMUstate(b, (fmi2Byte *)bytes, size, &other) == fmi2OK);
-    CHECK(24, DeSerializeFMUstate(b, (fmi2Byte *)bytes, size, &other) == fmi2OK); /* replaces */
+    {
+        fmi2FMUstate before = other;                /* into an existing state: in place */
+        CHECK(24, DeSerializeFMUstate(b, (fmi2Byte *)bytes, size, &other) == fmi2OK && other == before);
+    }
     CHECK(25, SetFMUstate(b, other) == fmi2OK);     /* b: a's state, in another instance */
     CHECK(26, DoStep(b, 0.002, 0.001, fmi2True) == fmi2OK);
     CHECK(27, DoStep(a, 0.002, 0.001, fmi2True) == fmi2OK);

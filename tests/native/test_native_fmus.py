@@ -223,16 +223,17 @@ def test_native_fmus_stay_within_a_millimetre_of_the_reference(master_runs, nati
 
 
 @pytest.mark.skipif(__import__("importlib").util.find_spec("libcosimpy") is None, reason="no libcosimpy")
-def test_libcosim_runs_the_native_fmus_from_an_ssp(native_models, tmp_path):
+@pytest.mark.parametrize("key", PAPER_SCENARIOS)
+def test_libcosim_runs_the_native_fmus_from_an_ssp(native_models, tmp_path, key):
     from cobotfmi.ssp import run_ssp_libcosim, run_stepped, write_ssp
-    description = scenario_system(SCENARIOS["jib-line"], 0.001, 0.01, native_models)
-    ssp = write_ssp(description, tmp_path / "jib-line-native.ssp", native_models)
+    description = scenario_system(SCENARIOS[key], 0.001, 0.01, native_models)
+    ssp = write_ssp(description, tmp_path / f"{key}-native.ssp", native_models)
     result = run_ssp_libcosim(ssp, output_interval=0.01, record=RECORDED)
     loop = run_stepped(description, "jacobi")
     assert result.columns == loop.columns and np.array_equal(result.time, loop.time)
     deviation = max(float(np.abs(result[c] - loop[c]).max()) for c in result.columns if c != "time")
     assert deviation < AGREEMENT, f"libcosim differs from the Jacobi loop by {deviation:.3g}"
-    reference = simulate_reference(SCENARIOS["jib-line"])
+    reference = simulate_reference(SCENARIOS[key])
     assert np.abs(result.vector("R") - reference.vector("R")).max() < BOUND
 
 

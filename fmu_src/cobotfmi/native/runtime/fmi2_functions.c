@@ -972,7 +972,13 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
         destroy_state(s);
         return fmi2Error;
     }
-    if (*FMUstate != NULL) destroy_state((FmuState *)*FMUstate);
+    if (*FMUstate != NULL) { /* overwrite the state the master passes in, in place */
+        FmuState *existing = (FmuState *)*FMUstate;
+        release_state(existing);
+        *existing = *s;
+        free(s);
+        return fmi2OK;
+    }
     *FMUstate = s;
     return fmi2OK;
 }
