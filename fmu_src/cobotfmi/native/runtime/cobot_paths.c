@@ -35,6 +35,8 @@ struct CobotPath {
     size_t  table_count;                             /* u(s) table */
     double *u_table, *s_table, *du_ds, *d2u_ds2;
     double *start_X, *start_dX, *end_X, *end_dX;     /* X, X' at both ends */
+    size_t  sample_count;                            /* closest-point start samples: */
+    double *sample_R;                                /* R_p(s_table[8 k]), sample_count x n */
     double *scratch;                                 /* 3 n: R, T, kN in closest */
 };
 
@@ -140,6 +142,7 @@ void cobot_path_free(CobotPath *path)
     free(path->knots); free(path->points); free(path->second);
     free(path->u_table); free(path->s_table); free(path->du_ds); free(path->d2u_ds2);
     free(path->start_X); free(path->start_dX); free(path->end_X); free(path->end_dX);
+    free(path->sample_R);
     free(path->scratch);
     free(path);
 }
@@ -556,6 +559,22 @@ static CobotPathStatus spline_check(const CobotPathSpec *spec, size_t *count, ch
     return COBOT_PATH_OK;
 }
 
+/* The points Spline.closest starts from, R_p at every 8th tabulated s, computed once. */
+static CobotPathStatus spline_samples(CobotPath *p, char *message, size_t size)
+{
+    size_t k, n = (size_t)p->n;
+    double *T = p->scratch + n, *kN = p->scratch + 2 * n;
+    p->sample_count = (p->table_count - 1) / CLOSEST_SAMPLE_STRIDE + 1;
+    p->sample_R = (double *)calloc(p->sample_count * n, sizeof(double));
+    if (p->sample_R == NULL) {
+        fail(message, size, "spline: out of memory for %lu closest-point samples", (unsigned long)p->sample_count);
+        return COBOT_PATH_NO_MEMORY;
+    }
+    for (k = 0; k < p->sample_count; k++)
+        cobot_path_point(p, p->s_table[k * CLOSEST_SAMPLE_STRIDE], p->sample_R + k * n, T, kN);
+    return COBOT_PATH_OK;
+}
+
 static CobotPathStatus spline_create(CobotPath *p, const CobotPathSpec *spec, char *message, size_t size)
 {
     size_t m = 0, n = (size_t)p->n, i, j;
@@ -589,8 +608,9 @@ static CobotPathStatus spline_create(CobotPath *p, const CobotPathSpec *spec, ch
         p->knots[i + 1] = p->knots[i] + sqrt(sum);
     }
     status = spline_second_derivatives(p, message, size);
-    if (status == COBOT_PATH_OK) spline_tabulate(p);
-    return status;
+    if (status != COBOT_PATH_OK) return status;
+    spline_tabulate(p);
+    return spline_samples(p, message, size);
 }
 
 /* -- spline: evaluation -------------------------------------------------------------- */
@@ -640,14 +660,17 @@ static double spline_closest(CobotPath *p, const double *R, const double *s_gues
     if (s_guess == NULL) {
         size_t k, best = 0;
         double best_distance = INFINITY;
-        for (k = 0; k < p->table_count; k += CLOSEST_SAMPLE_STRIDE) {
-            double d = distance_between(p, p->s_table[k], R, 0);
-            if (d < best_distance) {
-                best_distance = d;
+        int i;
+        for (k = 0; k < p->sample_count; k++) {  /* np.linalg.norm(points - R, axis=1) */
+            const double *Rp = p->sample_R + k * (size_t)p->n;
+            double sum = 0.0;
+            for (i = 0; i < p->n; i++) sum += (Rp[i] - R[i]) * (Rp[i] - R[i]);
+            if (sqrt(sum) < best_distance) {
+                best_distance = sqrt(sum);
                 best = k;
             }
         }
-        s = refine_closest(p, R, p->s_table[best], distance);
+        s = refine_closest(p, R, p->s_table[best * CLOSEST_SAMPLE_STRIDE], distance);
     } else {
         s = refine_closest(p, R, *s_guess, distance);
     }
