@@ -105,7 +105,33 @@ int harness_operator_defaults(ModelInstance *mi)
            || harness_set_string(mi, VI_table_speeds, "1");
 }
 
-#ifdef HARNESS_MAIN
+/* Timing loops for benchmarks/bench_native_paths.py: `count` calls in C, one ctypes call.
+ * Return a checksum so that the calls cannot be optimised away. */
+double harness_repeat_points(const CobotPath *path, double s0, double ds, long count)
+{
+    double R[16], T[16], kN[16], sum = 0.0;
+    long k;
+    if (cobot_path_dimension(path) > 16) return NAN;
+    for (k = 0; k < count; k++) {
+        cobot_path_point(path, s0 + ds * (double)k, R, T, kN);
+        sum += R[0] + T[0] + kN[0];
+    }
+    return sum;
+}
+
+double harness_repeat_closest(CobotPath *path, const double *R, long count, int with_guess)
+{
+    double sum = 0.0, distance, guess = 0.0;
+    long k;
+    for (k = 0; k < count; k++) {
+        double s = cobot_path_closest(path, R, with_guess ? &guess : NULL, &distance);
+        sum += s + distance;
+        guess = s;
+    }
+    return sum;
+}
+
+#if defined(HARNESS_MAIN) || defined(HARNESS_FAILING_ALLOC)
 
 static int failures = 0;
 
@@ -205,6 +231,7 @@ static void exercise_operator(void)
         harness_set_string(mi, VI_profile, profiles[k]);
         harness_set_string(mi, VI_table_times, "0 1 2");
         harness_set_string(mi, VI_table_speeds, "1, 2, 0.5");
+        check((model_calculate_outputs(mi) == MODEL_OK) == (k != 3), "outputs in initialization mode");
         if (model_exit_initialization(mi) == MODEL_OK) {
             check(model_do_step(mi, 0.0, 0.5) == MODEL_OK, "step");
             size = model_state_size(mi);
@@ -224,6 +251,9 @@ static void exercise_operator(void)
     }
 }
 
+#endif
+
+#ifdef HARNESS_MAIN
 int main(void)
 {
     exercise_paths();
@@ -232,5 +262,101 @@ int main(void)
     printf("%s (%d failures)\n", failures ? "FAILED" : "OK", failures);
     return failures ? 1 : 0;
 }
+#endif
 
+#ifdef HARNESS_FAILING_ALLOC
+/* The runtime files are compiled with -Dmalloc=harness_malloc (calloc, realloc alike):
+ * every allocation after the first `allocations_left` fails, so that each failure path
+ * is taken once. The scenario must then report COBOT_*_NO_MEMORY / MODEL_ERROR with a
+ * message, never crash or leak (valgrind). */
+static long allocations_left = -1;  /* -1: no limit */
+
+static int allocation_allowed(void)
+{
+    if (allocations_left == 0) return 0;
+    if (allocations_left > 0) allocations_left--;
+    return 1;
+}
+
+void *harness_malloc(size_t size) { return allocation_allowed() ? malloc(size) : NULL; }
+void *harness_calloc(size_t count, size_t size) { return allocation_allowed() ? calloc(count, size) : NULL; }
+void *harness_realloc(void *block, size_t size) { return allocation_allowed() ? realloc(block, size) : NULL; }
+
+/* Returns the number of operations that ran out of memory. */
+static int scenario_under_memory_limit(void)
+{
+    static const double point2[2] = {1, 2}, dir2[2] = {1, -1}, e1[3] = {1, 0.2, 0}, e2[3] = {0.1, 1, 0};
+    static const double e3[3] = {0, 0.3, 1}, center3[3] = {0, 0, 0};
+    const char *types[5] = {"line", "circle", "helix", "spline", "spline"};
+    const char *long_list = "1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 20 21 22 23 24 25";
+    const char *points = "0 0; 2 0.3; 2.5 2; 0 2.2; -1 1; -1.5 0.4; -1 -1; 0 -1.5; 0.5 -1; 1 -0.2";
+    char message[256];
+    double *values = NULL, R[3] = {0.3, 0.2, 0.1}, T[3], kN[3], d;
+    size_t count = 0;
+    int k, out = 0;
+    CobotParseStatus parsed = cobot_parse_points(points, 2, "path_waypoints", &values, &count, message,
+                                                 sizeof message);
+    if (parsed == COBOT_PARSE_NO_MEMORY) { out++; check(values == NULL && message[0] != '\0', "parse oom"); }
+    for (k = 0; k < 5 && parsed == COBOT_PARSE_OK; k++) {
+        CobotPathSpec spec;
+        CobotPath *path = NULL;
+        CobotPathStatus status;
+        memset(&spec, 0, sizeof spec);
+        spec.type = types[k];
+        spec.dimension = k == 2 ? 3 : 2;
+        spec.point = point2; spec.direction = dir2; spec.center = k == 2 ? center3 : point2; spec.radius = 1.0;
+        spec.rise_per_radian = 0.1;
+        if (k == 2) { spec.axis1 = e1; spec.axis2 = e2; spec.axis3 = e3; }
+        spec.waypoints = values; spec.waypoint_count = count; spec.closed = k == 4;
+        message[0] = '\0';
+        status = cobot_path_create(&spec, &path, message, sizeof message);
+        if (status == COBOT_PATH_NO_MEMORY) {
+            out++;
+            check(path == NULL && strstr(message, "out of memory") != NULL, message);
+            continue;
+        }
+        check(status == COBOT_PATH_OK, message);
+        cobot_path_point(path, 0.5, R, T, kN);
+        cobot_path_closest(path, R, NULL, &d);
+        cobot_path_free(path);
+    }
+    free(values);
+    if (cobot_parse_numbers(long_list, "table_times", &values, &count, message, sizeof message)
+        == COBOT_PARSE_NO_MEMORY) {
+        out++;
+        check(values == NULL && strstr(message, "table_times") != NULL, message);
+    }
+    free(values);
+    {
+        ModelInstance *mi = harness_instance_new();
+        if (mi == NULL) return out + 1;
+        harness_operator_defaults(mi);
+        harness_set_string(mi, VI_profile, "table");
+        harness_set_string(mi, VI_table_times, long_list);
+        harness_set_string(mi, VI_table_speeds, long_list);
+        if (model_exit_initialization(mi) != MODEL_OK) {
+            out++;
+            check(strstr(harness_message(mi), "out of memory") != NULL, harness_message(mi));
+        }
+        harness_instance_free(mi);
+    }
+    return out;
+}
+
+int main(void)
+{
+    long budget;
+    for (budget = 0; budget < 10000; budget++) {
+        int out;
+        allocations_left = budget;
+        out = scenario_under_memory_limit();
+        if (out == 0) break;
+    }
+    allocations_left = -1;  /* and everything once more without a limit */
+    exercise_paths();
+    exercise_parse();
+    exercise_operator();
+    printf("%s (%d failures, %ld allocation limits tried)\n", failures ? "FAILED" : "OK", failures, budget + 1);
+    return failures || budget == 10000 ? 1 : 0;
+}
 #endif
