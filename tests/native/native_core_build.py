@@ -5,8 +5,10 @@ ctypes, for test_native_kinematics.py and test_native_controller.py (and the ben
 benchmarks/bench_native_runtime.py). One library per architecture per session."""
 
 import ctypes
+import importlib.util
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +27,18 @@ RUNTIME_SOURCES = ["cobot_controller.c", "cobot_plant.c", "cobot_kinematics.c", 
 _LIBRARIES = {}
 
 D = ctypes.POINTER(ctypes.c_double)
+
+
+def project_conftest():
+    """tests/conftest.py as a module (tests/native/conftest.py shadows a plain import):
+    ARCHITECTURES, CART_MODULE, random_unit, random_motion."""
+    name = "cobotfmi_tests_conftest"
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(name, ROOT / "tests" / "conftest.py")
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        spec.loader.exec_module(module)
+    return sys.modules[name]
 
 
 def compiler():

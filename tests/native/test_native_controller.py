@@ -22,8 +22,10 @@ from cobotfmi.core.errors import ControllerDesignError
 from cobotfmi.core.loop import SteeringController
 from cobotfmi.core.paths import make_path
 from cobotfmi.scenarios import SCENARIOS
-from conftest import ARCHITECTURES, CART_MODULE, random_unit
-from native_core_build import NativeError, compiler, library
+from native_core_build import NativeError, compiler, library, project_conftest
+
+_shared = project_conftest()
+ARCHITECTURES, CART_MODULE, random_unit = _shared.ARCHITECTURES, _shared.CART_MODULE, _shared.random_unit
 
 pytestmark = pytest.mark.skipif(compiler() is None,
                                 reason="no C compiler (gcc or cc) on PATH: the native runtime "

@@ -17,8 +17,10 @@ import sympy as sp
 from cobotfmi.architecture import Architecture, Coordinate, Coupling, Parameter, SymbolicCVT
 from cobotfmi.core.cvt import Wheel
 from cobotfmi.core.errors import ArchitectureError
-from conftest import ARCHITECTURES, random_motion, random_unit
-from native_core_build import NativeError, compiler, library
+from native_core_build import NativeError, compiler, library, project_conftest
+
+_shared = project_conftest()
+ARCHITECTURES, random_motion, random_unit = _shared.ARCHITECTURES, _shared.random_motion, _shared.random_unit
 
 pytestmark = pytest.mark.skipif(compiler() is None,
                                 reason="no C compiler (gcc or cc) on PATH: the native runtime "
