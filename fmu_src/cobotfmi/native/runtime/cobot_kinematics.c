@@ -430,13 +430,11 @@ static double power_iteration(const double adj[3][3], const double *v, double *x
     return change;
 }
 
-/* kinematics._task_tangent_adjugate: three CVTs in a 3-D task space (Scooter). */
-static int task_tangent_adjugate(const CobotKinematics *k, const double *J, const double *phi,
-                                 const double *reference, CobotTangent *out, CobotMessage *m)
+/* Rows a_i = (W t_i)^T J_i / |t_i| of the three constraints (Scooter). */
+static void adjugate_rows(const CobotKinematics *k, const double *J, const double *phi,
+                          double r[3][3])
 {
-    double r[3][3], crosses[3][3], v[3] = {0.0, 0.0, 0.0}, S[3][3], adj[3][3], x[3];
-    double best = -1.0, disagreement, trace, pairs, lam3, total, product, lam2, sum = 0.0;
-    int i, j, largest = 0;
+    int i, j;
     for (i = 0; i < 3; i++) {
         const double *row_x = J + 6 * i, *row_y = row_x + 3;
         double t[2], norm;
@@ -446,6 +444,13 @@ static int task_tangent_adjugate(const CobotKinematics *k, const double *J, cons
             r[i][j] = (t[0] * row_y[j] - t[1] * row_x[j]) / norm;
         }
     }
+}
+
+/* v: the sum of the rows' pairwise cross products, each signed to agree with the largest. */
+static void adjugate_start(const double r[3][3], double *v)
+{
+    double crosses[3][3], best = -1.0;
+    int i, j, largest = 0;
     cross3(r[0], r[1], crosses[0]);
     cross3(r[1], r[2], crosses[1]);
     cross3(r[2], r[0], crosses[2]);
@@ -457,6 +462,7 @@ static int task_tangent_adjugate(const CobotKinematics *k, const double *J, cons
             largest = i;
         }
     }
+    v[0] = v[1] = v[2] = 0.0;
     for (i = 0; i < 3; i++) {
         const double *c = crosses[i], *l = crosses[largest];
         const double sign = c[0] * l[0] + c[1] * l[1] + c[2] * l[2] >= 0.0 ? 1.0 : -1.0;
@@ -464,6 +470,11 @@ static int task_tangent_adjugate(const CobotKinematics *k, const double *J, cons
             v[j] = v[j] + sign * c[j];
         }
     }
+}
+
+/* S = A^T A and its adjugate, in the order of the Python. */
+static void normal_matrix(const double r[3][3], double S[3][3], double adj[3][3])
+{
     S[0][0] = r[0][0] * r[0][0] + r[1][0] * r[1][0] + r[2][0] * r[2][0];
     S[0][1] = r[0][0] * r[0][1] + r[1][0] * r[1][1] + r[2][0] * r[2][1];
     S[0][2] = r[0][0] * r[0][2] + r[1][0] * r[1][2] + r[2][0] * r[2][2];
@@ -482,6 +493,19 @@ static int task_tangent_adjugate(const CobotKinematics *k, const double *J, cons
     adj[2][0] = S[1][0] * S[2][1] - S[1][1] * S[2][0];
     adj[2][1] = S[0][1] * S[2][0] - S[0][0] * S[2][1];
     adj[2][2] = S[0][0] * S[1][1] - S[0][1] * S[1][0];
+}
+
+/* kinematics._task_tangent_adjugate: three CVTs in a 3-D task space (Scooter): power
+ * iteration on adj(A^T A) from v; the SVD where it does not converge. */
+static int task_tangent_adjugate(const CobotKinematics *k, const double *J, const double *phi,
+                                 const double *reference, CobotTangent *out, CobotMessage *m)
+{
+    double r[3][3], v[3], S[3][3], adj[3][3], x[3];
+    double disagreement, trace, pairs, lam3, total, product, lam2, discriminant, sum = 0.0;
+    int i, j;
+    adjugate_rows(k, J, phi, r);
+    adjugate_start((const double (*)[3])r, v);
+    normal_matrix((const double (*)[3])r, S, adj);
     if (!(power_iteration((const double (*)[3])adj, v, x) < 1e-12)) {
         /* not converged: the SVD decides (task_tangent_from_couplings) */
         return task_tangent_generic(k, J, phi, reference, out, m);
@@ -492,14 +516,12 @@ static int task_tangent_adjugate(const CobotKinematics *k, const double *J, cons
     }
     disagreement = sqrt(sum);
     trace = S[0][0] + S[1][1] + S[2][2];
-    pairs = adj[0][0] + adj[1][1] + adj[2][2];
+    pairs = adj[0][0] + adj[1][1] + adj[2][2];   /* l1 l2 + l1 l3 + l2 l3 */
     lam3 = disagreement * disagreement;
     total = trace - lam3;
     product = pairs - lam3 * (trace - lam3);
-    {
-        const double discriminant = total * total - 4.0 * product;
-        lam2 = 0.5 * (total - sqrt(discriminant < 0.0 ? 0.0 : discriminant));
-    }
+    discriminant = total * total - 4.0 * product;
+    lam2 = 0.5 * (total - sqrt(discriminant < 0.0 ? 0.0 : discriminant));
     for (j = 0; j < 3; j++) {
         out->T[j] = x[j];
     }
