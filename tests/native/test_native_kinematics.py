@@ -214,3 +214,15 @@ def test_jacobi_svd_matches_numpy(rows, cols, tmp_path_factory):
             separated = (k == 0 or gaps[k - 1] > 1e-6) and (k == cols - 1 or gaps[k] > 1e-6)
             if separated:
                 assert abs(abs(Vt[k] @ expected_Vt[k]) - 1.0) < 1e-12, (k, Vt[k], expected_Vt[k])
+
+
+def test_code_generation_rejects_what_the_python_generator_rejects():
+    from cobotfmi.native.codegen import architecture_c_source
+    phi, q = sp.Symbol("phi"), sp.Symbol("q")
+    x, y = sp.symbols("x y")
+    broken = Architecture(name="Broken", task=[Coordinate(x, "m"), Coordinate(y, "m")],
+                          couplings=[Coupling(SymbolicCVT(phi, (sp.cos(phi), q * sp.sin(phi))), (x, y))])
+    with pytest.raises(ArchitectureError, match=r"tangent map of CVT 1 uses \['q'\]"):
+        architecture_c_source(broken)
+    source = architecture_c_source(ARCHITECTURES["jib"][0])
+    assert '#include "cobot_arch.h"' in source and "void cobot_arch_coupling_jacobians(" in source
