@@ -3,6 +3,7 @@
 definition errors with the same messages."""
 
 import math
+import zlib
 
 import numpy as np
 import pytest
@@ -110,7 +111,7 @@ def _circular_gap(a, b, period):
 @pytest.mark.parametrize("name", sorted(PATHS))
 def test_closest_agrees_with_python(lib, name):
     python, native = _pair(lib, name)
-    rng = np.random.default_rng(abs(hash(name)) % 2**32)
+    rng = np.random.default_rng(zlib.crc32(name.encode()))
     n = python.dimension
     span = python.length if math.isfinite(python.length) else 12.0
     for _ in range(60):
