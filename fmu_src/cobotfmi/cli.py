@@ -24,6 +24,7 @@ from .architecture import load_architecture
 from .cobots import ARCHITECTURES
 from .core.errors import CobotValueError
 from .cosim import RECORDED, SimulationError, fmus_present, run_system, simulate_fmi, system_toml
+from . import native
 from .fmi import build
 from .plots import scenario_figures
 from .scenarios import SCENARIOS, get_scenario
@@ -70,14 +71,27 @@ def _architectures(files):
     return list(architectures.values())
 
 
+def _progress_message(message):
+    print(f"cobot-fmi: {message}", file=sys.stderr)
+
+
 def ensure_fmus(scenarios, models):
     """Build the FMUs the scenarios need into ``models`` if any is missing or stale."""
-    build.ensure_fmus([s.architecture for s in scenarios], models,
-                      progress=lambda message: print(f"cobot-fmi: {message}", file=sys.stderr))
+    build.ensure_fmus([s.architecture for s in scenarios], models, progress=_progress_message)
+
+
+def _models_directory(args, attribute):
+    """The FMU directory: as given, else models/ (pythonfmu) or models/native/ (native)."""
+    given = getattr(args, attribute)
+    if given is not None:
+        return given
+    return "models/native" if getattr(args, "backend", "pythonfmu") == "native" else "models"
 
 
 def command_build(args):
-    fmus = build.build_all(args.out, _architectures(args.architecture), progress=None)
+    args.out = _models_directory(args, "out")
+    builder = native.build_native_all if args.backend == "native" else build.build_all
+    fmus = builder(args.out, _architectures(args.architecture), progress=None)
     for fmu in fmus:
         print(f"built {fmu}")
     return 0
@@ -108,8 +122,13 @@ def command_run(args):
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     scenarios = resolve_scenarios(args.scenarios)
+    args.models = _models_directory(args, "models")
     if args.engine == "fmi":
-        ensure_fmus(scenarios, args.models)
+        if args.backend == "native":
+            native.ensure_native_fmus({s.architecture.name: s.architecture for s in scenarios}.values(),
+                                      args.models, progress=_progress_message)
+        else:
+            ensure_fmus(scenarios, args.models)
     for scenario in scenarios:
         built = scenario.build()
         csv = out / f"{scenario.name}.csv"
@@ -179,6 +198,10 @@ _SCENARIOS_HELP = "a scenario name, 'all', or FILE.py:NAME"
 _MODELS_HELP = "directory of the FMUs; missing or stale ones are built (default: models)"
 
 
+BACKEND_HELP = ("pythonfmu: FMUs that run the Python core (default); native: plain C FMUs that "
+                "need only libc and libm (for Modelica and system tools; same variables)")
+
+
 def _add_run(sub):
     p = sub.add_parser("run", help="run scenarios and write CSV results and figures")
     p.add_argument("scenarios", nargs="+", metavar="SCENARIO", help=_SCENARIOS_HELP)
@@ -186,7 +209,11 @@ def _add_run(sub):
     p.add_argument("--engine", choices=("fmi", "reference"), default="fmi",
                    help="fmi: co-simulate the FMUs with the project's engine (default); "
                         "reference: the scipy reference simulator")
-    p.add_argument("--models", default="models", help=_MODELS_HELP)
+    p.add_argument("--models", default=None,
+                   help="directory of the FMUs; missing or stale ones are built (default: models, "
+                        "or models/native with --backend native)")
+    p.add_argument("--backend", choices=("pythonfmu", "native"), default="pythonfmu",
+                   help=BACKEND_HELP)
     p.add_argument("--step", type=float, default=0.001,
                    help="communication step of the co-simulation in s (default: 0.001)")
     p.add_argument("--quiet", action="store_true", help="no progress line")
@@ -253,9 +280,12 @@ def build_parser():
     p = sub.add_parser("list", help="list the built-in scenarios and cobots")
     p.set_defaults(func=command_list)
     p = sub.add_parser("build", help="build the FMUs")
-    p.add_argument("--out", default="models", help="output directory (default: models)")
+    p.add_argument("--out", default=None,
+                   help="output directory (default: models, or models/native with --backend native)")
     p.add_argument("--architecture", action="append", metavar="FILE.py",
                    help="also build the FMUs of the ARCHITECTURE declared in FILE.py (repeatable)")
+    p.add_argument("--backend", choices=("pythonfmu", "native"), default="pythonfmu",
+                   help=BACKEND_HELP)
     p.set_defaults(func=command_build)
     _add_run(sub)
     _add_systems(sub)
