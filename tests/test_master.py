@@ -1,4 +1,4 @@
-"""Tests of the co-simulation master :mod:`cobotfmi.master`.
+"""Tests of the co-simulation engine :mod:`cobotfmi.cosim`.
 
 The FMUs are tiny pythonfmu slaves from ``tests/master_fixtures`` (an
 integrator without direct feedthrough, a gain with direct feedthrough, a
@@ -20,9 +20,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cobotfmi import master
-from cobotfmi.master import (
+from cobotfmi.cosim import (
     AlgebraicLoopError,
+    Connection,
+    Engine,
     SimulationError,
     System,
     SystemDescription,
@@ -31,6 +32,9 @@ from cobotfmi.master import (
     load_system,
     run_system,
 )
+from cobotfmi.cosim.instance import LOG_SINKS
+from cobotfmi.cosim.wiring import direct_feedthrough
+from cobotfmi.results import SimulationResult
 
 FIXTURE_DIR = Path(__file__).parent / "master_fixtures"
 FIXTURE_SCRIPTS = {
@@ -103,7 +107,7 @@ def test_order_follows_direct_feedthrough_not_declaration(fmus):
     system.connect("integrator.x", "gain1.u")
     checked = System.from_description(system)
     assert checked.order == ["integrator", "gain1", "gain2"]
-    results = checked.run(quiet=True)
+    results = run_system(checked, quiet=True)
     x = results["x"]
     np.testing.assert_allclose(x, 0.5 + results.time, rtol=1e-12)
     np.testing.assert_allclose(results["gain1.y"], 2.0 * x, rtol=1e-12)
@@ -124,7 +128,7 @@ def test_missing_dependencies_attribute_means_feedthrough_from_all_inputs():
     model.outputs = [Unknown(variable=y_all, dependencies=None),
                      Unknown(variable=y_none, dependencies=[]),
                      Unknown(variable=y_u2, dependencies=[u2])]
-    assert master._direct_feedthrough(model) == {
+    assert direct_feedthrough(model) == {
         "y_all": {"u1", "u2"}, "y_none": set(), "y_u2": {"u2"}, "y_unlisted": {"u1", "u2"},
     }
 
@@ -181,7 +185,7 @@ def test_integer_and_boolean_signals_and_parameters(fmus):
     system.output_variables = ["logic.count_out", "logic.active", "integrator.steps"]
     checked = System.from_description(system)
     assert checked.order == ["integrator", "logic"]
-    results = checked.run(quiet=True)
+    results = run_system(checked, quiet=True)
     np.testing.assert_array_equal(results["count_out"], 10 + np.arange(6))
     np.testing.assert_array_equal(results["active"], np.ones(6))
     system.components["logic"].parameters["invert"] = 1
@@ -207,13 +211,13 @@ def wiring_problems(system: SystemDescription) -> list[str]:
     "change, expected",
     [
         (lambda s: s.connect("nothere.x", "gain.u"), r"unknown component 'nothere'"),
-        (lambda s: s.connections.__setitem__(0, master.Connection("integrator.nope", "gain.u")),
+        (lambda s: s.connections.__setitem__(0, Connection("integrator.nope", "gain.u")),
          r"'integrator.nope'.*no variable 'nope'"),
-        (lambda s: s.connections.__setitem__(0, master.Connection("gain.k", "gain.u")),
+        (lambda s: s.connections.__setitem__(0, Connection("gain.k", "gain.u")),
          r"'gain.k' is not an output"),
-        (lambda s: s.connections.__setitem__(1, master.Connection("gain.y", "integrator.x")),
+        (lambda s: s.connections.__setitem__(1, Connection("gain.y", "integrator.x")),
          r"'integrator.x' is not an input"),
-        (lambda s: s.connections.__setitem__(0, master.Connection("integrator.steps", "gain.u")),
+        (lambda s: s.connections.__setitem__(0, Connection("integrator.steps", "gain.u")),
          r"type mismatch: 'integrator.steps' is Integer but 'gain.u' is Real"),
         (lambda s: (s.add_component("other", s.components["integrator"].fmu, inputs={"u": 0.0}),
                     s.connect("other.x", "gain.u")),
@@ -307,10 +311,9 @@ def test_stop_time_off_the_output_grid_is_still_recorded(fmus):
 def test_results_accessors(fmus):
     results = run_system(feedback_loop(fmus, stop_time=0.01), quiet=True)
     assert set(results.as_dict()) == {"time", "x", "steps", "y"}
-    structured = results.as_structured_array()
-    np.testing.assert_array_equal(structured["y"], results["gain.y"])
+    np.testing.assert_array_equal(results.as_dict()["y"], results["gain.y"])
     assert "integrator.x" in results and "x" in results
-    with pytest.raises(KeyError, match="no recorded variable 'z'"):
+    with pytest.raises(KeyError, match="no column 'z'"):
         results["z"]
     assert results.n_steps == 10 and results.wall_time > 0
     assert results.real_time_factor > 0
@@ -354,7 +357,7 @@ def test_failing_fmu_raises_with_partial_csv_and_log(fmus, tmp_path):
     np.testing.assert_allclose(rows[:, 0], np.arange(12) * 1e-3, atol=1e-15)  # up to t = 0.011
     np.testing.assert_allclose(rows[-1, 3], 0.011, rtol=1e-12)
     np.testing.assert_array_equal(error.results.data, rows)
-    assert master._LOG_SINKS == {}  # all instances released
+    assert LOG_SINKS == {}  # all instances released
     # the healthy instance's log stayed separate
     assert not any("gives up" in m for m in error.results.log_messages["healthy"])
 
@@ -374,7 +377,7 @@ def test_runs_keep_working_after_a_fatal_fmu_error(fmus, fail_at_time):
             run_system(system, quiet=True)
         gc.collect()
     assert run_system(feedback_loop(fmus, stop_time=0.01), quiet=True).n_steps == 10
-    assert master._LOG_SINKS == {}
+    assert LOG_SINKS == {}
 
 
 # --------------------------------------------------------------------------
@@ -434,7 +437,7 @@ def test_toml_with_vector_shorthand_and_models_dir(fmus, tmp_path):
     assert system.connections == ["a.x[1] -> b.u[1]", "a.x[2] -> b.u[2]",
                                   "b.x[1] -> a.u[1]", "b.x[2] -> a.u[2]"]
     assert system.columns == ["time", "x[1]", "a.x[2]", "b.x[2]"]
-    results = system.run(quiet=True)
+    results = run_system(system, quiet=True)
     a, b = expected_rotation(100, 0.01)
     np.testing.assert_allclose(results["a.x[1]"], a[:, 0], rtol=1e-12)
     np.testing.assert_allclose(results["a.x[2]"], a[:, 1], rtol=1e-12)
@@ -446,7 +449,7 @@ def test_toml_fmu_paths_fall_back_to_the_toml_directory(fmus, tmp_path):
     scenario = tmp_path / "rotation.toml"
     scenario.write_text(textwrap.dedent(ROTATION_TOML.format(fmu="vector.fmu")))
     results = run_system(scenario, models_dir=tmp_path / "elsewhere", quiet=True)
-    assert results.system_name == "rotation" and len(results) == 101
+    assert results.scenario_name == "rotation" and len(results) == 101
 
 
 def test_toml_default_outputs_are_all_outputs(fmus, tmp_path):
@@ -504,3 +507,89 @@ def test_duplicate_component_name_is_rejected(fmus):
         system.add_component("gain", fmus["gain"])
     with pytest.raises(SystemDescriptionError, match="without '.'"):
         system.add_component("a.b", fmus["gain"])
+
+
+# --------------------------------------------------------------------------
+# The engine step by step, and its schemes
+# --------------------------------------------------------------------------
+
+
+def test_jacobi_scheme_feeds_every_input_the_output_of_the_previous_step(fmus):
+    # Jacobi: after a step the gain's output is still k * x of the step before, so the
+    # integrator holds u = k x_(k-1) over [t_k, t_k+1]: x_(k+1) = x_k + h k x_(k-1).
+    h, k = 1e-3, -2.0
+    with Engine(feedback_loop(fmus, k=k, step_size=h, stop_time=0.02), scheme="jacobi", quiet=True) as engine:
+        x = engine.initialize().run_to_end().result()["x"]
+    expected = [1.0, 1.0 + h * k]
+    while len(expected) < len(x):
+        expected.append(expected[-1] + h * k * expected[-2])
+    np.testing.assert_allclose(x, expected, rtol=1e-12)
+    gauss_seidel = run_system(feedback_loop(fmus, k=k, step_size=h, stop_time=0.02), quiet=True)["x"]
+    assert np.abs(gauss_seidel - x).max() > 1e-7
+
+
+def test_unknown_scheme_is_refused(fmus):
+    with pytest.raises(ValueError, match="scheme must be one of gauss-seidel, jacobi; got 'newton'"):
+        Engine(feedback_loop(fmus), scheme="newton")
+
+
+def test_stepping_past_the_stop_time_is_refused(fmus):
+    with Engine(feedback_loop(fmus, stop_time=0.01), quiet=True) as engine:
+        engine.initialize().step(8)
+        with pytest.raises(ValueError, match="cannot do 3 steps: 2 remain to t = 0.01 s"):
+            engine.step(3)
+        engine.step(2)
+        assert engine.k == 10 and engine.time == pytest.approx(0.01)
+
+
+def test_csv_is_written_while_stepping_and_reads_back_exactly(fmus, tmp_path):
+    out = tmp_path / "streamed.csv"
+    with Engine(feedback_loop(fmus, stop_time=0.5), out_csv=out, quiet=True) as engine:
+        engine.initialize().step(200)
+        engine.flush()
+        assert len(out.read_text().splitlines()) == 1 + 201
+        result = engine.run_to_end().result()
+    back = SimulationResult.read_csv(out)
+    assert back.columns == result.columns
+    assert np.array_equal(back.data, result.data)  # repr: the exact doubles
+
+
+def test_failure_during_a_step_names_component_function_status_and_time(fmus):
+    system = SystemDescription(name="failing", stop_time=0.1, step_size=1e-3)
+    system.add_component("integrator", fmus["integrator"],
+                         parameters={"fail_at_time": 0.005}, inputs={"u": 1.0})
+    with Engine(system, quiet=True) as engine:
+        engine.initialize().step(5)
+        with pytest.raises(SimulationError, match="failed during stepping") as caught:
+            engine.step()
+    error = caught.value
+    assert (error.component, error.function, error.status) == ("integrator", "fmi2DoStep", 4)
+    assert error.time == pytest.approx(0.005)
+    assert any("gives up at t=0.005" in m for m in error.log_messages)
+    assert len(error.results) == 6
+    assert LOG_SINKS == {}
+
+
+def test_restoring_a_state_drops_the_later_rows_from_the_csv_file(fmus, tmp_path):
+    out = tmp_path / "rollback.csv"
+    with Engine(feedback_loop(fmus, stop_time=0.3), out_csv=out, quiet=True) as engine:
+        engine.initialize().step(100)
+        state = engine.get_state()
+        engine.step(150)
+        engine.flush()  # rows 101..250 are in the file
+        engine.set_state(state)
+        engine.free_state(state)
+        result = engine.run_to_end().result()
+    back = SimulationResult.read_csv(out)
+    assert len(back) == 301
+    assert np.array_equal(back.data, result.data)
+    np.testing.assert_allclose(back.time, np.arange(301) * 1e-3, atol=1e-12)
+
+
+def test_reset_starts_the_csv_file_again(fmus, tmp_path):
+    out = tmp_path / "reset.csv"
+    with Engine(feedback_loop(fmus, stop_time=0.05), out_csv=out, quiet=True) as engine:
+        first = engine.initialize().run_to_end().result()
+        second = engine.reset().run_to_end().result()
+    assert np.array_equal(first.data, second.data)
+    assert np.array_equal(SimulationResult.read_csv(out).data, second.data)

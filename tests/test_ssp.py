@@ -1,9 +1,9 @@
 """SSP export of the scenario systems, and the same SSP in fmpy's SSP simulator and libcosim.
 
 Both engines step all FMUs in parallel and exchange afterwards (Jacobi; see
-:mod:`cobotfmi.ssp`), so they cannot reproduce the project master (Gauss-Seidel) to
-1e-9.  They are compared to 1e-9 with :class:`cobotfmi.ssp.SteppedSystem` in its
-``"jacobi"`` scheme, and their accuracy against the reference simulator is pinned
+docs/engine.md), so they cannot reproduce the project's engine (Gauss-Seidel) to
+1e-9.  They are compared to 1e-9 with the project's engine in its ``"jacobi"`` scheme
+(:func:`cobotfmi.ssp.run_ssp`), and their accuracy against the reference simulator is pinned
 to the measured values below.  The controller FMU answers a Jacobi master's read
 after a step with its outputs for the cobot's predicted state at the new time
 (:meth:`cobotfmi.core.components.ControllerComponent.predict_inputs`), so the
@@ -25,11 +25,9 @@ from fmpy import read_model_description
 from fmpy.ssp.ssd import read_ssd
 
 from cobotfmi.cli import main
-from cobotfmi.cosim import RECORDED, scenario_system
-from cobotfmi.master import run_system
+from cobotfmi.cosim import RECORDED, run_system, scenario_system
 from cobotfmi.scenarios import PAPER_SCENARIOS, SCENARIOS
-from cobotfmi.simulate import simulate_reference
-from cobotfmi.ssp import (SSP_NAMESPACES, export_ssp, run_ssp_fmpy, run_ssp_libcosim, run_stepped,
+from cobotfmi.ssp import (SSP_NAMESPACES, export_ssp, run_ssp, run_ssp_fmpy, run_ssp_libcosim,
                           ssp_experiment, ssp_system, validate_ssp)
 
 needs_libcosim = pytest.mark.skipif(importlib.util.find_spec("libcosimpy") is None,
@@ -38,7 +36,7 @@ needs_libcosim = pytest.mark.skipif(importlib.util.find_spec("libcosimpy") is No
 NS = {k: v for k, v in SSP_NAMESPACES.items()}
 BOUND = 1e-3  # the project's correctness bound: max |R - R_reference| at h = 1 ms
 #: max |R - R_reference| at h = 1 ms of the Jacobi scheme (libcosim, fmpy's SSP simulator),
-#: measured; the project master's are 7.18e-4, 9.00e-4 and 2.43e-4.
+#: measured; the project engine's are 7.18e-4, 9.00e-4 and 2.43e-4.
 JACOBI_DEVIATION = {"jib-line": 7.523e-4, "jib-circle": 9.095e-4, "scooter-helix": 2.429e-4}
 ENGINES = {"libcosim": run_ssp_libcosim, "fmpy-ssp": run_ssp_fmpy}
 ENGINE_PARAMS = [pytest.param("fmpy-ssp"), pytest.param("libcosim", marks=needs_libcosim)]
@@ -65,8 +63,8 @@ def lean_ssp_files(fmus, ssp_dir):
 
 
 @pytest.fixture(scope="module")
-def references():
-    return {name: simulate_reference(SCENARIOS[name]) for name in PAPER_SCENARIOS}
+def references(reference_runs):
+    return {name: reference_runs[name] for name in PAPER_SCENARIOS}
 
 
 @pytest.fixture(scope="module")
@@ -75,9 +73,8 @@ def jib_line_runs(fmus, ssp_files):
     path = ssp_files["jib-line"]
     runs = {engine: run(path, output_interval=0.01, record=RECORDED) for engine, run in ENGINES.items()
             if engine != "libcosim" or importlib.util.find_spec("libcosimpy") is not None}
-    description = scenario_system(SCENARIOS["jib-line"], 0.001, 0.01, fmus)
-    runs["jacobi-loop"] = run_stepped(description, "jacobi")
-    runs["master"] = run_stepped(description, "gauss-seidel")
+    runs["jacobi-loop"] = run_ssp(path, "jacobi", output_interval=0.01, record=RECORDED)
+    runs["master"] = run_ssp(path, "gauss-seidel", output_interval=0.01, record=RECORDED)
     return runs
 
 
