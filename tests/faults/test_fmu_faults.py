@@ -20,6 +20,23 @@ from pathlib import Path
 import pytest
 
 DRIVER = Path(__file__).with_name("fmu_driver.py")
+sys.path.insert(0, str(Path(__file__).parents[1] / "native"))
+from native_fmi_support import native_models  # noqa: E402,F401  (session fixture)
+
+#: the cases the native FMUs (cobotfmi.native) do not pass yet, and why
+NATIVE_GAPS = {
+    "steering-rate-1e9": "the native plant keeps fixed Runge-Kutta substeps (cobot_plant.c)",
+    "operator-speed-1e6": "the native plant keeps fixed Runge-Kutta substeps (cobot_plant.c)",
+    "jib-crosses-its-axis-between-samples": "the native plant checks the domain at the substep "
+                                            "ends only (cobot_plant.c)",
+    "set-string-not-utf8": "the native fmi2SetString accepts non-UTF-8 bytes (the error comes "
+                           "later, from fmi2EnterInitializationMode)",
+    "operator-speed-1e300": "the native plant blames the CVT constraints (cobot_plant.c)",
+    "communication-step-independence": "the native plant keeps fixed Runge-Kutta substeps",
+}
+#: message fragments are those of the pythonfmu FMUs' front library and slaves; for the
+#: native FMUs a case asserts the statuses, values and that an error was logged
+LOOSE = {"on": False}
 OK, DISCARD, ERROR = 0, 2, 3
 RUN = [["setup"], ["enter"], ["exit"], ["step", 0.0, 0.001], ["step", 0.001, 0.001]]
 START = [["instantiate"]] + RUN
@@ -42,11 +59,26 @@ def errors(report):
 def refused(report, *fragments):
     """The call returned fmi2Error and said why."""
     messages = errors(report)
+    fragments = () if LOOSE["on"] else fragments
     return report["status"] == ERROR and any(all(f in m for f in fragments) for m in messages)
 
 
 def instantiation_refused(report, *fragments):
+    fragments = () if LOOSE["on"] else fragments
     return report["value"] is False and any(all(f in m for f in fragments) for m in errors(report))
+
+
+@pytest.fixture(params=["pythonfmu", "native"])
+def backend(request):
+    """(backend name, directory of its FMUs)."""
+    name = request.param
+    models = request.getfixturevalue("fmus" if name == "pythonfmu" else "native_models")
+    return name, Path(models)
+
+
+def expect_native_gap(backend, case):
+    if backend[0] == "native" and case in NATIVE_GAPS:
+        pytest.xfail(f"native FMUs: {NATIVE_GAPS[case]}")
 
 
 def runs_cleanly(reports):
@@ -154,41 +186,48 @@ CASES = {
 
 
 @pytest.mark.parametrize("case", sorted(CASES), ids=sorted(CASES))
-def test_fmu_fault(fmus, tmp_path, case):
+def test_fmu_fault(backend, tmp_path, case):
     keys, actions, subdirs, check = CASES[case]
-    code, reports, stderr = drive(fmus, tmp_path, keys, actions, subdirs)
+    code, reports, stderr = drive(backend[1], tmp_path, keys, actions, subdirs)
     assert code == 0, f"host exited with {code}: {stderr[-2000:]}"
     assert len(reports) == len(actions), reports
-    assert check(reports), json.dumps(reports, indent=1)[-4000:]
+    LOOSE["on"] = backend[0] == "native"
+    try:
+        passed = check(reports)
+    finally:
+        LOOSE["on"] = False
+    if not passed:
+        expect_native_gap(backend, case)
+    assert passed, json.dumps(reports, indent=1)[-4000:]
 
 
-def test_fmu_state_into_an_existing_state_reuses_it(fmus, tmp_path):
+def test_fmu_state_into_an_existing_state_reuses_it(backend, tmp_path):
     """20,000 fmi2GetFMUstate into one state grew the baseline by 43 MB (2.2 kB a call);
     here 2,000 calls may grow the process by less than 0.5 MB."""
-    code, reports, stderr = drive(fmus, tmp_path, {"a": "JibCobot.fmu"},
+    code, reports, stderr = drive(backend[1], tmp_path, {"a": "JibCobot.fmu"},
                                   START + [["repeat", "get_state", 200], ["repeat", "get_state", 2000]])
     assert code == 0, stderr[-2000:]
     status, growth = reports[-1]["status"], reports[-1]["value"]
     assert status == OK and growth["rss_kb"] < 500, growth
 
 
-def test_instantiate_free_cycles_keep_memory_and_sys_path(fmus, tmp_path):
+def test_instantiate_free_cycles_keep_memory_and_sys_path(backend, tmp_path):
     """3,000 cycles grew the baseline by ~4 kB and one sys.path entry each; here 300
     cycles (after 30 to warm up) add no sys.path entry and less than 0.3 MB."""
-    code, reports, stderr = drive(fmus, tmp_path, {"a": "Operator.fmu"},
+    code, reports, stderr = drive(backend[1], tmp_path, {"a": "Operator.fmu"},
                                   [["repeat", "cycle", 30], ["repeat", "cycle", 300]])
     assert code == 0, stderr[-2000:]
     status, growth = reports[-1]["status"], reports[-1]["value"]
     assert status == OK and growth["sys_path"] == 0 and growth["rss_kb"] < 300, growth
 
 
-def test_every_fmu_has_a_default_experiment_of_the_scenarios(fmus):
+def test_every_fmu_has_a_default_experiment_of_the_scenarios(backend):
     from fmpy import read_model_description
 
     from cobotfmi.fmi.build import DEFAULT_STEP_SIZE, default_stop_time
     from cobotfmi.scenarios import SCENARIOS
     durations = {s.architecture.name: s.duration for s in SCENARIOS.values()}
-    for fmu in sorted(Path(fmus).glob("*.fmu")):
+    for fmu in sorted(backend[1].glob("*.fmu")):
         experiment = read_model_description(str(fmu)).defaultExperiment
         assert experiment is not None, fmu.name
         name = fmu.stem.replace("Cobot", "").replace("Controller", "")
@@ -201,7 +240,7 @@ def test_every_fmu_has_a_default_experiment_of_the_scenarios(fmus):
 
 @pytest.mark.parametrize("inputs", [(2.0, 1.0), (40.0, 0.3), (0.0, 5.0)],
                          ids=["turning", "turning-fast", "straight-fast"])
-def test_plant_answer_does_not_depend_on_the_communication_step(fmus, tmp_path, inputs):
+def test_plant_answer_does_not_depend_on_the_communication_step(backend, tmp_path, inputs):
     """The stated tolerance (CobotPlantSlave): R after 1 s differs between steps of 1 ms,
     0.1 s and 0.25 s by less than 1e-6 m per metre travelled (the baseline: 1.8e-5 m at
     2 rad/s and 1 m/s)."""
@@ -211,18 +250,20 @@ def test_plant_answer_does_not_depend_on_the_communication_step(fmus, tmp_path, 
         actions = [["instantiate"], ["set", "steering_rate[1]", rate],
                    ["set", "operator_speed", speed], ["setup"], ["enter"], ["exit"],
                    ["steps", 0.0, h, count], ["get", "R[1]"], ["get", "R[2]"]]
-        code, reports, stderr = drive(fmus, tmp_path / str(h), {"a": "UnicycleCobot.fmu"}, actions)
+        code, reports, stderr = drive(backend[1], tmp_path / str(h), {"a": "UnicycleCobot.fmu"},
+                                      actions)
         assert code == 0 and reports[6]["status"] == OK, (stderr[-2000:], reports[6])
         finals.append((reports[7]["value"], reports[8]["value"]))
     travelled = speed * 1.0
     spread = max(abs(a - b) for final in finals[1:] for a, b in zip(final, finals[0]))
+    if not spread < 1e-6 * travelled:
+        expect_native_gap(backend, "communication-step-independence")
     assert spread < 1e-6 * travelled, (finals, spread)
 
 
 MASTER_RUN = r'''
 import dataclasses, sys, tempfile
-from cobotfmi.cosim import scenario_system
-from cobotfmi.master import run_system
+from cobotfmi.cosim import run_system, scenario_system
 from cobotfmi.scenarios import SCENARIOS
 print("unzipping under", tempfile.gettempdir())
 system = scenario_system(SCENARIOS["jib-line"], 0.001, 0.01, sys.argv[1])
