@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from cobotfmi.core.controller import PathFollowingController, gains_from_poles, linearizing_input
+from cobotfmi.core.controller import PathFollowingLaw, gains_from_poles, linearizing_input
 from cobotfmi.core.errors import ControllerDesignError
 from cobotfmi.core.paths import Circle
 
@@ -74,7 +74,7 @@ def test_bad_poles_are_rejected(poles, match):
 
 
 def test_controller_initial_state_defaults():
-    controller = PathFollowingController(Circle([0.0, 0.0], 1.0))
+    controller = PathFollowingLaw(Circle([0.0, 0.0], 1.0))
     s_p, s_p_prime = controller.initial_state(np.array([0.0, 2.0]), np.array([1.0, 0.0]))
     assert s_p == pytest.approx(math.pi / 2)
     assert s_p_prime == pytest.approx(-1.0)

@@ -112,7 +112,7 @@ def paper_run(request, models):
 
 def test_cosimulation_stays_within_a_millimetre_of_the_reference(paper_run):
     scenario, fmi, reference = paper_run
-    n = scenario.build().kinematics.n
+    n = scenario.build().kinematics.task_dimension
     np.testing.assert_allclose(fmi.time, reference.time, atol=1e-9)
     deviation = np.abs(fmi.vector("R") - reference.vector("R")).max()
     assert deviation < 1e-3, f"{scenario.name}: {deviation:.3g}"

@@ -6,7 +6,9 @@ import numpy as np
 import pytest
 
 from cobotfmi.cobots import JIB, SCOOTER
-from cobotfmi.core.transforms import coupling_curvature_from_joint, joint_curvature, joint_tangent
+from cobotfmi.core.geometry import signed_curvature, tangent_and_curvature
+from cobotfmi.core.transforms import (coupling_curvature_from_joint, coupling_motion, joint_curvature,
+                                      joint_tangent)
 
 from conftest import random_motion
 
@@ -85,8 +87,11 @@ def test_printed_eq_15_holds_for_constant_transmissions(jib_samples, rng):
         T_J, _ = joint_tangent(J, T)
         kN_J = joint_curvature(J, dJ, T, kN)
         D = kin.transmission_matrices(kin.joint_coordinates(R))[0]
-        from cobotfmi.core.transforms import coupling_curvature
-        np.testing.assert_allclose(coupling_curvature_from_joint(D, T_J, kN_J),
-                                   coupling_curvature(kin.coupling_jacobians(R)[0],
-                                                      kin.coupling_jacobian_derivatives(R)[0], T, kN),
-                                   atol=1e-10)
+        kn_1 = coupling_curvature_from_joint(D, T_J, kN_J)
+        # the direct route that the steering rates use (eqs. 16-19)
+        velocity, acceleration = coupling_motion(kin.coupling_jacobians(R)[0],
+                                                 kin.coupling_second_terms(R, T)[0], T, kN)
+        t_1, kn_direct = tangent_and_curvature(np.array(velocity), np.array(acceleration))
+        np.testing.assert_allclose(kn_1, kn_direct, atol=1e-10)
+        assert signed_curvature(t_1, kn_1) == pytest.approx(
+            signed_curvature(velocity, acceleration), rel=1e-10, abs=1e-12)

@@ -22,8 +22,16 @@ PATHS = {
 }
 
 
+CLOSED_PATHS = sorted(name for name, path in PATHS.items() if path.closed)
+
+
 @pytest.fixture(params=sorted(PATHS), ids=sorted(PATHS))
 def path(request):
+    return PATHS[request.param]
+
+
+@pytest.fixture(params=CLOSED_PATHS, ids=CLOSED_PATHS)
+def closed_path(request):
     return PATHS[request.param]
 
 
@@ -48,12 +56,21 @@ def test_unit_speed_tangent_and_curvature_match_finite_differences(path):
         assert abs(p.T @ p.kN) < 1e-10
 
 
-def test_closed_paths_wrap(path):
-    if not path.closed:
-        pytest.skip("open path")
+def test_closed_paths_wrap(closed_path):
+    path = closed_path
     for s in samples(path):
         np.testing.assert_allclose(path.point(s + path.length).R, path.point(s).R, atol=1e-9)
         np.testing.assert_allclose(path.point(s - 2 * path.length).T, path.point(s).T, atol=1e-9)
+
+
+def test_open_spline_continues_along_its_end_tangents():
+    path = PATHS["spline-open-3d"]
+    for s_end, offset in ((0.0, -0.5), (path.length, 0.75)):
+        end = path.point(s_end)
+        beyond = path.point(s_end + offset)
+        np.testing.assert_allclose(beyond.R, end.R + offset * end.T, atol=1e-9)
+        np.testing.assert_allclose(beyond.T, end.T, atol=1e-9)
+        np.testing.assert_allclose(beyond.kN, 0.0)
 
 
 def test_closest_point_is_a_perpendicular_foot(path, rng):

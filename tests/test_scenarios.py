@@ -38,7 +38,7 @@ def test_distance_falls_1000_times_over_5_units_of_path_length(run):
 def test_error_follows_the_designed_linear_dynamics(run):
     scenario, result = run
     built = scenario.build()
-    k_p, k_d = built.steering.controller.k_p, built.steering.controller.k_d
+    k_p, k_d = built.steering.path_following.k_p, built.steering.path_following.k_d
     dR = result.vector("dR")
     dR_prime0 = built.T0 - built.path.point(built.s_p0).T * built.s_p_prime0
     predicted = predicted_error(result["s"], dR[0], dR_prime0, k_p, k_d)
@@ -92,8 +92,8 @@ def test_start_at_the_singularity_is_bounded_reported_and_recovers():
         path={"type": "line", "point": [0.0, -0.5], "direction": [1.0, 0.0]},
         s_p0=None, s_p_prime0=None, operator={"type": "constant", "speed": 1.0})
     built = scenario.build()
-    command = built.steering.controller.command(built.R0, built.T0, built.s_p0, built.s_p_prime0)
-    assert command.limited and abs(command.margin) < 1e-12
+    command = built.steering.path_following.command(built.R0, built.T0, built.s_p0, built.s_p_prime0)
+    assert command.limited and abs(command.singularity_margin) < 1e-12
     assert np.all(np.isfinite(command.kN)) and np.all(np.isfinite([command.s_p_ddot]))
     result = simulate_reference(scenario)
     assert np.all(np.isfinite(result.data))

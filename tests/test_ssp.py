@@ -6,7 +6,7 @@ Both engines step all FMUs in parallel and exchange afterwards (Jacobi; see
 ``"jacobi"`` scheme, and their accuracy against the reference simulator is pinned
 to the measured values below.  The controller FMU answers a Jacobi master's read
 after a step with its outputs for the cobot's predicted state at the new time
-(:meth:`cobotfmi.core.components.ControllerComponent.predict_inputs`), so the
+(:meth:`cobotfmi.core.components.SteeringComponent.predict_inputs`), so the
 Jacobi scheme stays within the 1e-3 bound too (without that prediction it missed
 it by 10x on jib-circle).
 """

@@ -1,5 +1,9 @@
 """Every transformation of section II against finite differences, in every cobot.
 
+The direct route (eqs. 16-19, 27-31) is tested through the functions that the
+running cobot calls; the paper's joint-space route (eqs. 7, 9, 14, 15, 33) against
+finite differences and the direct route.
+
 A curve with unit tangent T and curvature vector kN at s = 0 is
 R(s) = R + s T + s^2/2 kN (R' = T, R'' = kN, and |R'| = 1 + O(s^2)). Its images
 q(s) = L(R(s)) and r_i(s) = M_i(q(s)) are differentiated numerically and their
@@ -12,7 +16,7 @@ import numpy as np
 import pytest
 
 from cobotfmi.core import transforms as tf
-from cobotfmi.core.geometry import cross2, tangent_and_curvature
+from cobotfmi.core.geometry import cross2, signed_curvature, tangent_and_curvature
 
 from conftest import random_motion
 
@@ -37,8 +41,8 @@ def test_jacobians_match_finite_differences(cobot, rng):
         dJ = kin.joint_jacobian_derivative(R)
         Ji = kin.coupling_jacobians(R)
         dJi = kin.coupling_jacobian_derivatives(R)
-        for k in range(kin.n):
-            e = np.zeros(kin.n)
+        for k in range(kin.task_dimension):
+            e = np.zeros(kin.task_dimension)
             e[k] = 1e-6
             dq = (kin.joint_coordinates(R + e) - kin.joint_coordinates(R - e)) / 2e-6
             np.testing.assert_allclose(J[:, k], dq, atol=1e-7, err_msg=f"{name}: J column {k}")
@@ -65,10 +69,10 @@ def test_second_order_term_matches_hessians(cobot, rng):
     name, architecture, kin, sample = cobot
     for _ in range(SAMPLES):
         R = sample(rng)
-        T, _ = random_motion(rng, kin.n)
+        T, _ = random_motion(rng, kin.task_dimension)
         h = kin.coupling_second_terms(R, T)
         H = kin.coupling_jacobian_derivatives(R)
-        for i in range(kin.p):
+        for i in range(kin.cvt_count):
             np.testing.assert_allclose(h[i], tf.second_order_term(H[i], T), atol=1e-10)
 
 
@@ -76,7 +80,7 @@ def test_joint_tangent_and_curvature_eqs_7_9(cobot, rng):
     name, architecture, kin, sample = cobot
     for _ in range(SAMPLES):
         R = sample(rng)
-        T, kN = random_motion(rng, kin.n)
+        T, kN = random_motion(rng, kin.task_dimension)
         J, dJ = kin.joint_jacobian(R), kin.joint_jacobian_derivative(R)
         T_J, _ = tf.joint_tangent(J, T)
         kN_J = tf.joint_curvature(J, dJ, T, kN)
@@ -86,36 +90,38 @@ def test_joint_tangent_and_curvature_eqs_7_9(cobot, rng):
                                    err_msg=f"{name}: eq. (9)")
 
 
-def test_coupling_tangent_and_curvature_eqs_14_to_18(cobot, rng):
-    """Eqs. (17), (18) directly, and the chain (7), (9) -> (14), (15), agree with
+def test_coupling_tangent_and_curvature_eqs_14_to_19(cobot, rng):
+    """The coupling curve's derivatives that the steering rates use (eqs. 16-18) and
+    its signed curvature (eq. 19), and the chain (7), (9) -> (14), (15), agree with
     finite differences of r_i(s)."""
     name, architecture, kin, sample = cobot
     for _ in range(SAMPLES):
         R = sample(rng)
-        T, kN = random_motion(rng, kin.n)
+        T, kN = random_motion(rng, kin.task_dimension)
         J, dJ = kin.joint_jacobian(R), kin.joint_jacobian_derivative(R)
         T_J, _ = tf.joint_tangent(J, T)
         kN_J = tf.joint_curvature(J, dJ, T, kN)
-        D = kin.transmission_matrices(kin.joint_coordinates(R))
-        Ji, dJi = kin.coupling_jacobians(R), kin.coupling_jacobian_derivatives(R)
-        for i in range(kin.p):
+        q = kin.joint_coordinates(R)
+        D, dD = kin.transmission_matrices(q), kin.transmission_derivatives(q)
+        Ji, h = kin.coupling_jacobians(R), kin.coupling_second_terms(R, T)
+        for i in range(kin.cvt_count):
             t_num, kn_num = numeric_tangent_curvature(lambda X: kin.coupling_coordinates(X)[i], R, T, kN)
-            t_i, _ = tf.coupling_tangent(Ji[i], T)
-            kn_i = tf.coupling_curvature(Ji[i], dJi[i], T, kN)
             tol = 2e-5 * (1 + np.abs(kn_num).max())
+            velocity, acceleration = tf.coupling_motion(Ji[i], h[i], T.tolist(), kN.tolist())
+            t_i, kn_i = tangent_and_curvature(np.array(velocity), np.array(acceleration))
             np.testing.assert_allclose(t_i, t_num, atol=1e-7, err_msg=f"{name}: eq. (17), CVT {i}")
             np.testing.assert_allclose(kn_i, kn_num, atol=tol, err_msg=f"{name}: eq. (18), CVT {i}")
+            np.testing.assert_allclose(tf.coupling_tangent(Ji[i], T)[0], t_i, atol=1e-12)
             np.testing.assert_allclose(tf.coupling_tangent_from_joint(D[i], T_J)[0], t_i, atol=1e-10,
                                        err_msg=f"{name}: eq. (14)")
-            dD = kin.transmission_derivatives(kin.joint_coordinates(R))
             np.testing.assert_allclose(tf.coupling_curvature_from_joint(D[i], T_J, kN_J, dD[i]), kn_i,
                                        atol=1e-8 * (1 + np.abs(kn_i).max()), err_msg=f"{name}: eq. (15)")
             # eq. (19): signed curvature is the rate of the tangent's angle
             beta = lambda s: math.atan2(*np.asarray(
                 kin.coupling_jacobians(R + s * T + 0.5 * s * s * kN)[i] @ (T + s * kN))[::-1])
-            ds_i = np.linalg.norm(Ji[i] @ T)
+            ds_i = np.linalg.norm(np.asarray(Ji[i]) @ T)
             kappa_num = (beta(H) - beta(-H)) / (2 * H) / ds_i
-            assert tf.signed_curvature(t_i, kn_i) == pytest.approx(kappa_num, abs=tol)
+            assert signed_curvature(velocity, acceleration) == pytest.approx(kappa_num, abs=tol)
 
 
 def test_forward_transformation_inverts_steering_angles(cobot, rng):
@@ -123,7 +129,7 @@ def test_forward_transformation_inverts_steering_angles(cobot, rng):
     name, architecture, kin, sample = cobot
     for _ in range(SAMPLES):
         R = sample(rng)
-        T, _ = random_motion(rng, kin.n)
+        T, _ = random_motion(rng, kin.task_dimension)
         phi = kin.steering_angles(R, T)
         estimate = kin.task_tangent(R, phi)
         np.testing.assert_allclose(estimate.T, T, atol=1e-9, err_msg=f"{name}: T -> phi -> T")
@@ -153,10 +159,11 @@ def test_joint_space_forward_route_eqs_27_to_33(rng):
 
 
 def test_cofactor_vector_spans_null_space(rng):
-    """Eq. (30), corrected: A Lambda = 0 for (N-1) x N matrices of several sizes."""
+    """Eq. (30), corrected: A Lambda = 0 for (N-1) x N matrices of several sizes (the
+    scalar forms for N = 2, 3 and the determinants beyond)."""
     for N in (2, 3, 4, 6):
         A = rng.normal(size=(N - 1, N))
-        Lam = tf.cofactor_vector(A)
+        Lam = np.array(tf.cofactor_vector(A.tolist()))
         np.testing.assert_allclose(A @ Lam, 0.0, atol=1e-12)
         assert np.linalg.norm(Lam) > 0.0
 
@@ -168,8 +175,8 @@ def test_steering_rates_realise_the_commanded_curvature(cobot, rng):
     dt = 1e-6
     for _ in range(SAMPLES):
         R = sample(rng)
-        T, kN = random_motion(rng, kin.n)
-        phi = kin.steering_angles(R, T) + np.pi * rng.integers(0, 2, kin.p)  # some CVTs reversed
+        T, kN = random_motion(rng, kin.task_dimension)
+        phi = kin.steering_angles(R, T) + np.pi * rng.integers(0, 2, kin.cvt_count)  # some CVTs reversed
         s_dot = rng.choice([-1.0, 1.0]) * rng.uniform(0.2, 2.0)
         rates = kin.steering_rates(R, T, kN, s_dot, phi)
         T_plus = kin.task_tangent(R + T * s_dot * dt, phi + rates * dt, reference=T).T
@@ -184,12 +191,12 @@ def test_coupling_speed_is_transmission_of_joint_speed(cobot, rng):
     name, architecture, kin, sample = cobot
     for _ in range(SAMPLES):
         R = sample(rng)
-        T, _ = random_motion(rng, kin.n)
-        phi = rng.uniform(-math.pi, math.pi, kin.p)
+        T, _ = random_motion(rng, kin.task_dimension)
+        phi = rng.uniform(-math.pi, math.pi, kin.cvt_count)
         V_J = kin.joint_jacobian(R) @ T * 1.3
         D = kin.transmission_matrices(kin.joint_coordinates(R))
         t = kin.coupling_tangents(phi)
-        expected = [t[i] @ D[i] @ V_J for i in range(kin.p)]
+        expected = [t[i] @ D[i] @ V_J for i in range(kin.cvt_count)]
         np.testing.assert_allclose(kin.coupling_speeds(R, T, 1.3, phi), expected, atol=1e-12)
 
 
@@ -206,20 +213,24 @@ def test_scooter_tangent_matches_the_svd_when_the_wheels_disagree(rng):
         phi = kin.steering_angles(R, T) + rng.normal(scale=noise, size=3)
         estimate = kin.task_tangent(R, phi, reference=T)
         J = kin.coupling_jacobians(R)
-        T_svd, disagreement, margin = tf.task_tangent_from_couplings(kin.coupling_tangents(phi), J)
+        A = tf.constraint_matrix(kin.coupling_tangents(phi), J)
+        T_svd, disagreement, rank_margin = tf._svd_null_vector(A)
         T_svd = tf.orient(T_svd, T)
         np.testing.assert_allclose(estimate.T, T_svd, atol=1e-9)
         assert estimate.disagreement == pytest.approx(disagreement, rel=1e-6, abs=1e-12)
-        assert estimate.margin == pytest.approx(margin, rel=1e-6)
+        assert estimate.rank_margin == pytest.approx(rank_margin, rel=1e-6)
 
 
-def test_fast_margins_equal_the_svd(cobot, rng):
-    """The margin of the scalar paths (n - 1 CVTs) is the SVD's smallest singular value
-    of the constraint matrix with unit coupling tangents."""
+def test_scalar_null_vectors_equal_the_svd(cobot, rng):
+    """The null vector, disagreement and rank margin of the running (scalar) routes are
+    the SVD's, for the constraint matrix with unit coupling tangents."""
     name, architecture, kin, sample = cobot
     for _ in range(SAMPLES):
         R = sample(rng)
-        phi = rng.uniform(-math.pi, math.pi, kin.p)
+        phi = rng.uniform(-math.pi, math.pi, kin.cvt_count)
         estimate = kin.task_tangent(R, phi)
-        _, _, margin = tf.task_tangent_from_couplings(kin.coupling_tangents(phi), kin.coupling_jacobians(R))
-        assert estimate.margin == pytest.approx(margin, rel=1e-9), name
+        A = tf.constraint_matrix(kin.coupling_tangents(phi), kin.coupling_jacobians(R))
+        T_svd, disagreement, rank_margin = tf._svd_null_vector(A)
+        np.testing.assert_allclose(estimate.T, tf.orient(T_svd, estimate.T), atol=1e-9, err_msg=name)
+        assert estimate.disagreement == pytest.approx(disagreement, abs=1e-9), name
+        assert estimate.rank_margin == pytest.approx(rank_margin, rel=1e-9), name

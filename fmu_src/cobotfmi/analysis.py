@@ -66,8 +66,8 @@ def design_for_scenario(scenario, built=None, method="acker"):
     from .design import design_outer_loop
 
     built = built or scenario.build()
-    design = design_outer_loop(poles=scenario.poles, n=built.kinematics.n, method=method)
-    controller = built.steering.controller
+    design = design_outer_loop(poles=scenario.poles, n=built.kinematics.task_dimension, method=method)
+    controller = built.steering.path_following
     closed_form = np.kron(np.array([[controller.k_p, controller.k_d]]), np.eye(design.n))
     error = float(np.abs(design.K - closed_form).max() / max(1.0, np.abs(closed_form).max()))
     if error > GAIN_TOLERANCE:
@@ -981,7 +981,7 @@ def write_report(analysis, out_dir):
     }
     design, prediction, built = analysis.design, analysis.prediction, analysis.built
     redundant = prediction.agreement_gain > 0.0
-    controller = built.steering.controller
+    controller = built.steering.path_following
     lo, hi = analysis.scenario_path_steps
     top_speed = hi / analysis.step_size
     lines = [

@@ -38,7 +38,7 @@ def fmu_names(architecture):
 def controller_parameters(scenario, built):
     """The Controller FMU's parameter values for a scenario."""
     kin = built.kinematics
-    n = kin.n
+    n = kin.task_dimension
     params = dict(zip(kin.parameter_names, kin.parameters))
     path = dict(scenario.path)
     kind = path["type"]

@@ -22,7 +22,7 @@ and the outer loop nu = -K x. This module
   spectral radius below 1 and the Delta s at which the poles mapped back to the
   s-plane, log(z) / Delta s, move more than a given fraction from the design;
 * does the same for the low-level agreement loop of redundant cobots
-  (:class:`~cobotfmi.core.loop.SteeringController`): each steering angle is driven
+  (:class:`~cobotfmi.core.loop.SteeringLaw`): each steering angle is driven
   towards the consensus at ``agreement_gain`` per unit path length, a first-order
   loop e' = -g e whose zero-order-hold pole is z = 1 - g Delta s.
 

@@ -122,7 +122,7 @@ def convergence_figure(built, result, path):
     prediction of the designed poles."""
     s = result["s"]
     dR = result.vector("dR")
-    controller = built.steering.controller
+    controller = built.steering.path_following
     dR_prime0 = built.T0 - built.path.point(built.s_p0).T * built.s_p_prime0
     predicted = predicted_error(s, dR[0], dR_prime0, controller.k_p, controller.k_d)
     unit = built.kinematics.maps.LENGTH_UNIT

@@ -84,7 +84,7 @@ class SimulationResult:
     def from_states(cls, built, time, states, engine):
         """Derive every output column from the ODE states [R, phi, s_p, s_p', s]."""
         kin, path, steering = built.kinematics, built.path, built.steering
-        n, p = kin.n, kin.p
+        n, p = kin.task_dimension, kin.cvt_count
         columns = (["time"] + vector_names("R", n) + vector_names("phi", p)
                    + ["s_p", "path_distance", "s_p_prime", "s", "operator_speed"]
                    + vector_names("R_p", n) + vector_names("dR", n) + vector_names("T", n)
@@ -96,11 +96,11 @@ class SimulationResult:
             R, phi, s_p, s_p_prime, s = y[:n], y[n:n + p], y[n + p], y[n + p + 1], y[n + p + 2]
             estimate = kin.task_tangent(R, phi, T)
             T = estimate.T
-            command = steering.controller.command(R, T, s_p, s_p_prime)
+            command = steering.path_following.command(R, T, s_p, s_p_prime)
             s_closest, distance = path.closest(R, s_closest if path.closed is False and
                                                type(path).__name__ == "Helix" else None)
             rows[k] = np.concatenate([
                 [t], R, phi, [s_p, distance, s_p_prime, s, built.operator(t)],
-                command.R_p, command.dR, T, [estimate.disagreement, command.margin]])
+                command.R_p, command.dR, T, [estimate.disagreement, command.singularity_margin]])
         units = {"time": "s", "s_p": built.kinematics.maps.LENGTH_UNIT}
         return cls(columns, rows, engine, built.scenario.name, units)

@@ -10,10 +10,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .core.controller import PathFollowingController
+from .core.controller import PathFollowingLaw
 from .core.errors import CobotValueError
 from .core.geometry import check_unit_tangent
-from .core.loop import SteeringController
+from .core.loop import SteeringLaw
 from .core.operator import make_operator
 from .core.paths import make_path
 
@@ -83,23 +83,23 @@ class Scenario:
         R0 = kinematics.check_configuration(self.R0)
         if self.phi0 is not None:
             phi0 = np.asarray(self.phi0, dtype=float)
-            if phi0.shape != (kinematics.p,) or not np.all(np.isfinite(phi0)):
+            if phi0.shape != (kinematics.cvt_count,) or not np.all(np.isfinite(phi0)):
                 raise CobotValueError(
-                    f"{self.name}: phi0 must be {kinematics.p} finite angles, got {self.phi0}")
+                    f"{self.name}: phi0 must be {kinematics.cvt_count} finite angles, got {self.phi0}")
         elif self.T0 is not None:
-            T0 = check_unit_tangent(self.T0, "T0", kinematics.n)
+            T0 = check_unit_tangent(self.T0, "T0", kinematics.task_dimension)
             phi0 = kinematics.steering_angles(R0, T0)
         else:
             raise CobotValueError(f"{self.name}: give either phi0 or T0")
         if not (self.duration > 0.0 and math.isfinite(self.duration)):
             raise CobotValueError(f"{self.name}: duration must be positive, got {self.duration}")
         T0 = kinematics.task_tangent(R0, phi0).T
-        path = make_path(self.path, kinematics.n)
-        controller = PathFollowingController(path, poles=self.poles,
-                                             singularity_threshold=self.singularity_threshold)
+        path = make_path(self.path, kinematics.task_dimension)
+        controller = PathFollowingLaw(path, poles=self.poles,
+                                      singularity_threshold=self.singularity_threshold)
         s_p0, s_p_prime0 = controller.initial_state(R0, T0, self.s_p0, self.s_p_prime0)
-        steering = SteeringController(kinematics, controller, self.agreement_gain,
-                                      self.steering_rate_limit)
+        steering = SteeringLaw(kinematics, controller, self.agreement_gain,
+                               self.steering_rate_limit)
         return BuiltScenario(self, kinematics, path, make_operator(self.operator), steering,
                              R0, phi0, T0, s_p0, s_p_prime0)
 
@@ -122,9 +122,9 @@ class BuiltScenario:
     def components(self):
         """Controller, plant and operator co-simulation components, initialised at t = 0
         (what the FMUs wrap; for running the loop in-process without FMI)."""
-        from .core.components import ControllerComponent, OperatorComponent, PlantComponent
-        controller = ControllerComponent(self.steering, self.s_p0, self.s_p_prime0)
-        plant = PlantComponent(self.kinematics, self.R0, self.phi0)
+        from .core.components import CobotComponent, OperatorComponent, SteeringComponent
+        controller = SteeringComponent(self.steering, self.s_p0, self.s_p_prime0)
+        plant = CobotComponent(self.kinematics, self.R0, self.phi0)
         operator = OperatorComponent(self.operator)
         controller.set_inputs(plant.R, plant.phi, operator.speed)
         controller.initialize()

@@ -37,7 +37,7 @@ def simulate_reference(scenario, rtol=1e-10, atol=1e-12, output_interval=None):
     """
     built = scenario.build()
     kin, steering, operator = built.kinematics, built.steering, built.operator
-    n, p = kin.n, kin.p
+    n, p = kin.task_dimension, kin.cvt_count
     orientation = {"T": built.T0}
 
     # The orientation of T is carried from one evaluation of rhs to the next, trial
@@ -52,7 +52,7 @@ def simulate_reference(scenario, rtol=1e-10, atol=1e-12, output_interval=None):
         dy[:n] = out.T * s_dot
         dy[n:n + p] = out.steering_rates
         dy[n + p] = out.s_p_rate
-        dy[n + p + 1] = out.s_p_prime_rate
+        dy[n + p + 1] = out.progress_ratio_rate
         dy[n + p + 2] = abs(s_dot)
         return dy
 

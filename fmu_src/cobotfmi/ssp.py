@@ -133,7 +133,7 @@ the controller gave after its previous step, while the controller's inputs are
 still those of t_k-1. The controller FMU compensates: when a master reads its
 outputs after a step without setting new inputs first, it answers for the
 cobot's state at the new time, predicted with the plant's own integrator from the
-rates it delivered (:meth:`cobotfmi.core.components.ControllerComponent.predict_inputs`).
+rates it delivered (:meth:`cobotfmi.core.components.SteeringComponent.predict_inputs`).
 The prediction holds the operator speed of the step before, which is the whole
 remaining difference from the master (zero at constant speed, as for
 scooter-helix). Without it the Jacobi engines missed the bound by 10x on

@@ -1,22 +1,19 @@
 """Discrete-time co-simulation components, independent of FMI.
 
-These are what the FMUs wrap (thin adapters in :mod:`cobotfmi.fmi`) and what the
-benchmark calls in-process without FMI. Each component follows the co-simulation
-contract: inputs are set, outputs are read, and :meth:`advance` moves the state over
-one communication step with the inputs held constant.
+What the FMUs wrap (thin adapters in :mod:`cobotfmi.fmi`) and what the benchmark
+calls in-process. Each component follows the co-simulation contract: inputs are
+set, outputs are read, and ``advance`` moves the state over one communication step
+with the inputs held constant.
 
-:class:`ControllerComponent`
-    Inputs phi (rad), R (task units), s_dot (m/s); outputs the steering rates
-    (rad/s) and diagnostics. Its outputs depend directly on its inputs. Its state is
-    s_p, s_p' (dynamic extension) and the orientation of T; over a step it
-    integrates s_p' and s_p exactly for the held s_p'' and s_dot. For masters that
-    read its outputs after a step *before* setting new inputs (Jacobi stepping, as
-    libcosim and fmpy's SSP simulator do), :meth:`ControllerComponent.predict_inputs`
-    replaces the stale inputs by the cobot's state at the end of the step, predicted
-    with the plant's own integrator from the steering rates the plant held.
-:class:`PlantComponent`
-    Inputs steering rates and s_dot; state R and phi (see
-    :class:`~cobotfmi.core.loop.CobotPlant`); outputs depend on the state only.
+:class:`SteeringComponent`
+    The steering law with its state (s_p, ds_p/ds_T, the orientation of T).
+    Inputs phi (rad), R (task units), s_dot; outputs the steering rates (rad/s) and
+    diagnostics, which depend directly on the inputs. For Jacobi masters
+    :meth:`SteeringComponent.predict_inputs` replaces stale inputs by the cobot's
+    predicted state (see ``docs/core.md``).
+:class:`CobotComponent`
+    The cobot's motion: inputs steering rates and s_dot; state R and phi; outputs
+    depend on the state only.
 :class:`OperatorComponent`
     Output s_dot(t) of an operator model at the current communication point.
 """
@@ -27,30 +24,37 @@ import numpy as np
 
 from .errors import CobotValueError
 from .geometry import as_finite_vector
-from .loop import CobotPlant, integrate_motion
+from .loop import CobotMotion, integrate_motion
 
 
-class ControllerComponent:
-    """The path-following controller as a co-simulation component.
+class SteeringComponent:
+    """The steering law (:class:`~cobotfmi.core.loop.SteeringLaw`) with its state, as a
+    co-simulation component.
 
     Parameters
     ----------
-    steering : SteeringController
-    s_p0, s_p_prime0 : float or None
-        Initial controller state; None for the defaults (closest point, T . T_p),
-        which are taken from the first inputs.
+    steering : SteeringLaw
+    s_p0, progress_ratio0 : float or None
+        Initial state s_p (length unit) and ds_p/ds_T (1); None for the defaults
+        (closest point, T . T_p), which are taken from the first inputs.
+
+    Attributes
+    ----------
+    s_p : float
+        Reference path length (length unit).
+    progress_ratio : float
+        ds_p/ds_T (1), the FMU output ``s_p_prime``.
     """
 
-    def __init__(self, steering, s_p0=None, s_p_prime0=None):
+    def __init__(self, steering, s_p0=None, progress_ratio0=None):
         self.steering = steering
         self.kinematics = steering.kinematics
-        self.path = steering.controller.path
-        n, p = self.kinematics.n, self.kinematics.p
-        self.R = np.zeros(n)
-        self.phi = np.zeros(p)
+        self.path = steering.path_following.path
+        self.R = np.zeros(self.kinematics.task_dimension)
+        self.phi = np.zeros(self.kinematics.cvt_count)
         self.s_dot = 0.0
         self.s_p = s_p0
-        self.s_p_prime = s_p_prime0
+        self.progress_ratio = progress_ratio0
         self.T_reference = None
         self._output = None
         self._closest_s = None
@@ -61,20 +65,25 @@ class ControllerComponent:
 
     def set_inputs(self, R, phi, s_dot):
         """Set all inputs; the outputs are recomputed on demand."""
-        self.R = as_finite_vector(R, "controller input R", self.kinematics.n)
-        self.phi = as_finite_vector(phi, "controller input phi", self.kinematics.p)
+        self.R = as_finite_vector(R, "controller input R", self.kinematics.task_dimension)
+        self.phi = as_finite_vector(phi, "controller input phi", self.kinematics.cvt_count)
         if not math.isfinite(s_dot):
             raise CobotValueError(f"controller input operator_speed must be finite, got {s_dot}")
         self.s_dot = float(s_dot)
         self._output = None
         self._prediction = None
 
+    def inputs_changed(self):
+        """Say that the input arrays set before were changed in place (the outputs
+        are recomputed on demand)."""
+        self._output = None
+
     def initialize(self):
         """Resolve default initial state from the current inputs (call once)."""
         R = self.kinematics.check_configuration(self.R)
         T = self.kinematics.task_tangent(R, self.phi).T
-        self.s_p, self.s_p_prime = self.steering.controller.initial_state(
-            R, T, self.s_p, self.s_p_prime)
+        self.s_p, self.progress_ratio = self.steering.path_following.initial_state(
+            R, T, self.s_p, self.progress_ratio)
         self.T_reference = T
         self._output = None
 
@@ -86,7 +95,7 @@ class ControllerComponent:
         if self._output is None:
             self.kinematics.check_configuration(self.R)
             self._output = self.steering.evaluate(self.R, self.phi, self.s_dot, self.s_p,
-                                                  self.s_p_prime, self.T_reference)
+                                                  self.progress_ratio, self.T_reference)
         return self._output
 
     def path_distance(self):
@@ -98,7 +107,7 @@ class ControllerComponent:
     # -- time -----------------------------------------------------------------------
 
     def advance(self, h, applied_rates=None):
-        """Integrate s_p, s_p' over a step of h seconds (s_p'' and s_dot held).
+        """Integrate s_p and ds_p/ds_T over a step of h seconds (s_p'' and s_dot held).
 
         Parameters
         ----------
@@ -111,8 +120,8 @@ class ControllerComponent:
         out = self.output
         ds = self.s_dot * h
         s_p_ddot = out.command.s_p_ddot
-        self.s_p += self.s_p_prime * ds + 0.5 * s_p_ddot * ds * ds
-        self.s_p_prime += s_p_ddot * ds
+        self.s_p += self.progress_ratio * ds + 0.5 * s_p_ddot * ds * ds
+        self.progress_ratio += s_p_ddot * ds
         self.T_reference = out.T
         rates = out.steering_rates if applied_rates is None else applied_rates
         # R and phi may be the master-facing input arrays, written in place: copy them;
@@ -143,7 +152,7 @@ class ControllerComponent:
 
     def get_state(self):
         return {"R": self.R.copy(), "phi": self.phi.copy(), "s_dot": self.s_dot, "s_p": self.s_p,
-                "s_p_prime": self.s_p_prime,
+                "progress_ratio": self.progress_ratio,
                 "T_reference": None if self.T_reference is None else self.T_reference.copy(),
                 "closest_s": self._closest_s,
                 "prediction": None if self._prediction is None else dict(self._prediction)}
@@ -153,7 +162,7 @@ class ControllerComponent:
         self.phi = np.array(state["phi"], dtype=float)
         self.s_dot = float(state["s_dot"])
         self.s_p = state["s_p"]
-        self.s_p_prime = state["s_p_prime"]
+        self.progress_ratio = state["progress_ratio"]
         T = state["T_reference"]
         self.T_reference = None if T is None else np.array(T, dtype=float)
         self._closest_s = state["closest_s"]
@@ -165,8 +174,9 @@ class ControllerComponent:
         self._output = None
 
 
-class PlantComponent:
-    """The cobot model as a co-simulation component (state R, phi).
+class CobotComponent:
+    """The cobot's motion (:class:`~cobotfmi.core.loop.CobotMotion`) as a co-simulation
+    component (state R, phi).
 
     Parameters
     ----------
@@ -178,42 +188,42 @@ class PlantComponent:
 
     def __init__(self, kinematics, R0, phi0, substeps=1):
         self.kinematics = kinematics
-        self.plant = CobotPlant(kinematics, R0, phi0, substeps)
-        self.steering_rates = np.zeros(kinematics.p)
+        self.motion = CobotMotion(kinematics, R0, phi0, substeps)
+        self.steering_rates = np.zeros(kinematics.cvt_count)
         self.s_dot = 0.0
         self._update_outputs(0.0)
 
     def set_inputs(self, steering_rates, s_dot):
         self.steering_rates = as_finite_vector(steering_rates, "plant input steering_rate",
-                                               self.kinematics.p)
+                                               self.kinematics.cvt_count)
         if not math.isfinite(s_dot):
             raise CobotValueError(f"plant input operator_speed must be finite, got {s_dot}")
         self.s_dot = float(s_dot)
 
     def advance(self, h):
-        self.plant.step(h, self.steering_rates, self.s_dot)
+        self.motion.step(h, self.steering_rates, self.s_dot)
         self._update_outputs(self.s_dot)
 
     def _update_outputs(self, s_dot):
-        plant, kin = self.plant, self.kinematics
-        self.R = plant.R
-        self.phi = plant.phi
-        self.T = plant.T
-        self.q = kin.joint_coordinates(plant.R)
+        motion, kin = self.motion, self.kinematics
+        self.R = motion.R
+        self.phi = motion.phi
+        self.T = motion.T
+        self.q = kin.joint_coordinates(motion.R)
         #: coupling speeds over the step just completed (coupling units/s)
-        self.u = kin.coupling_speeds(plant.R, plant.T, s_dot, plant.phi)
-        self.disagreement = plant.disagreement
+        self.u = kin.coupling_speeds(motion.R, motion.T, s_dot, motion.phi)
+        self.disagreement = motion.disagreement
 
     def get_state(self):
-        return {"R": self.plant.R.copy(), "phi": self.plant.phi.copy(), "T": self.plant.T.copy(),
-                "disagreement": self.plant.disagreement, "rates": self.steering_rates.copy(),
+        return {"R": self.motion.R.copy(), "phi": self.motion.phi.copy(), "T": self.motion.T.copy(),
+                "disagreement": self.motion.disagreement, "rates": self.steering_rates.copy(),
                 "s_dot": self.s_dot, "u": self.u.copy()}
 
     def set_state(self, state):
-        self.plant.R = np.array(state["R"], dtype=float)
-        self.plant.phi = np.array(state["phi"], dtype=float)
-        self.plant.T = np.array(state["T"], dtype=float)
-        self.plant.disagreement = float(state["disagreement"])
+        self.motion.R = np.array(state["R"], dtype=float)
+        self.motion.phi = np.array(state["phi"], dtype=float)
+        self.motion.T = np.array(state["T"], dtype=float)
+        self.motion.disagreement = float(state["disagreement"])
         self.steering_rates = np.array(state["rates"], dtype=float)
         self.s_dot = float(state["s_dot"])
         self._update_outputs(0.0)

@@ -1,27 +1,10 @@
-"""The path-following controller (paper section III, eqs. 34-40).
+"""The path-following law of section III (eqs. 34-40), in task space.
 
-State of the error system, as functions of the cobot's path length s (prime = d/ds):
-
-    dR  = R - R_p(s_p),       dR' = T - T_p s_p'                          (34)
-    dR'' = kappa N - s_p'' T_p - (s_p')^2 kappa_p N_p
-
-with the inputs kappa N (perpendicular to T) and s_p'' (dynamic extension: the
-controller integrates s_p and s_p'). Writing both as projections of one input U,
-
-    s_p'' = T^T U  (36),   kappa N = (I - T T^T) U  (37),   y'' = M U + b  (38)
-
-with M = I - T T^T - T_p T^T and b = -(s_p')^2 kappa_p N_p. Then
-U = M^-1 (nu - b) (39) gives y'' = nu (40), and the outer loop nu = -K [dR; dR']
-places the poles of y'' = nu.
-
-M^-1 in closed form (Sherman-Morrison, M = I - (T + T_p) T^T): with c = T . T_p
-(det M = -c, reading notes, item 9) and w = nu - b,
-
-    s_p'' = -(T . w) / c,     kappa N = (I - T T^T)(w + s_p'' T_p).
-
-Near c = 0 (T perpendicular to T_p) this blows up; the controller bounds |c| from
-below by ``singularity_threshold`` (the command is then no longer exactly
-linearising) and says so in its output.
+:class:`PathFollowingLaw` turns the configuration R, the allowed direction T and
+the law's state (s_p, s_p') into the feedback-linearising command (kappa N, s_p'')
+with an outer loop y'' = nu placed by two poles per unit path length
+(:func:`gains_from_poles`). The derivation, with the closed form of M^-1 and the
+bound on |T . T_p| near the singularity, is in ``docs/core.md``.
 """
 
 import cmath
@@ -145,15 +128,16 @@ class ControlCommand:
         The reference point, tangent and curvature vector at s_p.
     dR, dR_prime : ndarray
         Configuration error and its path derivative, eq. (34).
-    margin : float
-        Singularity margin T . T_p (det M = -T . T_p).
+    singularity_margin : float
+        c = T . T_p (det M = -T . T_p; the law is singular at 0).
     limited : bool
         True when |T . T_p| was below the threshold and the command was bounded.
     """
 
-    __slots__ = ("kN", "s_p_ddot", "R_p", "T_p", "kN_p", "dR", "dR_prime", "margin", "limited")
+    __slots__ = ("kN", "s_p_ddot", "R_p", "T_p", "kN_p", "dR", "dR_prime", "singularity_margin",
+                 "limited")
 
-    def __init__(self, kN, s_p_ddot, R_p, T_p, kN_p, dR, dR_prime, margin, limited):
+    def __init__(self, kN, s_p_ddot, R_p, T_p, kN_p, dR, dR_prime, singularity_margin, limited):
         self.kN = kN
         self.s_p_ddot = s_p_ddot
         self.R_p = R_p
@@ -161,20 +145,25 @@ class ControlCommand:
         self.kN_p = kN_p
         self.dR = dR
         self.dR_prime = dR_prime
-        self.margin = margin
+        self.singularity_margin = singularity_margin
         self.limited = limited
 
 
 def linearizing_input(T, T_p, kN_p, s_p_prime, nu, singularity_threshold=0.05):
     """Feedback-linearising inputs (kappa N, s_p''), eqs. (36)-(39).
 
+    With c = T . T_p and w = nu + (s_p')^2 kappa_p N_p, M^-1 in closed form gives
+    s_p'' = -(T . w) / c and kappa N = (I - T T^T)(w + s_p'' T_p); |c| is bounded
+    from below by ``singularity_threshold``.
+
     Returns
     -------
     kN : ndarray
     s_p_ddot : float
-    margin : float
+    singularity_margin : float
         c = T . T_p.
     limited : bool
+        True when |c| < ``singularity_threshold`` and the bound was used.
     """
     c = float(T @ T_p)
     limited = abs(c) < singularity_threshold
@@ -186,8 +175,8 @@ def linearizing_input(T, T_p, kN_p, s_p_prime, nu, singularity_threshold=0.05):
     return kN, s_p_ddot, c, limited
 
 
-class PathFollowingController:
-    """Path-following controller of section III for a given path and outer loop.
+class PathFollowingLaw:
+    """The path-following law of section III for a given path and outer loop.
 
     Parameters
     ----------
@@ -213,20 +202,22 @@ class PathFollowingController:
         self.singularity_threshold = float(singularity_threshold)
 
     def command(self, R, T, s_p, s_p_prime):
-        """The control command for configuration R, allowed direction T and the
-        controller state (s_p, s_p'), eqs. (34)-(40)."""
+        """The command for configuration R, direction of motion T, reference path
+        length s_p and s_p' = ds_p/ds along the travelled path length, eqs. (34)-(40)."""
         ref = self.path.point(s_p)
         dR = R - ref.R
         dR_prime = T - ref.T * s_p_prime
         nu = -self.k_p * dR - self.k_d * dR_prime
-        kN, s_p_ddot, margin, limited = linearizing_input(
+        kN, s_p_ddot, singularity_margin, limited = linearizing_input(
             T, ref.T, ref.kN, s_p_prime, nu, self.singularity_threshold)
-        return ControlCommand(kN, s_p_ddot, ref.R, ref.T, ref.kN, dR, dR_prime, margin, limited)
+        return ControlCommand(kN, s_p_ddot, ref.R, ref.T, ref.kN, dR, dR_prime,
+                              singularity_margin, limited)
 
-    def initial_state(self, R, T, s_p=None, s_p_prime=None):
-        """Default s_p(0) (the closest point of the path to R) and s_p'(0) = T . T_p."""
+    def initial_state(self, R, T, s_p=None, progress_ratio=None):
+        """Default s_p(0) (the closest point of the path to R) and
+        ds_p/ds_T (0) = T . T_p."""
         if s_p is None:
             s_p, _ = self.path.closest(np.asarray(R, dtype=float))
-        if s_p_prime is None:
-            s_p_prime = float(np.asarray(T, dtype=float) @ self.path.point(s_p).T)
-        return float(s_p), float(s_p_prime)
+        if progress_ratio is None:
+            progress_ratio = float(np.asarray(T, dtype=float) @ self.path.point(s_p).T)
+        return float(s_p), float(progress_ratio)

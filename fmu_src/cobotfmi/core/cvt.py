@@ -1,23 +1,9 @@
 """CVT models in steering space (paper section II-D).
 
-A CVT (or a steered wheel) is described by its *tangent map* t(phi): the unit
-direction in its coupling space Sigma_i that the steering angle phi allows.
-Everything else follows from that map:
-
-* the angle beta(phi) = atan2(t2, t1) that the allowed direction makes with the
-  first coupling axis (eqs. 19 and 24);
-* its rate d beta / d phi = t x dt/dphi (for a unit t);
-* the steering rate that realises a signed coupling-space curvature kappa_i while
-  the CVT rolls at the signed speed u_i (eqs. 22 and 26, corrected):
-
-      phi_dot_i = u_i * kappa_i / (d beta_i / d phi_i)
-
-  with u_i > 0 when the CVT moves along +t(phi_i), and kappa_i = d beta / d s_i the
-  curvature of the coupling curve traversed in the direction of +t(phi_i).
-
-Because d beta / d phi is derived from the same map that the forward transformation
-uses, the sign error of the printed eq. (26) (see the reading notes, item 1) cannot
-recur: for the tetrahedral CVT, d beta / d phi = -sqrt(2) / (1 + cos^2 phi) < 0.
+A CVT (or a steered wheel) is described by its tangent map t(phi), the direction
+in its coupling space that the steering angle phi allows; its angle beta(phi)
+(eqs. 19, 24), the rate d beta / d phi and the steering rate (eqs. 22, 26,
+corrected) all follow from that map. Design notes: ``docs/core.md``.
 """
 
 import math
@@ -62,10 +48,15 @@ class TangentMapCVT:
     def __repr__(self):
         return f"{type(self).__name__}(name={self.name!r})"
 
+    def unit_tangent(self, phi):
+        """Unit allowed direction t(phi) in the coupling space, as two floats."""
+        t1, t2 = self._tangent(phi)
+        length = math.hypot(t1, t2)
+        return (t1 / length, t2 / length)
+
     def tangent(self, phi):
         """Unit allowed direction t(phi) in the coupling space, shape (2,)."""
-        t = np.asarray(self._tangent(phi), dtype=float)
-        return t / math.hypot(t[0], t[1])
+        return np.array(self.unit_tangent(phi))
 
     def beta(self, phi):
         """Angle beta (rad) of t(phi) from the first coupling axis, eqs. (19), (24)."""
@@ -85,7 +76,9 @@ class TangentMapCVT:
     def steering_rate(self, phi, u, kappa):
         """Steering rate phi_dot (rad/s) for coupling speed u and curvature kappa.
 
-        Eqs. (22) and (26), corrected: phi_dot = u kappa / (d beta / d phi).
+        Eqs. (22) and (26), corrected: phi_dot = u kappa / (d beta / d phi), with
+        d beta / d phi from this CVT's own tangent map (so that the sign error of the
+        printed eq. 26 cannot recur; reading notes, item 1).
 
         Parameters
         ----------
@@ -150,9 +143,6 @@ class Wheel(TangentMapCVT):
     @staticmethod
     def _map_derivative(phi):
         return (-math.sin(phi), math.cos(phi))
-
-    def tangent(self, phi):
-        return np.array([math.cos(phi), math.sin(phi)])
 
     def beta_rate(self, phi):
         return 1.0

@@ -1,10 +1,6 @@
-"""Curve geometry in any n-dimensional space (paper section II-A).
-
-A curve R(s) parameterised by arc length s has the unit tangent T = dR/ds (eq. 2)
-and the curvature vector kappa N = dT/ds (eq. 3). For a curve given by any regular
-parameter u, with X = dR/du, eq. (8) gives the derivative of the normalised vector:
-if A = X/|X| then A' = (I - A A^T) X'/|X|.
-"""
+"""Curve geometry (paper section II-A): input checks for vectors, the unit tangent
+and curvature vector of a curve in any dimension (eqs. 1-3, 8), and the signed
+curvature of a planar curve (eq. 19)."""
 
 import math
 
@@ -124,6 +120,21 @@ def cross2(a, b):
     return a[0] * b[1] - a[1] * b[0]
 
 
-def rotate90(t):
-    """W t with the 90-degree rotation W = [[0, -1], [1, 0]] of eq. (27)."""
-    return np.array([-t[1], t[0]])
+def signed_curvature(velocity, acceleration, speed=None):
+    """Signed curvature kappa = d beta / d s of a planar curve, eq. (19).
+
+    For a curve r(u) with any regular parameter u, X = dr/du and X' = d^2r/du^2:
+    kappa = (X x X') / |X|^3, which is t x kappa n (eq. 19) with the curvature
+    vector kappa n = (I - t t^T) X' / |X|^2 of eqs. (3), (8); the projection drops
+    out of the cross product. Positive when the curve turns counter-clockwise.
+
+    Parameters
+    ----------
+    velocity, acceleration : pairs of floats
+        X and X'.
+    speed : float, optional
+        |X| if the caller has it already.
+    """
+    if speed is None:
+        speed = math.hypot(velocity[0], velocity[1])
+    return (velocity[0] * acceleration[1] - velocity[1] * acceleration[0]) / speed**3

@@ -1,22 +1,11 @@
 """A cobot at run time: its compiled kinematic maps plus its CVTs.
 
-The maps come from a *generated* module (see :mod:`cobotfmi.architecture`, which
-derives them symbolically from a declaration and prints them as plain Python), so
-this module needs nothing but numpy. A generated module defines:
-
-``NAME``, ``TASK_DIMENSION`` (n), ``JOINT_DIMENSION`` (N), ``CVT_COUNT`` (p)
-``TASK_COORDINATES``, ``JOINT_COORDINATES``: tuples of (name, unit, description)
-``PARAMETERS``: tuple of (name, default, unit, description, min, max)
-``CVTS``: tuple of CVT specifications (kind, name, coupling unit, [t map, dt map])
-``DOMAIN``, ``PARAMETER_CONDITIONS``: messages for the margins below
-``LENGTH_UNIT``: the unit of task-space path length
-functions of the configuration R and the parameter tuple p:
-``joint_map`` (N,), ``joint_jacobian`` (N, n), ``joint_jacobian_derivative`` (N, n, n),
-``transmission`` (p, 2, N) and ``transmission_derivative`` (p, 2, N, N) (functions
-of q), ``coupling_map`` (p, 2),
-``coupling_jacobians`` (p, 2, n), ``coupling_hessians`` (p, 2, n, n),
-``coupling_second_terms(R, T, p)`` (p, 2), ``domain_margins`` and ``parameter_margins(p)``
-(tuples that must be positive).
+:class:`CobotKinematics` evaluates a generated kinematic-maps module (written by
+:mod:`cobotfmi.architecture`, plain Python that needs nothing but math) and maps
+between task, joint, coupling and steering space with the transformations of
+:mod:`cobotfmi.core.transforms`: the allowed direction T from the steering angles,
+the steering angles from T, coupling speeds and steering rates. The contents of a
+generated module are listed in ``docs/core.md``.
 """
 
 import math
@@ -25,8 +14,8 @@ import numpy as np
 
 from .cvt import TangentMapCVT, TetrahedralCVT, Wheel
 from .errors import ArchitectureError, SingularConfigurationError
-from .geometry import as_finite_vector, check_unit_tangent
-from .transforms import orient, task_tangent_from_couplings
+from .geometry import as_finite_vector, check_unit_tangent, signed_curvature
+from .transforms import coupling_motion, orient, task_tangent_from_couplings
 
 #: Domain margins at or below this value count as outside the domain.
 DOMAIN_TOLERANCE = 1e-12
@@ -48,8 +37,8 @@ def make_cvt(spec, parameters=()):
                             "or 'tangent_map'")
 
 
-class TangentEstimate:
-    """The allowed direction T computed from the steering angles.
+class AllowedDirection:
+    """The allowed direction T computed from the steering angles (exact, not an estimate).
 
     Attributes
     ----------
@@ -57,18 +46,18 @@ class TangentEstimate:
         Unit tangent in task space, oriented continuously.
     disagreement : float
         Smallest singular value of the stacked constraints (0 unless redundant).
-    margin : float
+    rank_margin : float
         The smallest singular value of A that is not the disagreement: the
         (n-1)-th, with unit t_i (near zero: the CVTs leave more than one direction
         free).
     """
 
-    __slots__ = ("T", "disagreement", "margin")
+    __slots__ = ("T", "disagreement", "rank_margin")
 
-    def __init__(self, T, disagreement, margin):
+    def __init__(self, T, disagreement, rank_margin):
         self.T = T
         self.disagreement = disagreement
-        self.margin = margin
+        self.rank_margin = rank_margin
 
 
 class CobotKinematics:
@@ -91,18 +80,15 @@ class CobotKinematics:
     def __init__(self, maps, parameters=None):
         self.maps = maps
         self.name = maps.NAME
-        self.n = maps.TASK_DIMENSION
-        self.N = maps.JOINT_DIMENSION
+        self.task_dimension = maps.TASK_DIMENSION
+        self.joint_dimension = maps.JOINT_DIMENSION
         self.parameter_names = tuple(spec[0] for spec in maps.PARAMETERS)
         self.parameters = self._parameter_tuple(parameters or {})
         self.cvts = [make_cvt(spec, self.parameters) for spec in maps.CVTS]
-        self.p = len(self.cvts)
-        self.redundant = self.p >= self.n
+        self.cvt_count = len(self.cvts)
+        self.redundant = self.cvt_count >= self.task_dimension
         self._coupling_jacobians = maps.coupling_jacobians
         self._coupling_second_terms = maps.coupling_second_terms
-        self._unit_tangent_maps = all(isinstance(c, Wheel) for c in self.cvts)
-        self._fast_null_vector = self.p == self.n - 1 and self.n in (2, 3)
-        self._fast_redundant_3 = self.p == 3 and self.n == 3
 
     def _parameter_tuple(self, given):
         unknown = sorted(set(given) - set(self.parameter_names))
@@ -137,7 +123,7 @@ class CobotKinematics:
         SingularConfigurationError
             If R is outside the domain of the kinematic maps (e.g. the jib at r = 0).
         """
-        R = as_finite_vector(R, f"{self.name} configuration R", self.n)
+        R = as_finite_vector(R, f"{self.name} configuration R", self.task_dimension)
         for margin, message in zip(self.maps.domain_margins(R, self.parameters),
                                    self.maps.DOMAIN):
             if not margin > DOMAIN_TOLERANCE:
@@ -185,20 +171,15 @@ class CobotKinematics:
 
     def coupling_tangents(self, phi):
         """t_i(phi_i) for every CVT, shape (p, 2) (eq. 25 for a tetrahedral CVT)."""
-        return np.array([cvt._tangent(angle) for cvt, angle in zip(self.cvts, phi)], dtype=float) \
-            / self._tangent_norms(phi)
-
-    def _tangent_norms(self, phi):
-        if self._unit_tangent_maps:
-            return 1.0
-        return np.array([[math.hypot(*cvt._tangent(angle))] for cvt, angle in zip(self.cvts, phi)])
+        return np.array([cvt.unit_tangent(angle) for cvt, angle in zip(self.cvts, phi)])
 
     def task_tangent(self, R, phi, reference=None):
         """Allowed direction T in task space from the steering angles (section II-E).
 
         T spans the null space of the rows (W t_i)^T J_i (eqs. 27-31 in task space,
         with J_i = D_i J by eq. 16); for a redundant cobot it is the least-squares
-        null vector (reading notes, item 5).
+        null vector (reading notes, item 5). See
+        :func:`~cobotfmi.core.transforms.task_tangent_from_couplings`.
 
         Parameters
         ----------
@@ -211,129 +192,29 @@ class CobotKinematics:
 
         Returns
         -------
-        TangentEstimate
+        AllowedDirection
+
+        Raises
+        ------
+        SingularConfigurationError
+            If the CVT constraints leave more than one direction free (eq. 31).
         """
         J = self._coupling_jacobians(R, self.parameters)
-        if self._fast_null_vector:
-            return self._task_tangent_cofactor(J, phi, reference)
-        if self._fast_redundant_3:
-            return self._task_tangent_adjugate(J, phi, reference)
-        J = np.array(J)
-        tangents = self.coupling_tangents(phi)
-        T, disagreement, margin = task_tangent_from_couplings(tangents, J)
-        if reference is None:
-            reference = J[0].T @ tangents[0]
-        return TangentEstimate(orient(T, reference), disagreement, margin)
-
-    def _task_tangent_cofactor(self, J, phi, reference):
-        """:meth:`task_tangent` for n - 1 CVTs in n = 2 or 3 dimensions, in scalars.
-
-        The constraint rows a_i = (W t_i)^T J_i (eqs. 27-29) have the cofactor vector
-        of eq. (30) as null vector: (a_12, -a_11) for n = 2 and the cross product
-        a_1 x a_2 for n = 3. The margin is the smallest singular value of A (with unit
-        t_i), as for the SVD route.
-        """
-        rows = []
-        first = None
-        for cvt, angle, (row_x, row_y) in zip(self.cvts, phi, J):
-            t1, t2 = cvt._tangent(angle)
-            length = math.hypot(t1, t2)
-            t1, t2 = t1 / length, t2 / length
-            rows.append([t1 * gy - t2 * gx for gx, gy in zip(row_x, row_y)])
-            if first is None:
-                first = (t1, t2, row_x, row_y)
-        if self.n == 2:
-            (a0, a1), = rows
-            lam = (a1, -a0)
-            margin = math.hypot(a0, a1)  # the singular value of the 1 x 2 matrix A
-        else:
-            (a0, a1, a2), (b0, b1, b2) = rows
-            lam = (a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0)
-            aa, bb, ab = a0 * a0 + a1 * a1 + a2 * a2, b0 * b0 + b1 * b1 + b2 * b2, a0 * b0 + a1 * b1 + a2 * b2
-            # smaller singular value of the 2 x 3 matrix A: eigenvalues of [[aa, ab], [ab, bb]]
-            margin = math.sqrt(max(0.5 * (aa + bb - math.hypot(aa - bb, 2.0 * ab)), 0.0))
-        norm = math.sqrt(sum(c * c for c in lam))
-        if not norm > 1e-300:
+        tangents = [cvt.unit_tangent(angle) for cvt, angle in zip(self.cvts, phi)]
+        try:
+            T, disagreement, rank_margin = task_tangent_from_couplings(tangents, J)
+        except SingularConfigurationError as error:
             raise SingularConfigurationError(
-                f"{self.name}: the CVT constraints are dependent at steering angles "
-                f"{list(map(float, phi))}: the allowed direction is not unique (eq. 31)")
-        T = np.array(lam) / norm
+                f"{self.name}: at steering angles {list(map(float, phi))}: {error}") from None
         if reference is None:
-            t1, t2, row_x, row_y = first
-            reference = np.array([t1 * gx + t2 * gy for gx, gy in zip(row_x, row_y)])
-        return TangentEstimate(orient(T, reference), 0.0, margin)
+            reference = self._first_cvt_forward(tangents[0], J[0])
+        return AllowedDirection(orient(T, reference), disagreement, rank_margin)
 
-    def _task_tangent_adjugate(self, J, phi, reference):
-        """:meth:`task_tangent` for three CVTs in a 3-D task space (Scooter), in scalars.
-
-        The least-squares null vector of A (rows a_i = (W t_i)^T J_i) is the eigenvector
-        of S = A^T A for its smallest eigenvalue. When A is close to rank 2 (the CVTs
-        nearly agree) the adjugate adj(S) = det(S) S^-1 has the eigenvalues lambda_1
-        lambda_2 > lambda_1 lambda_3 > lambda_2 lambda_3 with the same eigenvectors, so
-        power iteration on it converges to n by the factor (sigma_3/sigma_2)^2 per step
-        (one step suffices when the CVTs agree to 1e-4), from v, the sum of the rows'
-        pairwise cross products (each exactly n when the CVTs agree). The disagreement sigma_3 is
-        |A n|; the margin sigma_2 follows from the invariants of S. Where the iteration
-        does not converge (CVTs far from agreeing, or a degenerate set-up) the SVD of
-        :func:`~cobotfmi.core.transforms.task_tangent_from_couplings` decides.
-        """
-        rows = []
-        for cvt, angle, (row_x, row_y) in zip(self.cvts, phi, J):
-            t1, t2 = cvt._tangent(angle)
-            norm = math.hypot(t1, t2)
-            rows.append([(t1 * gy - t2 * gx) / norm for gx, gy in zip(row_x, row_y)])
-        (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = rows
-        crosses = [(a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0),
-                   (b1 * c2 - b2 * c1, b2 * c0 - b0 * c2, b0 * c1 - b1 * c0),
-                   (c1 * a2 - c2 * a1, c2 * a0 - c0 * a2, c0 * a1 - c1 * a0)]
-        largest = max(crosses, key=lambda c: c[0] * c[0] + c[1] * c[1] + c[2] * c[2])
-        v = [0.0, 0.0, 0.0]
-        for c in crosses:
-            sign = 1.0 if c[0] * largest[0] + c[1] * largest[1] + c[2] * largest[2] >= 0.0 else -1.0
-            v = [v[k] + sign * c[k] for k in range(3)]
-        S = [[a0 * a0 + b0 * b0 + c0 * c0, a0 * a1 + b0 * b1 + c0 * c1, a0 * a2 + b0 * b2 + c0 * c2],
-             [0.0, a1 * a1 + b1 * b1 + c1 * c1, a1 * a2 + b1 * b2 + c1 * c2],
-             [0.0, 0.0, a2 * a2 + b2 * b2 + c2 * c2]]
-        S[1][0], S[2][0], S[2][1] = S[0][1], S[0][2], S[1][2]
-        adj = [[S[1][1] * S[2][2] - S[1][2] * S[2][1], S[0][2] * S[2][1] - S[0][1] * S[2][2],
-                S[0][1] * S[1][2] - S[0][2] * S[1][1]],
-               [S[1][2] * S[2][0] - S[1][0] * S[2][2], S[0][0] * S[2][2] - S[0][2] * S[2][0],
-                S[0][2] * S[1][0] - S[0][0] * S[1][2]],
-               [S[1][0] * S[2][1] - S[1][1] * S[2][0], S[0][1] * S[2][0] - S[0][0] * S[2][1],
-                S[0][0] * S[1][1] - S[0][1] * S[1][0]]]
-        x = v
-        change = math.inf
-        for _ in range(8):  # power iteration on adj(S): error ratio (sigma_3/sigma_2)^2 each
-            y = [adj[i][0] * x[0] + adj[i][1] * x[1] + adj[i][2] * x[2] for i in range(3)]
-            norm = math.sqrt(y[0] * y[0] + y[1] * y[1] + y[2] * y[2])
-            if not norm > 1e-300:
-                break
-            y = [c / norm for c in y]
-            change = abs(y[0] - x[0]) + abs(y[1] - x[1]) + abs(y[2] - x[2]) if x is not v else math.inf
-            x = y
-            if change < 1e-15:
-                break
-        if not change < 1e-12:
-            # The CVTs disagree so much (or leave so much free) that the iteration has
-            # not converged: take the SVD's answer.
-            J = np.array(J)
-            T, disagreement, margin = task_tangent_from_couplings(self.coupling_tangents(phi), J)
-            if reference is None:
-                reference = J[0].T @ self.coupling_tangents(phi)[0]
-            return TangentEstimate(orient(T, reference), disagreement, margin)
-        T = np.array(x)
-        residual = [r[0] * T[0] + r[1] * T[1] + r[2] * T[2] for r in rows]
-        disagreement = math.sqrt(sum(r * r for r in residual))
-        trace = S[0][0] + S[1][1] + S[2][2]
-        pairs = adj[0][0] + adj[1][1] + adj[2][2]        # lambda_1 l_2 + l_1 l_3 + l_2 l_3
-        lam3 = disagreement * disagreement
-        total, product = trace - lam3, pairs - lam3 * (trace - lam3)
-        lam2 = 0.5 * (total - math.sqrt(max(total * total - 4.0 * product, 0.0)))
-        if reference is None:
-            t1, t2 = self.cvts[0]._tangent(phi[0])
-            (row_x, row_y) = J[0]
-            reference = np.array([t1 * gx + t2 * gy for gx, gy in zip(row_x, row_y)])
-        return TangentEstimate(orient(T, reference), disagreement, math.sqrt(max(lam2, 0.0)))
+    @staticmethod
+    def _first_cvt_forward(t_1, J_1):
+        """J_1^T t_1: T agrees with it when the first CVT rolls forward (u_1 > 0)."""
+        t1, t2 = t_1
+        return np.array([t1 * gx + t2 * gy for gx, gy in zip(*J_1)])
 
     def steering_angles(self, R, T, near=None):
         """Steering angles phi_i (rad) whose CVTs all roll forward along T.
@@ -346,9 +227,9 @@ class CobotKinematics:
         near : ndarray, shape (p,), optional
             Choose each angle within pi of this one (for continuity).
         """
-        T = check_unit_tangent(T, "T", self.n)
+        T = check_unit_tangent(T, "T", self.task_dimension)
         J = self._coupling_jacobians(R, self.parameters)
-        phi = np.empty(self.p)
+        phi = np.empty(self.cvt_count)
         for i, cvt in enumerate(self.cvts):
             phi[i] = cvt.steering_angle(np.asarray(J[i]) @ T,
                                         None if near is None else near[i])
@@ -366,12 +247,13 @@ class CobotKinematics:
     def steering_rates(self, R, T, kN, s_dot, phi):
         """Steering rates phi_dot_i (rad/s) that realise the curvature kappa N.
 
-        For each CVT: t_i = J_i T / |J_i T| (eq. 17); kappa_i n_i from eq. (18); its
-        signed curvature kappa_i = t_i x kappa_i n_i (eq. 19), in which the projection
-        of eq. (18) drops out: kappa_i = t_i x [h_i + J_i kappa N] / |J_i T|^2; the
-        coupling speed u_i = t_i(phi_i)^T J_i T s_dot; and finally
-        phi_dot_i = u_i kappa_i / (d beta_i / d phi_i) (eqs. 22, 26 corrected), with
-        kappa_i counted along +t_i(phi_i) (its sign flips with the rolling sense).
+        For each CVT: the coupling curve's derivatives r_i' = J_i T and
+        r_i'' = h_i + J_i kappa N (eqs. 16-18, :func:`~cobotfmi.core.transforms.coupling_motion`),
+        its signed curvature kappa_i (eq. 19, :func:`~cobotfmi.core.geometry.signed_curvature`),
+        the coupling speed u_i = t_i(phi_i)^T J_i T s_dot and the steering rate
+        phi_dot_i = u_i kappa_i / (d beta_i / d phi_i) (eqs. 22, 26 corrected,
+        :meth:`~cobotfmi.core.cvt.TangentMapCVT.steering_rate`), with u_i and kappa_i
+        counted along +t_i(phi_i) (both change sign with the rolling sense).
 
         A CVT that does not move (J_i T = 0, e.g. a Scooter wheel at the centre of
         rotation) has no defined coupling curvature; its steering rate is 0.
@@ -392,19 +274,14 @@ class CobotKinematics:
         J = self._coupling_jacobians(R, self.parameters)
         H = self._coupling_second_terms(R, T, self.parameters)
         T, kN = T.tolist(), kN.tolist()
-        rates = np.zeros(self.p)
-        for i, (cvt, angle, (row_x, row_y), (h_x, h_y)) in enumerate(zip(self.cvts, phi, J, H)):
-            # r_i' = J_i T (eq. 17 numerator) and r_i'' = h_i + J_i kappa N (eq. 18 bracket)
-            r1x = sum(a * b for a, b in zip(row_x, T))
-            r1y = sum(a * b for a, b in zip(row_y, T))
-            r2x = h_x + sum(a * b for a, b in zip(row_x, kN))
-            r2y = h_y + sum(a * b for a, b in zip(row_y, kN))
-            ratio = math.hypot(r1x, r1y)                      # |J_i T| = d s_i / d s
+        rates = np.zeros(self.cvt_count)
+        for i, (cvt, angle, J_i, h_i) in enumerate(zip(self.cvts, phi, J, H)):
+            velocity, acceleration = coupling_motion(J_i, h_i, T, kN)
+            ratio = math.hypot(*velocity)                     # |J_i T| = d s_i / d s
             if ratio < 1e-12:
                 continue
-            kappa = (r1x * r2y - r1y * r2x) / ratio**3         # t_i x kappa_i n_i, eqs. (18), (19)
-            t1, t2 = cvt._tangent(angle)                       # direction set by phi_i
-            sense = 1.0 if t1 * r1x + t2 * r1y >= 0.0 else -1.0
-            u = sense * ratio * s_dot                          # signed coupling speed u_i
-            rates[i] = u * (sense * kappa) / cvt.beta_rate(angle)   # eqs. (22), (26) corrected
+            kappa = signed_curvature(velocity, acceleration, ratio)
+            t1, t2 = cvt._tangent(angle)                      # direction set by phi_i
+            sense = 1.0 if t1 * velocity[0] + t2 * velocity[1] >= 0.0 else -1.0
+            rates[i] = cvt.steering_rate(angle, sense * ratio * s_dot, sense * kappa)
         return rates

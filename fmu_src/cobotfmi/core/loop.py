@@ -1,11 +1,11 @@
-"""The two halves of the closed loop of Fig. 7: the steering controller and the cobot.
+"""The two halves of the closed loop of Fig. 7: the steering law and the cobot's motion.
 
-:class:`SteeringController` is the controller in task space plus the curvature
-transformations: from measured steering angles phi and configuration R it forms T
-(forward tangent transformation), the command kappa N (section III) and the
-steering rates phi_dot (eqs. 17-19, 22, 26). :class:`CobotPlant` is the cobot
-model in steering space: it integrates phi from phi_dot and R from R_dot = T s_dot.
-Both are used by the reference simulator and by the FMUs.
+:class:`SteeringLaw` forms T from the measured steering angles phi and the
+configuration R (forward tangent transformation), the command kappa N of the
+path-following law (section III) and the steering rates phi_dot (eqs. 17-19, 22,
+26). :class:`CobotMotion` is the cobot in steering space: it integrates phi from
+phi_dot and R from R_dot = T s_dot (:func:`integrate_motion`). The reference
+simulator and the FMUs both use them.
 """
 
 import math
@@ -17,7 +17,7 @@ from .geometry import as_finite_vector
 
 
 class SteeringOutput:
-    """Result of :meth:`SteeringController.evaluate`.
+    """Result of :meth:`SteeringLaw.evaluate`.
 
     Attributes
     ----------
@@ -28,35 +28,35 @@ class SteeringOutput:
     command : ControlCommand
     disagreement : float
         Smallest singular value of the CVT constraints (0 unless redundant).
-    s_p_rate, s_p_prime_rate : float
+    s_p_rate, progress_ratio_rate : float
         d s_p/dt = v s_dot and dv/dt = s_p'' s_dot, with v = d s_p / d s_T the
-        controller's state (see :meth:`SteeringController.evaluate`): the controller's
-        own state equations (dynamic extension).
+        progress ratio (see :meth:`SteeringLaw.evaluate`): the law's own state
+        equations (dynamic extension).
     rate_limited : bool
         True when a steering rate was clipped to the limit.
     """
 
     __slots__ = ("steering_rates", "T", "command", "disagreement", "s_p_rate",
-                 "s_p_prime_rate", "rate_limited")
+                 "progress_ratio_rate", "rate_limited")
 
-    def __init__(self, steering_rates, T, command, disagreement, s_p_rate, s_p_prime_rate,
+    def __init__(self, steering_rates, T, command, disagreement, s_p_rate, progress_ratio_rate,
                  rate_limited):
         self.steering_rates = steering_rates
         self.T = T
         self.command = command
         self.disagreement = disagreement
         self.s_p_rate = s_p_rate
-        self.s_p_prime_rate = s_p_prime_rate
+        self.progress_ratio_rate = progress_ratio_rate
         self.rate_limited = rate_limited
 
 
-class SteeringController:
-    """Path-following steering controller for one cobot (Fig. 7, left).
+class SteeringLaw:
+    """The path-following law carried down to steering rates for one cobot (Fig. 7, left).
 
     Parameters
     ----------
     kinematics : CobotKinematics
-    controller : PathFollowingController
+    path_following : PathFollowingLaw
     agreement_gain : float
         For a redundant cobot, the low-level controller that keeps the CVTs agreeing
         on one allowed direction (section IV-B): each steering angle is also driven
@@ -67,31 +67,29 @@ class SteeringController:
         Largest |phi_dot| (rad/s) commanded; inf for none.
     """
 
-    def __init__(self, kinematics, controller, agreement_gain=10.0, steering_rate_limit=math.inf):
+    def __init__(self, kinematics, path_following, agreement_gain=10.0,
+                 steering_rate_limit=math.inf):
         if not (agreement_gain >= 0.0 and math.isfinite(agreement_gain)):
             raise CobotValueError(f"agreement_gain must be finite and >= 0, got {agreement_gain}")
         if not steering_rate_limit > 0.0:
             raise CobotValueError(f"steering_rate_limit must be > 0 rad/s, got {steering_rate_limit}")
-        if controller.path.dimension != kinematics.n:
+        if path_following.path.dimension != kinematics.task_dimension:
             raise CobotValueError(
-                f"the path is {controller.path.dimension}-dimensional but the {kinematics.name} "
-                f"task space has dimension {kinematics.n}")
+                f"the path is {path_following.path.dimension}-dimensional but the "
+                f"{kinematics.name} task space has dimension {kinematics.task_dimension}")
         self.kinematics = kinematics
-        self.controller = controller
+        self.path_following = path_following
         self.agreement_gain = float(agreement_gain)
         self.steering_rate_limit = float(steering_rate_limit)
 
-    def evaluate(self, R, phi, s_dot, s_p, s_p_prime, T_reference=None):
+    def evaluate(self, R, phi, s_dot, s_p, progress_ratio, T_reference=None):
         """Steering rates and controller-state derivatives at one instant.
 
-        The error dynamics of section III are written along the path length s that
-        R travels, so the command is formed along the direction of motion
-        T_m = sign(s_dot) T, with s_p' = ds_p/ds = sign(s_dot) ``s_p_prime``. The
-        controller's state ``s_p_prime`` is v = ds_p/ds_T, the rate along the signed
-        path length s_T of R_dot = T s_dot; it equals s_p' while s_dot > 0 and, unlike
-        s_p', stays continuous when the operator reverses. Its equations are
-        d s_p/dt = v s_dot and dv/dt = s_p'' s_dot (the sign cancels out of s_p'' and
-        kappa N).
+        The command is formed along the direction of motion sign(s_dot) T with
+        s_p' = ds_p/ds = sign(s_dot) v, where v = ``progress_ratio`` = ds_p/ds_T is the
+        law's state along the signed path length s_T (continuous when the operator
+        reverses; see ``docs/core.md``). Its equations are d s_p/dt = v s_dot and
+        dv/dt = s_p'' s_dot.
 
         Parameters
         ----------
@@ -102,7 +100,7 @@ class SteeringController:
             Path speed along T (length unit/s); negative when pushed backwards.
         s_p : float
             Reference path length (length unit).
-        s_p_prime : float
+        progress_ratio : float
             v = d s_p / d s_T (1).
         T_reference : ndarray, optional
             Previous allowed direction, for the orientation of T.
@@ -111,7 +109,7 @@ class SteeringController:
         estimate = kin.task_tangent(R, phi, T_reference)
         T = estimate.T
         sense = -1.0 if s_dot < 0.0 else 1.0
-        command = self.controller.command(R, sense * T, s_p, sense * s_p_prime)
+        command = self.path_following.command(R, sense * T, s_p, sense * progress_ratio)
         rates = kin.steering_rates(R, T, command.kN, s_dot, phi)
         if kin.redundant and self.agreement_gain > 0.0:
             rates = rates + (self.agreement_gain * abs(s_dot)) * self.agreement_errors(R, T, phi)
@@ -120,7 +118,7 @@ class SteeringController:
         if limit < math.inf and np.any(np.abs(rates) > limit):
             rates = np.clip(rates, -limit, limit)
             limited = True
-        return SteeringOutput(rates, T, command, estimate.disagreement, s_p_prime * s_dot,
+        return SteeringOutput(rates, T, command, estimate.disagreement, progress_ratio * s_dot,
                               command.s_p_ddot * s_dot, limited)
 
     def agreement_errors(self, R, T, phi):
@@ -128,7 +126,7 @@ class SteeringController:
         with T (rolling in the same sense as now)."""
         kin = self.kinematics
         J = kin.coupling_jacobians(R)
-        errors = np.zeros(kin.p)
+        errors = np.zeros(kin.cvt_count)
         for i, cvt in enumerate(kin.cvts):
             direction = J[i] @ T
             if math.hypot(direction[0], direction[1]) < 1e-12:
@@ -140,7 +138,7 @@ class SteeringController:
         return errors
 
 
-class CobotPlant:
+class CobotMotion:
     """The cobot model in steering space (Fig. 7, right).
 
     State: configuration R (task units) and steering angles phi (rad). Inputs, held
@@ -161,7 +159,7 @@ class CobotPlant:
     def __init__(self, kinematics, R0, phi0, substeps=1):
         self.kinematics = kinematics
         self.R = kinematics.check_configuration(R0)
-        self.phi = as_finite_vector(phi0, "initial steering angles phi", kinematics.p)
+        self.phi = as_finite_vector(phi0, "initial steering angles phi", kinematics.cvt_count)
         if not (isinstance(substeps, int) and substeps >= 1):
             raise CobotValueError(f"substeps must be a positive integer, got {substeps!r}")
         self.substeps = substeps
@@ -200,7 +198,7 @@ def integrate_motion(kinematics, R, phi, T, steering_rates, s_dot, h, substeps=1
     Returns
     -------
     R, phi : ndarray
-    estimate : TangentEstimate
+    estimate : AllowedDirection
         The allowed direction at the end, oriented continuously.
     """
     dt = h / substeps

@@ -68,9 +68,6 @@ class Path:
         p = self.point(s)
         return s, float(np.linalg.norm(p.R - R))
 
-    def _wrap(self, s):
-        return s % self.length if self.closed else s
-
 
 def _orthonormal_pair(e1, e2, n, name):
     e1 = as_finite_vector(e1, f"{name} first axis", n)

@@ -16,11 +16,11 @@ import math
 
 import numpy as np
 
-from ..core.components import ControllerComponent, OperatorComponent, PlantComponent
-from ..core.controller import PathFollowingController
+from ..core.components import CobotComponent, OperatorComponent, SteeringComponent
+from ..core.controller import PathFollowingLaw
 from ..core.errors import CobotValueError
 from ..core.kinematics import CobotKinematics
-from ..core.loop import SteeringController
+from ..core.loop import SteeringLaw
 from ..core.operator import make_operator
 from ..core.paths import make_path
 from .slavebase import CobotSlave
@@ -143,7 +143,7 @@ class CobotPlantSlave(_ArchitectureSlave):
 
     def _build(self):
         kin = self._kinematics()
-        self.component = PlantComponent(kin, self.R_start, self.phi_start, int(self.substeps))
+        self.component = CobotComponent(kin, self.R_start, self.phi_start, int(self.substeps))
         self._publish()
 
     def _publish(self):
@@ -309,13 +309,13 @@ class ControllerSlave(_ArchitectureSlave):
         self.add_real("s_p_prime", "output", "continuous", "1",
                       "d s_p / d s_T along the signed path length of R_dot = T s_dot "
                       "(s_p' while the operator pushes forward)",
-                      getter=lambda: self._state_value("s_p_prime"), depends_on=())
+                      getter=lambda: self._state_value("progress_ratio"), depends_on=())
         self.add_real("path_distance", "output", "continuous", length,
                       "distance from R to the closest point of the path", getter=self._path_distance,
                       depends_on=R_in)
         self.add_real("singularity_margin", "output", "continuous", "1",
                       "T . T_p (det M = -T . T_p; the controller is singular at 0)",
-                      getter=lambda: float(out().command.margin), depends_on=phi_in + R_in)
+                      getter=lambda: float(out().command.singularity_margin), depends_on=phi_in + R_in)
         self.add_boolean("command_limited", "output", "discrete",
                          "true while the command is bounded near the singularity or by the "
                          "steering-rate limit", getter=self._limited, depends_on=inputs)
@@ -332,13 +332,13 @@ class ControllerSlave(_ArchitectureSlave):
         array[index] = value
         self._fresh = True
         if self.component is not None:
-            self.component._output = None
+            self.component.inputs_changed()
 
     def _set_speed(self, value):
         self._s_dot = float(value)
         self._fresh = True
         if self.component is not None:
-            self.component._output = None
+            self.component.inputs_changed()
 
     # -- outputs --------------------------------------------------------------------
 
@@ -410,14 +410,14 @@ class ControllerSlave(_ArchitectureSlave):
 
     def _build(self):
         kin = self._kinematics()
-        path = make_path(self._path_spec(), kin.n)
+        path = make_path(self._path_spec(), kin.task_dimension)
         poles = [complex(self.pole_1_real, self.pole_1_imag), complex(self.pole_2_real, self.pole_2_imag)]
         poles = [z.real if z.imag == 0.0 else z for z in poles]
-        controller = PathFollowingController(path, poles=poles,
-                                             singularity_threshold=self.singularity_threshold)
+        controller = PathFollowingLaw(path, poles=poles,
+                                      singularity_threshold=self.singularity_threshold)
         limit = self.steering_rate_limit if self.steering_rate_limit > 0.0 else math.inf
-        steering = SteeringController(kin, controller, self.agreement_gain, limit)
-        component = ControllerComponent(
+        steering = SteeringLaw(kin, controller, self.agreement_gain, limit)
+        component = SteeringComponent(
             steering, None if self.s_p_start_closest else self.s_p_start,
             None if self.s_p_prime_start_from_tangent else self.s_p_prime_start)
         component.set_inputs(self._R, self._phi, self._s_dot)
@@ -441,7 +441,7 @@ class ControllerSlave(_ArchitectureSlave):
             self._was_limited = limited
             if limited:
                 self.log_warning(
-                    f"t = {current_time:.6g} s: T . T_p = {out.command.margin:.3g} is below the "
+                    f"t = {current_time:.6g} s: T . T_p = {out.command.singularity_margin:.3g} is below the "
                     f"singularity threshold {self.singularity_threshold:g}; the command is bounded")
             else:
                 self.log_info(f"t = {current_time:.6g} s: the singularity margin has recovered")
