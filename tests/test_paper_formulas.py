@@ -7,8 +7,8 @@ import pytest
 
 from cobotfmi.cobots import JIB, SCOOTER
 from cobotfmi.core.geometry import signed_curvature, tangent_and_curvature
-from cobotfmi.core.transforms import (coupling_curvature_from_joint, coupling_motion, joint_curvature,
-                                      joint_tangent)
+from cobotfmi.core.transforms import (coupling_acceleration, coupling_curvature_from_joint,
+                                      coupling_velocity, joint_curvature, joint_tangent)
 
 from conftest import random_motion
 
@@ -89,8 +89,9 @@ def test_printed_eq_15_holds_for_constant_transmissions(jib_samples, rng):
         D = kin.transmission_matrices(kin.joint_coordinates(R))[0]
         kn_1 = coupling_curvature_from_joint(D, T_J, kN_J)
         # the direct route that the steering rates use (eqs. 16-19)
-        velocity, acceleration = coupling_motion(kin.coupling_jacobians(R)[0],
-                                                 kin.coupling_second_terms(R, T)[0], T, kN)
+        J_1 = kin.coupling_jacobians(R)[0]
+        velocity = coupling_velocity(J_1, T)
+        acceleration = coupling_acceleration(J_1, kin.coupling_second_terms(R, T)[0], kN)
         t_1, kn_direct = tangent_and_curvature(np.array(velocity), np.array(acceleration))
         np.testing.assert_allclose(kn_1, kn_direct, atol=1e-10)
         assert signed_curvature(t_1, kn_1) == pytest.approx(

@@ -107,11 +107,11 @@ def test_coupling_tangent_and_curvature_eqs_14_to_19(cobot, rng):
         for i in range(kin.cvt_count):
             t_num, kn_num = numeric_tangent_curvature(lambda X: kin.coupling_coordinates(X)[i], R, T, kN)
             tol = 2e-5 * (1 + np.abs(kn_num).max())
-            velocity, acceleration = tf.coupling_motion(Ji[i], h[i], T.tolist(), kN.tolist())
+            velocity = tf.coupling_velocity(Ji[i], T.tolist())
+            acceleration = tf.coupling_acceleration(Ji[i], h[i], kN.tolist())
             t_i, kn_i = tangent_and_curvature(np.array(velocity), np.array(acceleration))
             np.testing.assert_allclose(t_i, t_num, atol=1e-7, err_msg=f"{name}: eq. (17), CVT {i}")
             np.testing.assert_allclose(kn_i, kn_num, atol=tol, err_msg=f"{name}: eq. (18), CVT {i}")
-            np.testing.assert_allclose(tf.coupling_tangent(Ji[i], T)[0], t_i, atol=1e-12)
             np.testing.assert_allclose(tf.coupling_tangent_from_joint(D[i], T_J)[0], t_i, atol=1e-10,
                                        err_msg=f"{name}: eq. (14)")
             np.testing.assert_allclose(tf.coupling_curvature_from_joint(D[i], T_J, kN_J, dD[i]), kn_i,

@@ -100,7 +100,7 @@ class SteeringComponent:
 
     def path_distance(self):
         """Distance from R to the path (m), by a closest-point search."""
-        s_guess = self._closest_s if type(self.path).__name__ == "Helix" else None
+        s_guess = self._closest_s if self.path.closest_needs_guess else None
         self._closest_s, distance = self.path.closest(self.R, s_guess)
         return distance
 

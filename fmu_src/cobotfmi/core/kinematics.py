@@ -15,7 +15,7 @@ import numpy as np
 from .cvt import TangentMapCVT, TetrahedralCVT, Wheel
 from .errors import ArchitectureError, SingularConfigurationError
 from .geometry import as_finite_vector, check_unit_tangent, signed_curvature
-from .transforms import coupling_motion, orient, task_tangent_from_couplings
+from .transforms import coupling_acceleration, coupling_velocity, orient, task_tangent_from_couplings
 
 #: Domain margins at or below this value count as outside the domain.
 DOMAIN_TOLERANCE = 1e-12
@@ -240,15 +240,21 @@ class CobotKinematics:
 
         Positive when CVT i moves along +t_i(phi_i); in coupling units per second.
         """
-        J = np.array(self._coupling_jacobians(R, self.parameters))
-        tangents = self.coupling_tangents(phi)
-        return np.einsum("ia,iaj,j->i", tangents, J, T) * s_dot
+        J = self._coupling_jacobians(R, self.parameters)
+        T = T.tolist()
+        speeds = []
+        for cvt, angle, J_i in zip(self.cvts, phi, J):
+            t1, t2 = cvt.unit_tangent(angle)
+            v1, v2 = coupling_velocity(J_i, T)
+            speeds.append((t1 * v1 + t2 * v2) * s_dot)
+        return np.array(speeds)
 
     def steering_rates(self, R, T, kN, s_dot, phi):
         """Steering rates phi_dot_i (rad/s) that realise the curvature kappa N.
 
         For each CVT: the coupling curve's derivatives r_i' = J_i T and
-        r_i'' = h_i + J_i kappa N (eqs. 16-18, :func:`~cobotfmi.core.transforms.coupling_motion`),
+        r_i'' = h_i + J_i kappa N (eqs. 16-18,
+        :func:`~cobotfmi.core.transforms.coupling_velocity`, ``coupling_acceleration``),
         its signed curvature kappa_i (eq. 19, :func:`~cobotfmi.core.geometry.signed_curvature`),
         the coupling speed u_i = t_i(phi_i)^T J_i T s_dot and the steering rate
         phi_dot_i = u_i kappa_i / (d beta_i / d phi_i) (eqs. 22, 26 corrected,
@@ -276,11 +282,11 @@ class CobotKinematics:
         T, kN = T.tolist(), kN.tolist()
         rates = np.zeros(self.cvt_count)
         for i, (cvt, angle, J_i, h_i) in enumerate(zip(self.cvts, phi, J, H)):
-            velocity, acceleration = coupling_motion(J_i, h_i, T, kN)
+            velocity = coupling_velocity(J_i, T)
             ratio = math.hypot(*velocity)                     # |J_i T| = d s_i / d s
             if ratio < 1e-12:
                 continue
-            kappa = signed_curvature(velocity, acceleration, ratio)
+            kappa = signed_curvature(velocity, coupling_acceleration(J_i, h_i, kN), ratio)
             t1, t2 = cvt._tangent(angle)                      # direction set by phi_i
             sense = 1.0 if t1 * velocity[0] + t2 * velocity[1] >= 0.0 else -1.0
             rates[i] = cvt.steering_rate(angle, sense * ratio * s_dot, sense * kappa)

@@ -39,6 +39,9 @@ class Path:
     #: Total length (inf for unbounded paths).
     length = math.inf
     closed = False
+    #: True when :meth:`closest` needs the previous answer as a guess to pick the right
+    #: one of several local minima (the turns of a helix).
+    closest_needs_guess = False
 
     def point(self, s):
         """R_p, T_p and kappa_p N_p at path length ``s`` (a :class:`PathPoint`)."""
@@ -151,6 +154,8 @@ class Helix(Path):
     rise_per_radian : float
         b (task units per radian of sigma); the pitch per turn is 2 pi b.
     """
+
+    closest_needs_guess = True
 
     def __init__(self, center, radius, rise_per_radian, axis1=None, axis2=None, axis3=None):
         self.center = as_finite_vector(center, "helix centre")

@@ -6,8 +6,8 @@ its derivative; T_J, kN_J (N,) in joint space; D_i (2, N) = dM_i/dq (eq. 14);
 J_i (2, n) = D_i J (eq. 16) and dJ_i (2, n, n); t_i, kn_i (2,) in coupling space.
 
 What the running cobot calls (:mod:`cobotfmi.core.kinematics`):
-:func:`coupling_motion` and :func:`~cobotfmi.core.geometry.signed_curvature`
-(eqs. 17-19), :func:`constraint_matrix`, :func:`task_tangent_from_couplings` and
+:func:`coupling_velocity`, :func:`coupling_acceleration` and
+:func:`~cobotfmi.core.geometry.signed_curvature` (eqs. 16-19), :func:`constraint_matrix`, :func:`task_tangent_from_couplings` and
 :func:`null_vector` with its scalar specialisations (eqs. 27-31), :func:`orient`.
 These take the generated maps' nested tuples (or arrays) and work in Python scalars,
 which is faster than numpy for vectors of two or three elements. The joint-space
@@ -101,46 +101,44 @@ def coupling_curvature_from_joint(D_i, T_J, kN_J, dD_i=None):
 
 # -- the direct route, C_T -> Sigma_i (eqs. 16-19), in scalars ----------------------
 
-def coupling_motion(J_i, h_i, T, kN):
-    """First and second derivative of the coupling curve r_i(s) = M_i(L(R(s))).
-
-    r_i' = J_i T, whose direction is t_i and whose length is ds_i/ds (eq. 17), and
-    r_i'' = h_i + J_i kappa N, the bracket of eq. (18), with J_i = D_i J (eq. 16) and
-    h_i = T^T (dJ_i/dR) T (eq. 10). The signed curvature of eq. (19) follows with
-    :func:`~cobotfmi.core.geometry.signed_curvature`; the projection of eq. (18)
-    drops out of it.
+def coupling_velocity(J_i, T):
+    """r_i' = J_i T = dr_i/ds, the coupling curve's velocity per unit task-space path
+    length (eqs. 16, 17): its direction is t_i of eq. (17), its length the speed
+    ratio |J_i T| = ds_i/ds.
 
     Parameters
     ----------
     J_i : pair of sequences of n floats
         The rows of the coupling Jacobian J_i.
-    h_i : pair of floats
-        The second-order term (generated ``coupling_second_terms``).
-    T, kN : sequences of n floats
-        Unit tangent and curvature vector in task space (lists are fastest).
+    T : sequence of n floats
+        Unit tangent in task space (a list is fastest).
 
     Returns
     -------
-    velocity, acceleration : tuples of two floats
-        r_i' (coupling unit per length unit) and r_i'' (per length unit squared).
+    tuple of two floats
+        In coupling units per length unit.
+    """
+    row_x, row_y = J_i
+    return (sum(a * b for a, b in zip(row_x, T)), sum(a * b for a, b in zip(row_y, T)))
+
+
+def coupling_acceleration(J_i, h_i, kN):
+    """r_i'' = h_i + J_i kappa N = d^2 r_i/ds^2, the bracket of eq. (18).
+
+    The second derivative of the coupling curve r_i(s) = M_i(L(R(s))) for a task-space
+    curve with curvature vector kappa N, with h_i = T^T (dJ_i/dR) T (eq. 10, the
+    generated ``coupling_second_terms``). With :func:`coupling_velocity` it gives the
+    signed curvature of eq. (19) by :func:`~cobotfmi.core.geometry.signed_curvature`
+    (the projection of eq. 18 drops out of it), and the curvature vector of eq. (18)
+    by :func:`~cobotfmi.core.geometry.tangent_and_curvature`.
+
+    Returns
+    -------
+    tuple of two floats
+        In coupling units per length unit squared.
     """
     (row_x, row_y), (h_x, h_y) = J_i, h_i
-    velocity = (sum(a * b for a, b in zip(row_x, T)), sum(a * b for a, b in zip(row_y, T)))
-    acceleration = (h_x + sum(a * b for a, b in zip(row_x, kN)),
-                    h_y + sum(a * b for a, b in zip(row_y, kN)))
-    return velocity, acceleration
-
-
-def coupling_tangent(J_i, T):
-    """Tangent transformation Sigma_i <- C_T, eq. (17): t_i = J_i T / |J_i T|.
-
-    Returns
-    -------
-    t_i : ndarray, shape (2,)
-    speed_ratio : float
-        |J_i T| = ds_i / ds.
-    """
-    return _unit_and_ratio(np.asarray(J_i, dtype=float) @ T, "eq. 17", "J_i T")
+    return (h_x + sum(a * b for a, b in zip(row_x, kN)), h_y + sum(a * b for a, b in zip(row_y, kN)))
 
 
 # -- the forward route, Sigma_i -> C_T (eqs. 27-31, 33) -----------------------------
@@ -255,7 +253,7 @@ def _cofactor_null_vector(A):
         raise SingularConfigurationError(
             "the CVT constraints are dependent (cofactor vector Lambda = 0, eq. 31): "
             "the allowed direction is not unique")
-    return np.array(lam) / norm, 0.0, rank_margin
+    return np.array([c / norm for c in lam]), 0.0, rank_margin
 
 
 def _gram_and_adjugate(A):
@@ -342,22 +340,15 @@ def _svd_null_vector(A):
 def joint_tangent_from_couplings(tangents, transmissions):
     """Forward tangent transformation Sigma_i -> C_J, eqs. (27)-(31).
 
-    T_J = Lambda / |Lambda| for the non-redundant case (n - 1 CVTs, N = n). The sign
-    of the result is that of the cofactor vector; orient it with :func:`orient`.
+    T_J = Lambda / |Lambda| for the non-redundant case (n - 1 CVTs, N = n), by
+    :func:`null_vector`. Its sign is arbitrary; orient it with :func:`orient`.
 
     Raises
     ------
     SingularConfigurationError
         If the constraints are dependent (Lambda = 0).
     """
-    A = constraint_matrix(tangents, transmissions)
-    Lam = np.array(cofactor_vector(A))
-    norm = math.sqrt(float(Lam @ Lam))
-    if not norm > 1e-300:
-        raise SingularConfigurationError(
-            "the CVT constraints are dependent (cofactor vector Lambda = 0, eq. 31): "
-            "the allowed direction is not unique")
-    return Lam / norm
+    return null_vector(constraint_matrix(tangents, transmissions))[0]
 
 
 def task_tangent_from_joint(J, T_J):
