@@ -23,8 +23,8 @@ def test_linearizing_input_gives_y_double_prime_equal_nu(n, rng):
         kN_p -= T_p * (T_p @ kN_p)
         s_p_prime = rng.uniform(-2, 2)
         nu = rng.normal(size=n)
-        kN, s_p_ddot, margin, limited = linearizing_input(T, T_p, kN_p, s_p_prime, nu)
-        assert not limited and margin == pytest.approx(T @ T_p)
+        kN, s_p_ddot, singularity_margin, limited = linearizing_input(T, T_p, kN_p, s_p_prime, nu)
+        assert not limited and singularity_margin == pytest.approx(T @ T_p)
         assert abs(kN @ T) < 1e-12, "kappa N must be perpendicular to T"
         y_ddot = kN - s_p_ddot * T_p - s_p_prime**2 * kN_p  # eq. (34)
         np.testing.assert_allclose(y_ddot, nu, atol=1e-10)
@@ -36,19 +36,19 @@ def test_linearizing_input_gives_y_double_prime_equal_nu(n, rng):
         np.testing.assert_allclose(kN, U - T * (T @ U), atol=1e-9)
 
 
-@pytest.mark.parametrize("margin", [0.01, -0.01, 0.0], ids=["just-positive", "just-negative", "zero"])
-def test_singularity_is_detected_and_the_command_bounded(margin):
+@pytest.mark.parametrize("singularity_margin", [0.01, -0.01, 0.0], ids=["just-positive", "just-negative", "zero"])
+def test_singularity_is_detected_and_the_command_bounded(singularity_margin):
     """Below the threshold |T . T_p| is replaced by the threshold with the sign of
     T . T_p: s_p'' = -(T . w) / (sign(c) threshold), and kappa N follows eq. (37)."""
     threshold = 0.05
     T = np.array([1.0, 0.0])
-    T_p = np.array([margin, math.sqrt(1.0 - margin**2)])
+    T_p = np.array([singularity_margin, math.sqrt(1.0 - singularity_margin**2)])
     nu = np.array([0.7, -0.4])
     kN_p = np.array([0.3, 0.0]) - T_p * (T_p @ np.array([0.3, 0.0]))
     kN, s_p_ddot, c, limited = linearizing_input(T, T_p, kN_p, 1.2, nu, threshold)
     w = nu + 1.2**2 * kN_p
-    assert limited and c == pytest.approx(margin)
-    assert s_p_ddot == pytest.approx(-(T @ w) / math.copysign(threshold, margin))
+    assert limited and c == pytest.approx(singularity_margin)
+    assert s_p_ddot == pytest.approx(-(T @ w) / math.copysign(threshold, singularity_margin))
     v = w + s_p_ddot * T_p
     np.testing.assert_allclose(kN, v - T * (T @ v), atol=1e-12)
     assert np.all(np.isfinite(kN))

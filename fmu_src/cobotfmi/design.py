@@ -39,7 +39,7 @@ import control
 import numpy as np
 from scipy.optimize import brentq
 
-from .core.controller import REPEATED_POLE_TOLERANCE, _format_pole, _format_poles, check_pole_pair
+from .core.controller import REPEATED_POLE_TOLERANCE, format_pole, format_poles, check_pole_pair
 from .core.errors import ControllerDesignError
 
 #: Relative tolerance to which the placed closed-loop poles must equal the desired
@@ -231,7 +231,7 @@ class OuterLoopDesign:
 
     def describe(self):
         """One line: poles, gains and the method."""
-        return (f"poles {_format_poles(self.poles)} 1/m per axis, k_p = {self.k_p:.6g} 1/m^2, "
+        return (f"poles {format_poles(self.poles)} 1/m per axis, k_p = {self.k_p:.6g} 1/m^2, "
                 f"k_d = {self.k_d:.6g} 1/m (python-control {self.method}, n = {self.n})")
 
 
@@ -301,7 +301,7 @@ def design_outer_loop(poles=None, damping=None, natural_rate=None, n=2, method="
     elif method == "place":
         if _is_repeated(pair):
             raise ControllerDesignError(
-                f"control.place cannot place the pole {_format_pole(pair[0])} {2 * n} times "
+                f"control.place cannot place the pole {format_pole(pair[0])} {2 * n} times "
                 f"with only rank(B) = {n} inputs (a double pole per axis); use method='acker'")
         with warnings.catch_warnings():
             # scipy's YT algorithm warns when it cannot further improve the robustness of
@@ -329,8 +329,8 @@ def design_outer_loop(poles=None, damping=None, natural_rate=None, n=2, method="
     error = float(relative_pole_errors(placed, list(pair) * n).max())
     if error > POLE_TOLERANCE:
         raise ControllerDesignError(
-            f"python-control placed the poles {_format_poles(placed)}, which miss the desired "
-            f"{_format_poles(pair)} (x {n}) by {error:.3g} (relative), more than {POLE_TOLERANCE}")
+            f"python-control placed the poles {format_poles(placed)}, which miss the desired "
+            f"{format_poles(pair)} (x {n}) by {error:.3g} (relative), more than {POLE_TOLERANCE}")
     return OuterLoopDesign(pair, n, K, k_p, k_d, axis_gain, plant, closed_loop, placed, error,
                            method)
 

@@ -90,6 +90,11 @@ class SteeringComponent:
     # -- outputs --------------------------------------------------------------------
 
     @property
+    def has_output(self):
+        """True when the outputs for the current inputs are computed already."""
+        return self._output is not None
+
+    @property
     def output(self):
         """The :class:`~cobotfmi.core.loop.SteeringOutput` for the current inputs."""
         if self._output is None:

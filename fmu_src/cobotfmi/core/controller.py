@@ -55,24 +55,26 @@ def check_pole_pair(poles):
     if unstable:
         raise ControllerDesignError(
             f"poles must lie in the open left half-plane (real part < 0, in 1/m) for the "
-            f"error to decay along the path; got {_format_poles(unstable)}")
+            f"error to decay along the path; got {format_poles(unstable)}")
     scale = max(1.0, abs(p[0]), abs(p[1]))
     if p[0].imag != 0.0 or p[1].imag != 0.0:
         if abs(p[0] - p[1].conjugate()) > REPEATED_POLE_TOLERANCE * scale or p[0].imag == 0.0:
             raise ControllerDesignError(
                 f"complex poles must come as a conjugate pair sigma +/- i omega, got "
-                f"{_format_poles(p)}")
+                f"{format_poles(p)}")
         upper = complex(0.5 * (p[0].real + p[1].real), abs(0.5 * (p[0].imag - p[1].imag)))
         return upper, upper.conjugate()
     a, b = sorted((p[0].real, p[1].real), reverse=True)
     return complex(a), complex(b)
 
 
-def _format_poles(poles):
-    return "[" + ", ".join(_format_pole(p) for p in poles) + "]"
+def format_poles(poles):
+    """Poles as text for messages, e.g. "[-2, -1+0.5j]" (1/m)."""
+    return "[" + ", ".join(format_pole(p) for p in poles) + "]"
 
 
-def _format_pole(p):
+def format_pole(p):
+    """One pole as text for messages: "-2" or "-1+0.5j"."""
     p = complex(p)
     if p.imag == 0.0:
         return f"{p.real:.6g}"

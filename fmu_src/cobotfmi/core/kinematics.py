@@ -107,9 +107,9 @@ class CobotKinematics:
                     f"[{low}, {high}]")
             values.append(value)
         values = tuple(values)
-        for margin, message in zip(self.maps.parameter_margins(values),
+        for value, message in zip(self.maps.parameter_margins(values),
                                    self.maps.PARAMETER_CONDITIONS):
-            if not margin > DOMAIN_TOLERANCE:
+            if not value > DOMAIN_TOLERANCE:
                 raise ArchitectureError(f"{self.name}: invalid parameters: {message}")
         return values
 
@@ -124,9 +124,9 @@ class CobotKinematics:
             If R is outside the domain of the kinematic maps (e.g. the jib at r = 0).
         """
         R = as_finite_vector(R, f"{self.name} configuration R", self.task_dimension)
-        for margin, message in zip(self.maps.domain_margins(R, self.parameters),
+        for value, message in zip(self.maps.domain_margins(R, self.parameters),
                                    self.maps.DOMAIN):
-            if not margin > DOMAIN_TOLERANCE:
+            if not value > DOMAIN_TOLERANCE:
                 raise SingularConfigurationError(
                     f"{self.name}: configuration R = {R.tolist()} is singular: {message}")
         return R

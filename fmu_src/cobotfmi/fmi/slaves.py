@@ -348,7 +348,7 @@ class ControllerSlave(_ArchitectureSlave):
         if self.component is None or self.error_message is not None:
             return self._placeholder()
         c = self.component
-        if c._output is None:
+        if not c.has_output:
             try:
                 # A master that reads outputs after a step without setting inputs first
                 # (Jacobi stepping) gets them for the predicted state at the new time.
@@ -358,7 +358,7 @@ class ControllerSlave(_ArchitectureSlave):
             except CobotValueError as error:
                 self.report_error(f"{type(self).__name__}: {error}")
                 return self._placeholder()
-        return c._output
+        return c.output
 
     def _rate(self, i):
         out = self._out()
@@ -370,7 +370,8 @@ class ControllerSlave(_ArchitectureSlave):
         if self._NO_OUTPUT is None:
             from types import SimpleNamespace
             n, p = self.MAPS.TASK_DIMENSION, len(self.MAPS.CVTS)
-            command = SimpleNamespace(R_p=np.zeros(n), dR=np.zeros(n), margin=1.0, limited=False)
+            command = SimpleNamespace(R_p=np.zeros(n), dR=np.zeros(n), singularity_margin=1.0,
+                                      limited=False)
             type(self)._NO_OUTPUT = SimpleNamespace(steering_rates=np.zeros(p), T=np.zeros(n),
                                                      command=command, rate_limited=False)
         return self._NO_OUTPUT
