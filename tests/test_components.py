@@ -58,3 +58,20 @@ def test_jacobi_with_prediction_is_as_accurate_as_gauss_seidel(reference):
 def test_jacobi_without_prediction_lags_a_step_and_misses_the_bound(reference):
     scenario, ref = reference
     assert deviation(co_simulate(scenario, 0.001, "jacobi", predict=False), ref) > 5e-3
+
+
+def test_inputs_changed_in_place_recompute_the_outputs():
+    """The FMU adapter writes single inputs into the arrays it set; after
+    inputs_changed() the outputs are those of freshly set inputs."""
+    controller, plant, operator = SCENARIOS["jib-circle"].build().components()
+    R = plant.R.copy()
+    controller.set_inputs(R, plant.phi.copy(), operator.speed)
+    first = controller.output.steering_rates.copy()
+    assert controller.has_output
+    R[0] += 0.05
+    controller.inputs_changed()
+    assert not controller.has_output
+    moved = controller.output.steering_rates
+    controller.set_inputs(R.copy(), plant.phi.copy(), operator.speed)
+    np.testing.assert_array_equal(moved, controller.output.steering_rates)
+    assert not np.array_equal(moved, first)
