@@ -7,8 +7,9 @@ J_i (2, n) = D_i J (eq. 16) and dJ_i (2, n, n); t_i, kn_i (2,) in coupling space
 
 What the running cobot calls (:mod:`cobotfmi.core.kinematics`):
 :func:`coupling_velocity`, :func:`coupling_acceleration` and
-:func:`~cobotfmi.core.geometry.signed_curvature` (eqs. 16-19), :func:`constraint_matrix`, :func:`task_tangent_from_couplings` and
-:func:`null_vector` with its scalar specialisations (eqs. 27-31), :func:`orient`.
+:func:`~cobotfmi.core.geometry.signed_curvature` (eqs. 16-19); :func:`constraint_matrix`,
+:func:`task_tangent_from_couplings` and :func:`null_vector` with its scalar
+specialisations (eqs. 27-31); :func:`orient`.
 These take the generated maps' nested tuples (or arrays) and work in Python scalars,
 which is faster than numpy for vectors of two or three elements. The joint-space
 route (eqs. 7, 9, 14, 15, 33) is the paper's way to the same results; the tests
