@@ -156,8 +156,10 @@ class SteeringComponent:
     # -- state ------------------------------------------------------------------------
 
     def get_state(self):
+        """The whole state as a dictionary (serialised with the FMU state; the key
+        ``s_p_prime`` is the FMU variable that holds ``progress_ratio``)."""
         return {"R": self.R.copy(), "phi": self.phi.copy(), "s_dot": self.s_dot, "s_p": self.s_p,
-                "progress_ratio": self.progress_ratio,
+                "s_p_prime": self.progress_ratio,
                 "T_reference": None if self.T_reference is None else self.T_reference.copy(),
                 "closest_s": self._closest_s,
                 "prediction": None if self._prediction is None else dict(self._prediction)}
@@ -167,7 +169,7 @@ class SteeringComponent:
         self.phi = np.array(state["phi"], dtype=float)
         self.s_dot = float(state["s_dot"])
         self.s_p = state["s_p"]
-        self.progress_ratio = state["progress_ratio"]
+        self.progress_ratio = state["s_p_prime"]
         T = state["T_reference"]
         self.T_reference = None if T is None else np.array(T, dtype=float)
         self._closest_s = state["closest_s"]
