@@ -137,4 +137,4 @@ def signed_curvature(velocity, acceleration, speed=None):
     """
     if speed is None:
         speed = math.hypot(velocity[0], velocity[1])
-    return cross2(velocity, acceleration) / speed**3
+    return (velocity[0] * acceleration[1] - velocity[1] * acceleration[0]) / speed**3  # X x X'

@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from .cvt import TangentMapCVT, TetrahedralCVT, Wheel
-from .errors import ArchitectureError, SingularConfigurationError
+from .errors import ArchitectureError, CobotValueError, SingularConfigurationError
 from .geometry import as_finite_vector, check_unit_tangent, signed_curvature
 from .transforms import coupling_acceleration, coupling_velocity, orient, task_tangent_from_couplings
 
@@ -123,7 +123,10 @@ class CobotKinematics:
         SingularConfigurationError
             If R is outside the domain of the kinematic maps (e.g. the jib at r = 0).
         """
-        R = as_finite_vector(R, f"{self.name} configuration R", self.task_dimension)
+        try:
+            R = as_finite_vector(R, "configuration R", self.task_dimension)
+        except CobotValueError as error:
+            raise CobotValueError(f"{self.name} {error}") from None
         for value, message in zip(self.maps.domain_margins(R, self.parameters),
                                    self.maps.DOMAIN):
             if not value > DOMAIN_TOLERANCE:
@@ -214,7 +217,7 @@ class CobotKinematics:
     def _first_cvt_forward(t_1, J_1):
         """J_1^T t_1: T agrees with it when the first CVT rolls forward (u_1 > 0)."""
         t1, t2 = t_1
-        return np.array([t1 * gx + t2 * gy for gx, gy in zip(*J_1)])
+        return [t1 * gx + t2 * gy for gx, gy in zip(*J_1)]
 
     def steering_angles(self, R, T, near=None):
         """Steering angles phi_i (rad) whose CVTs all roll forward along T.

@@ -207,7 +207,7 @@ def null_vector(A):
 
     Returns
     -------
-    T : ndarray, shape (n,)
+    T : list of n floats
         The unit null vector; its sign is arbitrary (see :func:`orient`).
     disagreement : float
         The smallest singular value of A when p >= n (zero when the CVTs agree on
@@ -254,7 +254,7 @@ def _cofactor_null_vector(A):
         raise SingularConfigurationError(
             "the CVT constraints are dependent (cofactor vector Lambda = 0, eq. 31): "
             "the allowed direction is not unique")
-    return np.array([c / norm for c in lam]), 0.0, rank_margin
+    return [c / norm for c in lam], 0.0, rank_margin
 
 
 def _gram_and_adjugate(A):
@@ -313,7 +313,7 @@ def _adjugate_null_vector(A):
             break
     if not change < 1e-12:
         return None
-    T = np.array(x)
+    T = x
     residual = [r[0] * T[0] + r[1] * T[1] + r[2] * T[2] for r in A]
     disagreement = math.sqrt(sum(r * r for r in residual))
     trace = S[0][0] + S[1][1] + S[2][2]
@@ -335,7 +335,7 @@ def _svd_null_vector(A):
     else:
         disagreement = 0.0
         rank_margin = float(singular_values[n - 2])
-    return Vt[n - 1], disagreement, rank_margin
+    return Vt[n - 1].tolist(), disagreement, rank_margin
 
 
 def joint_tangent_from_couplings(tangents, transmissions):
@@ -349,7 +349,7 @@ def joint_tangent_from_couplings(tangents, transmissions):
     SingularConfigurationError
         If the constraints are dependent (Lambda = 0).
     """
-    return null_vector(constraint_matrix(tangents, transmissions))[0]
+    return np.array(null_vector(constraint_matrix(tangents, transmissions))[0])
 
 
 def task_tangent_from_joint(J, T_J):
@@ -379,5 +379,20 @@ def orient(T, reference):
 
     A null vector has no sign (reading notes, item 7): the allowed direction is kept
     continuous along the motion by agreeing with the previous one.
+
+    Parameters
+    ----------
+    T, reference : sequences of n floats (lists are fastest) or ndarrays
+
+    Returns
+    -------
+    ndarray, shape (n,)
     """
-    return -T if float(T @ reference) < 0.0 else T
+    if isinstance(T, np.ndarray):
+        T = T.tolist()
+    if isinstance(reference, np.ndarray):
+        reference = reference.tolist()
+    inner = 0.0
+    for a, b in zip(T, reference):
+        inner += a * b
+    return np.array([-c for c in T] if inner < 0.0 else T)
