@@ -108,8 +108,10 @@ class SteeringLaw:
         kin = self.kinematics
         estimate = kin.task_tangent(R, phi, T_reference)
         T = estimate.T
-        sense = -1.0 if s_dot < 0.0 else 1.0
-        command = self.path_following.command(R, sense * T, s_p, sense * progress_ratio)
+        if s_dot < 0.0:  # the direction of motion is -T
+            command = self.path_following.command(R, -T, s_p, -progress_ratio)
+        else:
+            command = self.path_following.command(R, T, s_p, progress_ratio)
         rates = kin.steering_rates(R, T, command.kN, s_dot, phi)
         if kin.redundant and self.agreement_gain > 0.0:
             rates = rates + (self.agreement_gain * abs(s_dot)) * self.agreement_errors(R, T, phi)
