@@ -45,7 +45,7 @@ def main():
           f"{'speed-up':>8s}  max |C - Python| over {STEPS} steps: R, phi, s_p, rates")
     for name, scenario in LOOP_SCENARIOS.items():
         built = scenario.build()
-        n, p = built.kinematics.n, built.kinematics.p
+        n, p = built.kinematics.task_dimension, built.kinematics.cvt_count
         start = time.perf_counter()
         speeds, expected = python_loop(built, STEPS, H)
         python_step = (time.perf_counter() - start) / STEPS

@@ -33,7 +33,7 @@ def _fmu_side(scenario):
     operator = cosim.operator_parameters(scenario.operator)
     names = built.kinematics.parameter_names
     kinematics = CobotKinematics(maps, {k: controller[k] for k in names})
-    settings = mapping.controller_settings(controller, kinematics.n)
+    settings = mapping.controller_settings(controller, kinematics.task_dimension)
     steering = mapping.steering_controller(kinematics, settings)
     R0, phi0 = mapping.plant_start(plant)
     return built, kinematics, steering, settings, R0, phi0, mapping.operator_model(
@@ -49,7 +49,7 @@ def test_fmu_parameters_rebuild_the_objects_of_scenario_build(name, rng):
     np.testing.assert_array_equal(phi0, built.phi0)
     assert (settings.s_p0, settings.s_p_prime0) == (scenario.s_p0, scenario.s_p_prime0)
     # the controller: same path, gains, initial state and outputs at random states
-    ours, theirs = steering.controller, built.steering.controller
+    ours, theirs = steering.path_following, built.steering.path_following
     assert ours.initial_state(R0, built.T0, settings.s_p0, settings.s_p_prime0) == (
         built.s_p0, built.s_p_prime0)
     for s in np.linspace(0.0, 3.0, 7):
@@ -74,7 +74,7 @@ def test_parameters_to_settings_to_parameters_is_the_identity(name):
     built = scenario.build()
     names = built.kinematics.parameter_names
     controller = cosim.controller_parameters(scenario, built)
-    settings = mapping.controller_settings(controller, built.kinematics.n)
+    settings = mapping.controller_settings(controller, built.kinematics.task_dimension)
     again = mapping.controller_parameters({k: controller[k] for k in names}, settings,
                                           mapping.controller_start(controller))
     assert again == controller and list(again) == list(controller)

@@ -14,7 +14,7 @@ from fmpy.validation import validate_fmu
 
 from cobotfmi.cli import main
 from cobotfmi.cobots import JIB
-from cobotfmi.core.components import PlantComponent
+from cobotfmi.core.components import CobotComponent
 from cobotfmi.fmi import plant_slave
 from cobotfmi.cosim import simulate_fmi, system_toml
 from cobotfmi.scenarios import PAPER_SCENARIOS, SCENARIOS
@@ -114,7 +114,7 @@ def paper_run(request, fmu_runs, reference_runs):
 
 def test_cosimulation_stays_within_a_millimetre_of_the_reference(paper_run):
     scenario, fmi, reference = paper_run
-    n = scenario.build().kinematics.n
+    n = scenario.build().kinematics.task_dimension
     np.testing.assert_allclose(fmi.time, reference.time, atol=1e-9)
     deviation = np.abs(fmi.vector("R") - reference.vector("R")).max()
     assert deviation < 1e-3, f"{scenario.name}: {deviation:.3g}"
@@ -207,9 +207,9 @@ def test_plant_builds_its_core_objects_once_per_initialisation(monkeypatch):
 
     def counting(*args):
         built.append(args)
-        return PlantComponent(*args)
+        return CobotComponent(*args)
 
-    monkeypatch.setattr(plant_slave, "PlantComponent", counting)
+    monkeypatch.setattr(plant_slave, "CobotComponent", counting)
     slave = _JibPlant(instance_name="plant")
     slave.set_real([_vr(slave, "R_start[1]"), _vr(slave, "R_start[2]")], [1.5, 0.5])
     slave.setup_experiment(0.0, 1.0, None)
@@ -224,9 +224,9 @@ def test_plant_rebuilds_for_a_parameter_set_in_initialisation_mode(monkeypatch):
 
     def counting(*args):
         built.append(args)
-        return PlantComponent(*args)
+        return CobotComponent(*args)
 
-    monkeypatch.setattr(plant_slave, "PlantComponent", counting)
+    monkeypatch.setattr(plant_slave, "CobotComponent", counting)
     slave = _JibPlant(instance_name="plant")
     slave.setup_experiment(0.0, 1.0, None)
     slave.enter_initialization_mode()

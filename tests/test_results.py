@@ -14,7 +14,7 @@ def test_the_reference_simulator_writes_the_schema_columns():
     scenario = SCENARIOS["jib-line"]
     built = scenario.build()
     result = simulate_reference(scenario, output_interval=1.0)
-    assert result.columns == scenario_columns(built.kinematics.n, built.kinematics.p)
+    assert result.columns == scenario_columns(built.kinematics.task_dimension, built.kinematics.cvt_count)
     assert result.columns[:4] == ["time", "R[1]", "R[2]", "phi[1]"]
 
 

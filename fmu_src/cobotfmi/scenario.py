@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .core.components import ControllerComponent, OperatorComponent, PlantComponent
+from .core.components import SteeringComponent, OperatorComponent, CobotComponent
 from .core.errors import CobotValueError
 from .core.geometry import check_unit_tangent
 from .core.parameters import ControllerSettings, operator_model, steering_controller
@@ -81,11 +81,11 @@ class Scenario:
         R0 = kinematics.check_configuration(self.R0)
         if self.phi0 is not None:
             phi0 = np.asarray(self.phi0, dtype=float)
-            if phi0.shape != (kinematics.p,) or not np.all(np.isfinite(phi0)):
+            if phi0.shape != (kinematics.cvt_count,) or not np.all(np.isfinite(phi0)):
                 raise CobotValueError(
-                    f"{self.name}: phi0 must be {kinematics.p} finite angles, got {self.phi0}")
+                    f"{self.name}: phi0 must be {kinematics.cvt_count} finite angles, got {self.phi0}")
         elif self.T0 is not None:
-            T0 = check_unit_tangent(self.T0, "T0", kinematics.n)
+            T0 = check_unit_tangent(self.T0, "T0", kinematics.task_dimension)
             phi0 = kinematics.steering_angles(R0, T0)
         else:
             raise CobotValueError(f"{self.name}: give either phi0 or T0")
@@ -93,8 +93,8 @@ class Scenario:
             raise CobotValueError(f"{self.name}: duration must be positive, got {self.duration}")
         T0 = kinematics.task_tangent(R0, phi0).T
         steering = steering_controller(kinematics, self.controller_settings())
-        s_p0, s_p_prime0 = steering.controller.initial_state(R0, T0, self.s_p0, self.s_p_prime0)
-        return BuiltScenario(self, kinematics, steering.controller.path,
+        s_p0, s_p_prime0 = steering.path_following.initial_state(R0, T0, self.s_p0, self.s_p_prime0)
+        return BuiltScenario(self, kinematics, steering.path_following.path,
                              operator_model(self.operator), steering, R0, phi0, T0, s_p0,
                              s_p_prime0)
 
@@ -125,8 +125,8 @@ class BuiltScenario:
     def components(self):
         """Controller, plant and operator co-simulation components, initialised at t = 0
         (what the FMUs wrap; for running the loop in-process without FMI)."""
-        controller = ControllerComponent(self.steering, self.s_p0, self.s_p_prime0)
-        plant = PlantComponent(self.kinematics, self.R0, self.phi0)
+        controller = SteeringComponent(self.steering, self.s_p0, self.s_p_prime0)
+        plant = CobotComponent(self.kinematics, self.R0, self.phi0)
         operator = OperatorComponent(self.operator)
         controller.set_inputs(plant.R, plant.phi, operator.speed)
         controller.initialize()

@@ -238,7 +238,7 @@ class Native:
                                                 self.message))
         return {"rates": rates, "T": T, "kN": kN, "R_p": R_p, "dR": dR, "s_p_ddot": scalars[0],
                 "margin": scalars[1], "limited": bool(scalars[2]), "rate_limited": bool(scalars[3]),
-                "disagreement": scalars[4], "s_p_prime_rate": scalars[5]}
+                "disagreement": scalars[4], "progress_ratio_rate": scalars[5]}
 
     def controller_advance(self, c, h, applied=None):
         applied = None if applied is None else array(applied, self.p)

@@ -16,10 +16,10 @@ import math
 import numpy as np
 import pytest
 
-from cobotfmi.core.components import ControllerComponent, PlantComponent
-from cobotfmi.core.controller import PathFollowingController, gains_from_poles
+from cobotfmi.core.components import SteeringComponent, CobotComponent
+from cobotfmi.core.controller import PathFollowingLaw, gains_from_poles
 from cobotfmi.core.errors import ControllerDesignError
-from cobotfmi.core.loop import SteeringController
+from cobotfmi.core.loop import SteeringLaw
 from cobotfmi.core.paths import make_path
 from cobotfmi.scenarios import SCENARIOS
 from native_core_build import NativeError, compiler, library, project_conftest
@@ -80,10 +80,10 @@ def test_bad_poles_are_reported(poles, message, tmp_path_factory):
 
 
 def python_component(kin, spec, s_p0, s_p_prime0, limit=math.inf, threshold=0.05, gain=10.0):
-    path = make_path(spec, kin.n)
-    steering = SteeringController(kin, PathFollowingController(path, singularity_threshold=threshold),
+    path = make_path(spec, kin.task_dimension)
+    steering = SteeringLaw(kin, PathFollowingLaw(path, singularity_threshold=threshold),
                                   gain, limit)
-    return ControllerComponent(steering, s_p0, s_p_prime0)
+    return SteeringComponent(steering, s_p0, s_p_prime0)
 
 
 def compare_outputs(native, c, component, what):
@@ -94,9 +94,9 @@ def compare_outputs(native, c, component, what):
     close(out["kN"], expected.command.kN, f"{what}: kappa N")
     close(out["R_p"], expected.command.R_p, f"{what}: R_p")
     close(out["dR"], expected.command.dR, f"{what}: dR")
-    close([out["s_p_ddot"], out["margin"], out["disagreement"], out["s_p_prime_rate"]],
-          [expected.command.s_p_ddot, expected.command.margin, expected.disagreement,
-           expected.s_p_prime_rate], f"{what}: scalars")
+    close([out["s_p_ddot"], out["margin"], out["disagreement"], out["progress_ratio_rate"]],
+          [expected.command.s_p_ddot, expected.command.singularity_margin, expected.disagreement,
+           expected.progress_ratio_rate], f"{what}: scalars")
     assert (out["limited"], out["rate_limited"]) == (expected.command.limited, expected.rate_limited), what
     return out
 
@@ -111,11 +111,11 @@ def test_controller_commands_agree_at_random_inputs(name, tmp_path_factory):
     ckin = native.kinematics()
     rng = np.random.default_rng(17)
     limited = {"command": 0, "rate": 0}
-    for spec in paths_for(kin.n):
+    for spec in paths_for(kin.task_dimension):
         path = native.path(spec)
         for trial in range(12):
             R = sampler(rng)
-            phi = kin.steering_angles(R, random_unit(rng, kin.n)) + rng.normal(scale=0.05, size=kin.p)
+            phi = kin.steering_angles(R, random_unit(rng, kin.task_dimension)) + rng.normal(scale=0.05, size=kin.cvt_count)
             s_dot = rng.uniform(-1.5, 1.5)
             s_p0, s_p_prime0 = rng.uniform(0.0, 3.0), rng.uniform(0.3, 1.5)
             limit = 0.8 if trial % 3 == 0 else math.inf
@@ -142,10 +142,10 @@ def test_initial_state_advance_and_jacobi_prediction_agree(name, tmp_path_factor
     native = native_for(architecture, tmp_path_factory)
     ckin = native.kinematics()
     rng = np.random.default_rng(23)
-    spec = paths_for(kin.n)[-1]
+    spec = paths_for(kin.task_dimension)[-1]
     path = native.path(spec)
     R = sampler(rng)
-    phi = kin.steering_angles(R, random_unit(rng, kin.n))
+    phi = kin.steering_angles(R, random_unit(rng, kin.task_dimension))
     component = python_component(kin, spec, None, None)
     c = native.controller(ckin, path, is_helix=spec["type"] == "helix")
     component.set_inputs(R, phi, 0.7)
@@ -174,11 +174,11 @@ def test_plant_steps_agree(name, substeps, tmp_path_factory):
     ckin = native.kinematics()
     rng = np.random.default_rng(29)
     R0 = sampler(rng)
-    phi0 = kin.steering_angles(R0, random_unit(rng, kin.n))
-    plant = PlantComponent(kin, R0, phi0, substeps)
+    phi0 = kin.steering_angles(R0, random_unit(rng, kin.task_dimension))
+    plant = CobotComponent(kin, R0, phi0, substeps)
     cplant = native.plant(ckin, R0, phi0, substeps)
     for step in range(20):
-        rates, s_dot = rng.normal(scale=0.5, size=kin.p), rng.uniform(-1.0, 1.0)
+        rates, s_dot = rng.normal(scale=0.5, size=kin.cvt_count), rng.uniform(-1.0, 1.0)
         plant.set_inputs(rates, s_dot)
         plant.advance(0.02)
         native.plant_step(cplant, rates, s_dot, 0.02)
@@ -258,7 +258,7 @@ def test_closed_loop_of_2000_steps_agrees(name, tmp_path_factory):
     initial = native.controller_state(c)
     close([initial["s_p"], initial["s_p_prime"]], [built.s_p0, built.s_p_prime0], "initial state")
     trace, _ = native.closed_loop(c, plant, speeds, h)
-    n, p = kin.n, kin.p
+    n, p = kin.task_dimension, kin.cvt_count
     columns = {"R": slice(0, n), "phi": slice(n, n + p), "s_p": slice(n + p, n + p + 1),
                "s_p_prime": slice(n + p + 1, n + p + 2), "steering rates": slice(n + p + 2, None)}
     for what, columns_of in columns.items():

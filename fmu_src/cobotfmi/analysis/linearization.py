@@ -40,8 +40,8 @@ def design_for_scenario(scenario, built=None, method="acker"):
         max |K_python-control - [k_p I, k_d I]_closed-form| / max(1, |K|) (1).
     """
     built = built or scenario.build()
-    design = design_outer_loop(poles=scenario.poles, n=built.kinematics.n, method=method)
-    controller = built.steering.controller
+    design = design_outer_loop(poles=scenario.poles, n=built.kinematics.task_dimension, method=method)
+    controller = built.steering.path_following
     closed_form = np.kron(np.array([[controller.k_p, controller.k_d]]), np.eye(design.n))
     error = float(np.abs(design.K - closed_form).max() / max(1.0, np.abs(closed_form).max()))
     if error > GAIN_TOLERANCE:

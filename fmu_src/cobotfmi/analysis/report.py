@@ -39,7 +39,7 @@ def _design_section(analysis):
     """Title, scenario, and section 1: python-control's K against gains_from_poles."""
     design, built = analysis.design, analysis.built
     name = analysis.scenario.name
-    controller = built.steering.controller
+    controller = built.steering.path_following
     return [
         f"# Outer-loop analysis: {name}",
         "",

@@ -1,6 +1,6 @@
 """The Cobot FMU's slave: the cobot plant in steering space."""
 
-from ..core.components import PlantComponent
+from ..core.components import CobotComponent
 from ..core.errors import CobotValueError
 from ..core.parameters import plant_start
 from .architecture_slave import ArchitectureSlave
@@ -78,7 +78,7 @@ class CobotPlantSlave(ArchitectureSlave):
 
     def _build(self):
         R0, phi0 = plant_start(self.values_of(("R_start", "phi_start")))
-        self.component = PlantComponent(self._kinematics(), R0, phi0, int(self.substeps))
+        self.component = CobotComponent(self._kinematics(), R0, phi0, int(self.substeps))
         self._built_revision = self.parameter_revision
         self._publish()
 
