@@ -218,7 +218,7 @@ class SimulationResult:
     def from_states(cls, built, time, states, engine):
         """Derive every output column from the ODE states [R, phi, s_p, s_p', s]."""
         kin, path, steering = built.kinematics, built.path, built.steering
-        n, p = kin.n, kin.p
+        n, p = kin.task_dimension, kin.cvt_count
         columns = scenario_columns(n, p)
         rows = np.empty((len(time), len(columns)))
         T = built.T0
@@ -227,12 +227,12 @@ class SimulationResult:
             R, phi, s_p, s_p_prime, s = y[:n], y[n:n + p], y[n + p], y[n + p + 1], y[n + p + 2]
             estimate = kin.task_tangent(R, phi, T)
             T = estimate.T
-            command = steering.controller.command(R, T, s_p, s_p_prime)
+            command = steering.path_following.command(R, T, s_p, s_p_prime)
             s_closest, distance = path.closest(R, s_closest if path.closed is False and
                                                type(path).__name__ == "Helix" else None)
             rows[k] = np.concatenate([
                 [t], R, phi, [s_p, distance, s_p_prime, s, built.operator(t)],
-                command.R_p, command.dR, T, [estimate.disagreement, command.margin]])
+                command.R_p, command.dR, T, [estimate.disagreement, command.singularity_margin]])
         units = {"time": "s", "s_p": built.kinematics.maps.LENGTH_UNIT}
         return cls(columns, rows, engine, built.scenario.name, units)
 

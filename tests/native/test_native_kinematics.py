@@ -71,7 +71,7 @@ def test_every_map_agrees_at_random_configurations(native_cobot):
     architecture, kin, native, _, sampler = native_cobot
     rng = np.random.default_rng(7)
     maps, P = kin.maps, kin.parameters
-    n, N, p = kin.n, kin.N, kin.p
+    n, N, p = kin.task_dimension, kin.joint_dimension, kin.cvt_count
     for _ in range(40):
         R = sampler(rng)
         T, _ = random_motion(rng, n)
@@ -113,15 +113,15 @@ def test_allowed_direction_agrees(native_cobot):
     for trial in range(60):
         R = sampler(rng)
         if trial % 2:
-            phi = rng.uniform(-math.pi, math.pi, kin.p)
+            phi = rng.uniform(-math.pi, math.pi, kin.cvt_count)
         else:
-            phi = kin.steering_angles(R, random_unit(rng, kin.n)) + rng.normal(scale=1e-3, size=kin.p)
-        reference = random_unit(rng, kin.n) if trial % 3 == 0 else None
+            phi = kin.steering_angles(R, random_unit(rng, kin.task_dimension)) + rng.normal(scale=1e-3, size=kin.cvt_count)
+        reference = random_unit(rng, kin.task_dimension) if trial % 3 == 0 else None
         expected = kin.task_tangent(R, phi, reference)
         T, disagreement, margin = native.task_tangent(ckin, R, phi, reference)
         close(T, expected.T, "T")
         close(disagreement, expected.disagreement, "disagreement")
-        close(margin, expected.margin, "margin")
+        close(margin, expected.rank_margin, "margin")
 
 
 def test_scooter_takes_both_routes_and_agrees(tmp_path_factory):
@@ -138,7 +138,7 @@ def test_scooter_takes_both_routes_and_agrees(tmp_path_factory):
         expected = kin.task_tangent(R, phi)
         T, disagreement, margin = native.task_tangent(ckin, R, phi)
         close(T, expected.T, "T")
-        close([disagreement, margin], [expected.disagreement, expected.margin], "singular values")
+        close([disagreement, margin], [expected.disagreement, expected.rank_margin], "singular values")
 
 
 def test_steering_angles_speeds_and_rates_agree(native_cobot):
@@ -146,11 +146,11 @@ def test_steering_angles_speeds_and_rates_agree(native_cobot):
     rng = np.random.default_rng(5)
     for _ in range(40):
         R = sampler(rng)
-        T, kN = random_motion(rng, kin.n)
-        near = rng.uniform(-4, 4, kin.p)
+        T, kN = random_motion(rng, kin.task_dimension)
+        near = rng.uniform(-4, 4, kin.cvt_count)
         close(native.steering_angles(ckin, R, T), kin.steering_angles(R, T), "phi")
         close(native.steering_angles(ckin, R, T, near), kin.steering_angles(R, T, near), "phi near")
-        phi = rng.uniform(-math.pi, math.pi, kin.p)
+        phi = rng.uniform(-math.pi, math.pi, kin.cvt_count)
         s_dot = rng.uniform(-2, 2)
         close(native.coupling_speeds(ckin, R, T, s_dot, phi), kin.coupling_speeds(R, T, s_dot, phi), "u")
         close(native.steering_rates(ckin, R, T, kN, s_dot, phi),

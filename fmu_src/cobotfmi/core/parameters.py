@@ -25,9 +25,9 @@ from typing import Mapping
 
 import numpy as np
 
-from .controller import PathFollowingController
+from .controller import PathFollowingLaw
 from .errors import CobotValueError
-from .loop import SteeringController
+from .loop import SteeringLaw
 from .operator import make_operator
 from .paths import make_path
 
@@ -263,13 +263,13 @@ def steering_controller(kinematics, settings):
 
     Returns
     -------
-    cobotfmi.core.loop.SteeringController
+    cobotfmi.core.loop.SteeringLaw
         Its ``controller.path`` is the path built from ``settings.path``.
     """
-    path = make_path(settings.path, kinematics.n)
-    controller = PathFollowingController(path, poles=settings.poles,
+    path = make_path(settings.path, kinematics.task_dimension)
+    controller = PathFollowingLaw(path, poles=settings.poles,
                                          singularity_threshold=settings.singularity_threshold)
-    return SteeringController(kinematics, controller, settings.agreement_gain,
+    return SteeringLaw(kinematics, controller, settings.agreement_gain,
                               settings.steering_rate_limit)
 
 

@@ -4,7 +4,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from ..core.components import ControllerComponent
+from ..core.components import SteeringComponent
 from ..core.errors import CobotValueError
 from ..core.parameters import (CONTROLLER_OPTIONS, PATH_PARAMETERS, controller_settings,
                                steering_controller)
@@ -143,13 +143,13 @@ class ControllerSlave(ArchitectureSlave):
         self.add_real("s_p_prime", "output", "continuous", "1",
                       "d s_p / d s_T along the signed path length of R_dot = T s_dot "
                       "(s_p' while the operator pushes forward)",
-                      getter=lambda: self._state_value("s_p_prime"), depends_on=())
+                      getter=lambda: self._state_value("progress_ratio"), depends_on=())
         self.add_real("path_distance", "output", "continuous", length,
                       "distance from R to the closest point of the path",
                       getter=self._path_distance, depends_on=R_in)
         self.add_real("singularity_margin", "output", "continuous", "1",
                       "T . T_p (det M = -T . T_p; the controller is singular at 0)",
-                      getter=lambda: float(out().command.margin), depends_on=phi_in + R_in)
+                      getter=lambda: float(out().command.singularity_margin), depends_on=phi_in + R_in)
         self.add_boolean("command_limited", "output", "discrete",
                          "true while the command is bounded near the singularity or by the "
                          "steering-rate limit", getter=self._limited, depends_on=inputs)
@@ -193,7 +193,8 @@ class ControllerSlave(ArchitectureSlave):
         """Outputs before initialisation or after an error: zeros (R_p at the start)."""
         if self._NO_OUTPUT is None:
             n, p = self.MAPS.TASK_DIMENSION, len(self.MAPS.CVTS)
-            command = SimpleNamespace(R_p=np.zeros(n), dR=np.zeros(n), margin=1.0, limited=False)
+            command = SimpleNamespace(R_p=np.zeros(n), dR=np.zeros(n), singularity_margin=1.0,
+                                      limited=False)
             type(self)._NO_OUTPUT = SimpleNamespace(steering_rates=np.zeros(p), T=np.zeros(n),
                                                      command=command, rate_limited=False)
         return self._NO_OUTPUT
@@ -220,7 +221,7 @@ class ControllerSlave(ArchitectureSlave):
         parameters = self.values_of(PATH_PARAMETERS + CONTROLLER_OPTIONS)
         settings = controller_settings(parameters, self.MAPS.TASK_DIMENSION)
         steering = steering_controller(self._kinematics(), settings)
-        component = ControllerComponent(steering, settings.s_p0, settings.s_p_prime0)
+        component = SteeringComponent(steering, settings.s_p0, settings.s_p_prime0)
         component.set_inputs(self._R, self._phi, self._s_dot)
         component.initialize()
         self.component = component
@@ -243,7 +244,7 @@ class ControllerSlave(ArchitectureSlave):
             self._was_limited = limited
             if limited:
                 self.log_warning(
-                    f"t = {current_time:.6g} s: T . T_p = {out.command.margin:.3g} is below the "
+                    f"t = {current_time:.6g} s: T . T_p = {out.command.singularity_margin:.3g} is below the "
                     f"singularity threshold {self.singularity_threshold:g}; the command is bounded")
             else:
                 self.log_info(f"t = {current_time:.6g} s: the singularity margin has recovered")
