@@ -65,12 +65,13 @@ class Scenario:
     parameters: dict = field(default_factory=dict)
     phi0: list | None = None
     T0: list | None = None
-    poles: tuple = (-2.0, -2.0)
-    s_p0: float | None = None
-    s_p_prime0: float | None = None
-    agreement_gain: float = 10.0
-    steering_rate_limit: float = math.inf
-    singularity_threshold: float = 0.05
+    # the controller's settings, with the defaults of core.parameters.ControllerSettings
+    poles: tuple = ControllerSettings.poles
+    s_p0: float | None = ControllerSettings.s_p0
+    s_p_prime0: float | None = ControllerSettings.s_p_prime0
+    agreement_gain: float = ControllerSettings.agreement_gain
+    steering_rate_limit: float = ControllerSettings.steering_rate_limit
+    singularity_threshold: float = ControllerSettings.singularity_threshold
     output_interval: float = 0.01
     description: str = ""
     figures: tuple = ("plane",)

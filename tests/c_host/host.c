@@ -3,7 +3,7 @@
  * loads FMUs: dlopen the binary of each extracted FMU, instantiate, set the
  * parameters, initialise, step, write a CSV, terminate, free, dlclose.
  *
- * It does exactly what the project's master (cobotfmi/master.py) does:
+ * It does exactly what the project's master (cobotfmi.cosim.Engine, Gauss-Seidel) does:
  *
  *   instantiate every component (visible = false, loggingOn = true);
  *   fmi2SetupExperiment(toleranceDefined = false, start, stopDefined = true, stop);

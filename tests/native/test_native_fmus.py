@@ -225,11 +225,11 @@ def test_native_fmus_stay_within_a_millimetre_of_the_reference(master_runs, nati
 @pytest.mark.skipif(__import__("importlib").util.find_spec("libcosimpy") is None, reason="no libcosimpy")
 @pytest.mark.parametrize("key", PAPER_SCENARIOS)
 def test_libcosim_runs_the_native_fmus_from_an_ssp(native_models, tmp_path, key):
-    from cobotfmi.ssp import run_ssp_libcosim, run_stepped, write_ssp
+    from cobotfmi.ssp import run_ssp, run_ssp_libcosim, write_ssp
     description = scenario_system(SCENARIOS[key], 0.001, 0.01, native_models)
     ssp = write_ssp(description, tmp_path / f"{key}-native.ssp", native_models)
     result = run_ssp_libcosim(ssp, output_interval=0.01, record=RECORDED)
-    loop = run_stepped(description, "jacobi")
+    loop = run_ssp(ssp, "jacobi", output_interval=0.01, record=RECORDED)
     assert result.columns == loop.columns and np.array_equal(result.time, loop.time)
     deviation = max(float(np.abs(result[c] - loop[c]).max()) for c in result.columns if c != "time")
     assert deviation < AGREEMENT, f"libcosim differs from the Jacobi loop by {deviation:.3g}"
@@ -319,7 +319,7 @@ def test_the_probe_finds_libpython_outside_the_namespace(c_host):
 
 @pytest.mark.parametrize("key", ["jib-line", "scooter-helix", "unicycle-spline"])
 def test_c_host_runs_the_native_fmus_where_no_libpython_can_be_found(native_models, c_host, tmp_path, key):
-    from cobotfmi.master import run_system
+    from cobotfmi.cosim import run_system
     from test_c_host import host_configuration
     host, probe = c_host
     description = scenario_system(SCENARIOS[key], 0.001, None, native_models)

@@ -1,5 +1,5 @@
 """The native Operator role model (runtime/model_operator.c over cobot_operator.c)
-against the pythonfmu slave fmi/slaves.py OperatorSlave: the same s_dot(t) at every
+against the pythonfmu slave fmi/operator_slave.py OperatorSlave: the same s_dot(t) at every
 communication point (bit for bit), the same parameter errors (messages naming the
 parameter), and the FMU state round trip."""
 
@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from cobotfmi.fmi.slaves import OperatorSlave
+from cobotfmi.fmi.operator_slave import OperatorSlave
 from native_paths_build import OPERATOR_REALS, OPERATOR_STRINGS, compile_library, declare
 
 MODEL_OK, MODEL_ERROR = 0, 3

@@ -1,15 +1,17 @@
-"""The native number/point list parser (runtime/cobot_parse.c) against fmi/slaves.py
+"""The native number/point list parser (runtime/cobot_parse.c) against core/parameters.py
 parse_numbers / parse_points: same values (bit for bit), same rejections, same
 messages; and Python-style formatting of numbers and strings for messages."""
 
 import ctypes
 import math
+import shutil
 import struct
+import subprocess
 
 import pytest
 
 from cobotfmi.core.errors import CobotValueError
-from cobotfmi.fmi.slaves import parse_numbers, parse_points
+from cobotfmi.core.parameters import parse_numbers, parse_points
 from native_paths_build import compile_library, declare
 
 
@@ -117,20 +119,32 @@ def test_points_rejected_with_python_message(lib, text, dimension):
     assert message == str(raised.value)
 
 
-def test_parsing_does_not_depend_on_the_c_locale(lib):
-    """With a locale whose decimal point is ',' a plain strtod would stop at '.'."""
+def _comma_locale(tmp_path, monkeypatch):
+    """Switch LC_NUMERIC to a locale whose decimal point is ','; compile one with
+    localedef into tmp_path (LOCPATH) when none is installed."""
     import locale
-    previous = locale.setlocale(locale.LC_NUMERIC)
-    try:
-        for name in ("de_DE.UTF-8", "de_DE.utf8", "fr_FR.UTF-8", "nl_NL.UTF-8", "ru_RU.UTF-8"):
+    names = ("de_DE.UTF-8", "de_DE.utf8", "fr_FR.UTF-8", "nl_NL.UTF-8", "ru_RU.UTF-8")
+    for attempt in range(2):
+        for name in names:
             try:
                 locale.setlocale(locale.LC_NUMERIC, name)
             except locale.Error:
                 continue
             if locale.localeconv()["decimal_point"] == ",":
-                break
-        else:
-            pytest.skip("no locale with a ',' decimal point is installed (locale -a)")
+                return
+        if attempt == 0 and shutil.which("localedef"):
+            subprocess.run(["localedef", "-i", "de_DE", "-f", "UTF-8", str(tmp_path / "de_DE.UTF-8")],
+                           capture_output=True, check=False)
+            monkeypatch.setenv("LOCPATH", str(tmp_path))
+    pytest.skip("no locale with a ',' decimal point is installed, and localedef could not make one")
+
+
+def test_parsing_does_not_depend_on_the_c_locale(lib, tmp_path, monkeypatch):
+    """With a locale whose decimal point is ',' a plain strtod would stop at '.'."""
+    import locale
+    previous = locale.setlocale(locale.LC_NUMERIC)
+    try:
+        _comma_locale(tmp_path, monkeypatch)
         status, values, _ = _native_numbers(lib, "1.5 2.25e-1")
         assert status == 0 and values == [1.5, 0.225]
         buffer = ctypes.create_string_buffer(64)

@@ -15,6 +15,8 @@ from pathlib import Path
 
 import pytest
 
+from cobotfmi.cosim import Engine, SimulationError
+
 import test_fmu_state as python_state
 from native_fmi_support import native_models  # noqa: F401  (session fixture)
 from native_fmi_support import ERROR, OK, drive, errors_in
@@ -28,7 +30,7 @@ from test_fmu_state import (FMU_NAMES, description, rows_after, run,  # noqa: F4
                             test_scenarios_run_one_after_another_do_not_interfere,
                             test_serialize_deserialize_round_trip_repeats_the_same_steps,
                             test_state_restored_into_other_instances_continues_identically,
-                            test_stepped_system_reproduces_the_project_master)
+                            test_stepping_one_step_at_a_time_reproduces_one_run)
 
 assert python_state.FMU_NAMES == FMU_NAMES
 
@@ -43,20 +45,18 @@ def test_restoring_a_state_saved_before_an_error_clears_the_error(fmus):
     """An invalid parameter put the controller into the error phase; the state saved
     by another system's controller before brings it back, and the run goes on."""
     import numpy as np
-    from cobotfmi.ssp import SteppedSystem
-    from cobotfmi.ssp import FmuCallError
     system_description = description(fmus, "jib-line", 1.0)
-    with SteppedSystem(system_description, instance_prefix="good.") as good:
-        good.start_run().step(100)
+    with Engine(system_description, instance_prefix="good.") as good:
+        good.initialize().step(100)
         state = good.get_state()
         serialized = good.serialize_state(state)
         good.free_state(state)
         expected = rows_after(good, 50)
-    with SteppedSystem(system_description, instance_prefix="bad.") as bad:
+    with Engine(system_description, instance_prefix="bad.") as bad:
         bad.instantiate()
-        controller = bad.instances["controller"]
-        controller.fmu.setString([controller.variables["path_type"].valueReference], ["ellipse"])
-        with pytest.raises(FmuCallError) as raised:
+        controller = bad.instance("controller")
+        controller.fmu.setString([controller.component.variables["path_type"].valueReference], ["ellipse"])
+        with pytest.raises(SimulationError) as raised:
             bad.initialize()
         assert raised.value.status == ERROR
         restored = bad.deserialize_state(serialized)

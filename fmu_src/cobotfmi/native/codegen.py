@@ -19,6 +19,7 @@ from sympy.printing.c import C99CodePrinter
 
 from ..architecture import SymbolicCVT, _Generator
 from ..core.cvt import TetrahedralCVT, Wheel
+from .c_literals import c_double, c_string
 
 #: CVT kinds, as ``COBOT_CVT_*`` in cobot_arch.h.
 CVT_KINDS = {"wheel": 0, "tetrahedral": 1, "tangent_map": 2}
@@ -79,7 +80,7 @@ class _Printer(C99CodePrinter):
     def _print_Integer(self, expr):
         # beyond int range an integer literal would overflow; Python converts it to float
         if abs(int(expr)) >= 2**31:
-            return _c_double(float(expr))
+            return c_double(float(expr))
         return super()._print_Integer(expr)
 
     def _print_Pow(self, expr, rational=False):
@@ -89,29 +90,6 @@ class _Printer(C99CodePrinter):
         if expr.exp == -sp.S.Half:
             return f"1.0/sqrt({self._print(expr.base)})"
         return super()._print_Pow(expr)
-
-
-def _c_string(text):
-    """A C string literal for ``text`` (UTF-8, escaped)."""
-    out = []
-    for byte in str(text).encode("utf-8"):
-        c = chr(byte)
-        if c in '"\\':
-            out.append("\\" + c)
-        elif 32 <= byte < 127:
-            out.append(c)
-        else:
-            out.append(f"\\{byte:03o}")
-    return '"' + "".join(out) + '"'
-
-
-def _c_double(value):
-    """A C double literal that parses to exactly ``value``."""
-    value = float(value)
-    if not math.isfinite(value):
-        raise ValueError(f"cannot print the non-finite constant {value} as C")
-    text = repr(value)
-    return text if any(c in text for c in ".en") else text + ".0"
 
 
 class _CGenerator(_Generator):
@@ -152,35 +130,10 @@ class _CGenerator(_Generator):
         for symbol, value in replacements:
             body.append(f"    const double {self.c_printer.doprint(symbol)} = {self.c_printer.doprint(value)};")
         for k, e in enumerate(reduced):
-            value = _c_double(float(e)) if e.is_number else self.c_printer.doprint(e)
+            value = c_double(float(e)) if e.is_number else self.c_printer.doprint(e)
             body.append(f"    out[{k}] = {value};")
         body.append("}")
         return "\n".join(body) + "\n"
-
-    def _derivation(self):
-        """The expressions of every map, exactly as :meth:`_Generator.source` derives them."""
-        a = self.a
-        n, N, p = len(a.task), len(a.joint_symbols), len(a.couplings)
-        R, T, q = self.R, self.T, self.q
-        subs_RP = {**self.to_R, **self.to_P}
-        L = [e.subs(subs_RP) for e in a.joint_expressions()]
-        J = [[sp.diff(L[i], R[j]) for j in range(n)] for i in range(N)]
-        dJ = [[[sp.diff(J[i][j], R[k]) for k in range(n)] for j in range(n)] for i in range(N)]
-        M_q = [[e.subs({**self.to_q, **self.to_P}) for e in pair]
-               for pair in a.coupling_expressions_in_joints()]
-        D = [[[sp.diff(M_q[i][r], q[c]) for c in range(N)] for r in range(2)] for i in range(p)]
-        dD = [[[[sp.diff(D[i][r][c], q[k]) for k in range(N)] for c in range(N)] for r in range(2)]
-              for i in range(p)]
-        r = [[e.subs(subs_RP) for e in pair] for pair in a.coupling_expressions()]
-        Ji = [[[sp.diff(r[i][c], R[j]) for j in range(n)] for c in range(2)] for i in range(p)]
-        Hi = [[[[sp.diff(Ji[i][c][j], R[k]) for k in range(n)] for j in range(n)]
-               for c in range(2)] for i in range(p)]
-        h = [[sum(Hi[i][c][j][k] * T[j] * T[k] for j in range(n) for k in range(n))
-              for c in range(2)] for i in range(p)]
-        domain = [sp.sympify(e).subs(subs_RP) for e, _ in a.domain] or [sp.Integer(1)]
-        conditions = [sp.sympify(e).subs(self.to_P) for e, _ in a.parameter_conditions] or [sp.Integer(1)]
-        return dict(L=L, J=J, dJ=dJ, D=D, dD=dD, r=r, Ji=Ji, Hi=Hi, h=h, domain=domain,
-                    conditions=conditions)
 
     def _cvt_functions(self):
         """Tangent maps of the symbolic CVTs and the dispatchers over all CVTs."""
@@ -224,8 +177,8 @@ class _CGenerator(_Generator):
 
         params = a.parameters
         return [
-            f"const char cobot_arch_name[] = {_c_string(a.name)};",
-            f"const char cobot_arch_length_unit[] = {_c_string(a.length_unit)};",
+            f"const char cobot_arch_name[] = {c_string(a.name)};",
+            f"const char cobot_arch_length_unit[] = {c_string(a.length_unit)};",
             f"const int cobot_arch_task_dimension = {n};",
             f"const int cobot_arch_joint_dimension = {N};",
             f"const int cobot_arch_cvt_count = {p};",
@@ -234,32 +187,32 @@ class _CGenerator(_Generator):
             f"const int cobot_arch_parameter_condition_count = {condition_count};",
             "/* every table has one trailing entry so that none is empty */",
             array("int", "cobot_arch_cvt_kinds", [str(CVT_KINDS[k]) for k, _, _ in kinds], "-1"),
-            array("char *const", "cobot_arch_cvt_names", [_c_string(x) for _, x, _ in kinds], "0"),
+            array("char *const", "cobot_arch_cvt_names", [c_string(x) for _, x, _ in kinds], "0"),
             array("char *const", "cobot_arch_cvt_coupling_units",
-                  [_c_string(u) for _, _, u in kinds], "0"),
+                  [c_string(u) for _, _, u in kinds], "0"),
             array("char *const", "cobot_arch_parameter_names",
-                  [_c_string(str(x.symbol)) for x in params], "0"),
-            array("char *const", "cobot_arch_parameter_units", [_c_string(x.unit) for x in params], "0"),
+                  [c_string(str(x.symbol)) for x in params], "0"),
+            array("char *const", "cobot_arch_parameter_units", [c_string(x.unit) for x in params], "0"),
             array("double", "cobot_arch_parameter_defaults",
-                  [_c_double(x.default) for x in params], "0.0"),
+                  [c_double(x.default) for x in params], "0.0"),
             array("int", "cobot_arch_parameter_has_minimum",
                   ["1" if x.minimum is not None else "0" for x in params], "0"),
             array("double", "cobot_arch_parameter_minimum",
-                  [_c_double(x.minimum) if x.minimum is not None else "0.0" for x in params], "0.0"),
+                  [c_double(x.minimum) if x.minimum is not None else "0.0" for x in params], "0.0"),
             array("int", "cobot_arch_parameter_has_maximum",
                   ["1" if x.maximum is not None else "0" for x in params], "0"),
             array("double", "cobot_arch_parameter_maximum",
-                  [_c_double(x.maximum) if x.maximum is not None else "0.0" for x in params], "0.0"),
+                  [c_double(x.maximum) if x.maximum is not None else "0.0" for x in params], "0.0"),
             array("char *const", "cobot_arch_domain_messages",
-                  [_c_string(m) for _, m in a.domain] or [_c_string("always")], "0"),
+                  [c_string(m) for _, m in a.domain] or [c_string("always")], "0"),
             array("char *const", "cobot_arch_parameter_condition_messages",
-                  [_c_string(m) for _, m in a.parameter_conditions] or [_c_string("always")], "0"),
+                  [c_string(m) for _, m in a.parameter_conditions] or [c_string("always")], "0"),
             "",
         ]
 
     def c_source(self):
         a = self.a
-        d = self._derivation()
+        d = self._derivatives()
         R, T, q, P = self.R, self.T, self.q, self.P
         args_P = ("p", P if a.parameters else ())
         args_R = [("R", R), args_P]

@@ -4,7 +4,7 @@ The variables of a native FMU (names, value references, types, units, causalitie
 variabilities, initial, start, min/max, descriptions), its UnitDefinitions,
 LogCategories, ModelStructure and DefaultExperiment are those of the pythonfmu FMU of
 the same role and architecture: :func:`pythonfmu_description` instantiates the slave
-class of :mod:`cobotfmi.fmi.slaves` in this process, exactly as the generated slave
+class of :mod:`cobotfmi.fmi` (plant_slave, controller_slave, operator_slave) in this process, exactly as the generated slave
 script of :mod:`cobotfmi.fmi.build` declares it, and takes its ``to_xml()``.
 :func:`native_description` changes only what must differ (GUID, generation tool and
 date, ``needsExecutionTool="false"``, ``canBeInstantiatedOnlyOncePerProcess="false"``,
@@ -18,20 +18,24 @@ Build time only (imports pythonfmu through the slaves).
 from __future__ import annotations
 
 import datetime
-import math
 import re
 from dataclasses import dataclass
 from typing import Optional
 from xml.etree import ElementTree as ET
 
+from ..fmi.controller_slave import ControllerSlave
+from ..fmi.operator_slave import OperatorSlave
+from ..fmi.plant_slave import CobotPlantSlave
+from .c_literals import c_double, c_string
+
 __all__ = ["ROLES", "Variable", "slave_class", "pythonfmu_description", "variables_of",
            "native_description", "config_header", "variables_header", "c_name"]
 
-#: role -> (slave class in cobotfmi.fmi.slaves, model identifier suffix, title)
+#: role -> (pythonfmu slave class, model identifier suffix, title)
 ROLES = {
-    "cobot": ("CobotPlantSlave", "Cobot", "cobot plant"),
-    "controller": ("ControllerSlave", "Controller", "path-following controller"),
-    "operator": ("OperatorSlave", "", "human operator model"),
+    "cobot": (CobotPlantSlave, "Cobot", "cobot plant"),
+    "controller": (ControllerSlave, "Controller", "path-following controller"),
+    "operator": (OperatorSlave, "", "human operator model"),
 }
 
 GENERATION_TOOL = "cobotfmi native (C99, libc and libm only)"
@@ -77,9 +81,7 @@ def slave_class(role, architecture=None):
     The same class :mod:`cobotfmi.fmi.build` writes into its slave script: its name is
     the model identifier and its docstring gives the modelDescription's description.
     """
-    from ..fmi import slaves
-    base_name, _, title = ROLES[role]
-    base = getattr(slaves, base_name)
+    base, _, title = ROLES[role]
     name = model_identifier(role, architecture)
     if role == "operator":
         return type(name, (base,), {"__doc__": "Human operator: the path speed s_dot(t).",
@@ -179,30 +181,6 @@ def _vectors(variables):
         if match:
             vectors.setdefault(match.group(1), []).append((int(match.group(2)), v))
     return {base: [v for _, v in sorted(items)] for base, items in vectors.items()}
-
-
-def c_double(x):
-    """An exact C double literal."""
-    if math.isinf(x):
-        return "HUGE_VAL" if x > 0 else "(-HUGE_VAL)"
-    if math.isnan(x):
-        raise ValueError("NaN has no place in a variable table")
-    text = repr(float(x))
-    return text if ("." in text or "e" in text or "n" in text) else text + ".0"
-
-
-def c_string(text):
-    """A C string literal (UTF-8 bytes, escaped)."""
-    out = []
-    for byte in text.encode("utf-8"):
-        ch = chr(byte)
-        if ch in '"\\':
-            out.append("\\" + ch)
-        elif 32 <= byte < 127:
-            out.append(ch)
-        else:
-            out.append(f"\\{byte:03o}")
-    return '"' + "".join(out) + '"'
 
 
 def config_header(variables, identifier, guid, role, architecture=None):

@@ -10,16 +10,8 @@
 
 #include "cobot_parse.h"
 
-static CobotOperatorStatus fail(char *message, size_t size, const char *format, ...)
-{
-    va_list args;
-    if (size > 0) {
-        va_start(args, format);
-        vsnprintf(message, size, format, args);
-        va_end(args);
-    }
-    return COBOT_OPERATOR_INVALID;
-}
+/* Write the message and return the failure status. */
+#define fail(message, size, ...) (cobot_write_message((message), (size), __VA_ARGS__), COBOT_OPERATOR_INVALID)
 
 void cobot_operator_clear(CobotSpeedProfile *profile)
 {
@@ -77,7 +69,7 @@ CobotOperatorStatus cobot_operator_table(CobotSpeedProfile *profile,
     profile->speeds = (double *)malloc(time_count * sizeof(double));
     if (profile->times == NULL || profile->speeds == NULL) {
         cobot_operator_clear(profile);
-        fail(message, message_size, "operator: out of memory for a speed table of %lu entries",
+        cobot_write_message(message, message_size, "operator: out of memory for a speed table of %lu entries",
              (unsigned long)time_count);
         return COBOT_OPERATOR_NO_MEMORY;
     }

@@ -1,4 +1,4 @@
-/* cobot_parse.c - number and point lists in FMU string parameters, as fmi/slaves.py
+/* cobot_parse.c - number and point lists in FMU string parameters, as core/parameters.py
  * parse_numbers / parse_points read them (see cobot_parse.h). */
 #include "cobot_parse.h"
 
@@ -429,4 +429,13 @@ int cobot_repr_string(char *buffer, size_t size, const char *text)
     text_init(&b, buffer, size);
     append_repr(&b, text, strlen(text));
     return (int)b.used;
+}
+
+void cobot_write_message(char *message, size_t size, const char *format, ...)
+{
+    va_list args;
+    if (size == 0) return;
+    va_start(args, format);
+    vsnprintf(message, size, format, args);
+    va_end(args);
 }

@@ -1,5 +1,5 @@
 /* cobot_parse.h - number lists and point lists in FMU string parameters; the C mirror
- * of fmi/slaves.py parse_numbers / parse_points, plus Python-style formatting of
+ * of core/parameters.py parse_numbers / parse_points, plus Python-style formatting of
  * numbers for messages.
  *
  * Accepted syntax is that of Python's float() on each item after the text is split:
@@ -54,5 +54,9 @@ int cobot_repr_string(char *buffer, size_t size, const char *text);
 
 /* Python's repr of a list of floats, "[1.0, -2.5]", same return convention. */
 int cobot_format_double_list(char *buffer, size_t size, const double *x, size_t count);
+
+/* A printf-style message into message[size] (nothing when size is 0): how the paths
+ * and operator profiles report what was wrong before returning their failure status. */
+void cobot_write_message(char *message, size_t size, const char *format, ...);
 
 #endif

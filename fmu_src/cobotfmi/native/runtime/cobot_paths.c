@@ -50,16 +50,8 @@ static const double GAUSS_WEIGHTS[8] = {
 
 /* -- helpers ------------------------------------------------------------------------- */
 
-static CobotPathStatus fail(char *message, size_t size, const char *format, ...)
-{
-    va_list args;
-    if (size > 0) {
-        va_start(args, format);
-        vsnprintf(message, size, format, args);
-        va_end(args);
-    }
-    return COBOT_PATH_INVALID;
-}
+/* Write the message and return the failure status. */
+#define fail(message, size, ...) (cobot_write_message((message), (size), __VA_ARGS__), COBOT_PATH_INVALID)
 
 /* numpy's a @ b of 1-D float arrays (and so np.linalg.norm's x . x): numpy calls BLAS
  * ddot, whose OpenBLAS kernels on x86-64 (Haswell and later) accumulate with fused
@@ -127,7 +119,7 @@ static int check_finite(const double *v, int n, const char *name, char *message,
         if (!isfinite(v[i])) {
             char list[512];
             cobot_format_double_list(list, sizeof list, v, (size_t)n);
-            fail(message, size, "%s must be finite, got %s", name, list);
+            cobot_write_message(message, size, "%s must be finite, got %s", name, list);
             return 1;
         }
     }
@@ -247,7 +239,7 @@ static int check_radius(double radius, const char *name, char *message, size_t s
     char text[40];
     if (isfinite(radius) && radius > 0.0) return 0;
     cobot_format_double(text, sizeof text, radius);
-    fail(message, size, "%s radius must be positive and finite, got %s", name, text);
+    cobot_write_message(message, size, "%s radius must be positive and finite, got %s", name, text);
     return 1;
 }
 
@@ -439,7 +431,7 @@ static CobotPathStatus spline_second_derivatives(CobotPath *p, char *message, si
     int singular;
     if (A == NULL || rhs == NULL) {
         free(A); free(rhs);
-        fail(message, size, "spline: out of memory for %lu waypoints", (unsigned long)m);
+        cobot_write_message(message, size, "spline: out of memory for %lu waypoints", (unsigned long)m);
         return COBOT_PATH_NO_MEMORY;
     }
     if (!p->closed) A[0] = A[m * unknowns + m] = 1.0;  /* natural ends */
@@ -567,7 +559,7 @@ static CobotPathStatus spline_samples(CobotPath *p, char *message, size_t size)
     p->sample_count = (p->table_count - 1) / CLOSEST_SAMPLE_STRIDE + 1;
     p->sample_R = (double *)calloc(p->sample_count * n, sizeof(double));
     if (p->sample_R == NULL) {
-        fail(message, size, "spline: out of memory for %lu closest-point samples", (unsigned long)p->sample_count);
+        cobot_write_message(message, size, "spline: out of memory for %lu closest-point samples", (unsigned long)p->sample_count);
         return COBOT_PATH_NO_MEMORY;
     }
     for (k = 0; k < p->sample_count; k++)
@@ -594,7 +586,7 @@ static CobotPathStatus spline_create(CobotPath *p, const CobotPathSpec *spec, ch
     p->start_X = new_vector(p->n, &failed); p->start_dX = new_vector(p->n, &failed);
     p->end_X = new_vector(p->n, &failed); p->end_dX = new_vector(p->n, &failed);
     if (failed || !p->knots || !p->points || !p->second || !p->u_table || !p->s_table || !p->du_ds || !p->d2u_ds2) {
-        fail(message, size, "spline: out of memory for %lu waypoints", (unsigned long)m);
+        cobot_write_message(message, size, "spline: out of memory for %lu waypoints", (unsigned long)m);
         return COBOT_PATH_NO_MEMORY;
     }
     memcpy(p->points, spec->waypoints, m * n * sizeof(double));
@@ -760,7 +752,7 @@ CobotPathStatus cobot_path_create(const CobotPathSpec *spec, CobotPath **path, c
     if (spec->dimension < 1) return fail(message, message_size, "path dimension must be >= 1, got %d", spec->dimension);
     p = (CobotPath *)calloc(1, sizeof(CobotPath));
     if (p == NULL) {
-        fail(message, message_size, "%s path: out of memory", names[type]);
+        cobot_write_message(message, message_size, "%s path: out of memory", names[type]);
         return COBOT_PATH_NO_MEMORY;
     }
     p->type = type;
@@ -773,7 +765,7 @@ CobotPathStatus cobot_path_create(const CobotPathSpec *spec, CobotPath **path, c
     else if (type == PATH_HELIX) status = helix_create(p, spec, message, message_size);
     else status = spline_create(p, spec, message, message_size);
     if (status == COBOT_PATH_NO_MEMORY && (message_size == 0 || message[0] == '\0'))
-        fail(message, message_size, "%s path: out of memory", names[type]);
+        cobot_write_message(message, message_size, "%s path: out of memory", names[type]);
     if (status != COBOT_PATH_OK) {
         cobot_path_free(p);
         return status;

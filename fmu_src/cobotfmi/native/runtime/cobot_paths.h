@@ -23,7 +23,7 @@ typedef enum {
 } CobotPathStatus;
 
 /* The controller FMU's path parameters, as they are after parsing (the same set as
- * fmi/slaves.py ControllerSlave._path_spec builds). Vectors have `dimension` elements;
+ * core/parameters.py path_spec builds). Vectors have `dimension` elements;
  * a NULL axis means the default e_1, e_2, e_3. Fields a type does not use are ignored
  * (they may be NULL). */
 typedef struct {

@@ -1,5 +1,5 @@
 /* model_operator.c - the Operator FMU's role model (model.h), the C mirror of
- * fmi/slaves.py OperatorSlave over components.OperatorComponent.
+ * fmi/operator_slave.py OperatorSlave over components.OperatorComponent.
  *
  * The human operator gives the path speed s_dot(t) along the cobot's allowed direction
  * (eq. 2, R_dot = T s_dot). Parameters: profile ('constant', 'ramp', 'table'); speed
@@ -99,20 +99,28 @@ static CobotOperatorStatus parameter_profile(const ModelInstance *mi, CobotSpeed
     return COBOT_OPERATOR_INVALID;
 }
 
+/* parameter_profile into *profile, or MODEL_ERROR with "Operator: <what was wrong>"
+ * in the log (profile then holds nothing to free). */
+static ModelStatus logged_profile(ModelInstance *mi, CobotSpeedProfile *profile)
+{
+    char message[MESSAGE_SIZE];
+    memset(profile, 0, sizeof *profile);
+    message[0] = '\0';
+    if (parameter_profile(mi, profile, message) != COBOT_OPERATOR_OK) {
+        cobot_operator_clear(profile);
+        model_log(mi, MODEL_ERROR, "Operator: %s", message);
+        return MODEL_ERROR;
+    }
+    return MODEL_OK;
+}
+
 /* OperatorSlave._build: a new profile from the parameters; the old one is kept when
  * the parameters are bad (as Python keeps its component). Sets time and the output. */
 static ModelStatus build(ModelInstance *mi, double time)
 {
     OperatorModel *m = (OperatorModel *)mi->model;
     CobotSpeedProfile profile;
-    char message[MESSAGE_SIZE];
-    memset(&profile, 0, sizeof profile);
-    message[0] = '\0';
-    if (parameter_profile(mi, &profile, message) != COBOT_OPERATOR_OK) {
-        cobot_operator_clear(&profile);
-        model_log(mi, MODEL_ERROR, "Operator: %s", message);
-        return MODEL_ERROR;
-    }
+    if (logged_profile(mi, &profile) != MODEL_OK) return MODEL_ERROR;
     cobot_operator_clear(&m->profile);
     m->profile = profile;
     m->built = 1;
@@ -133,18 +141,11 @@ ModelStatus model_calculate_outputs(ModelInstance *mi)
 {
     OperatorModel *m = (OperatorModel *)mi->model;
     CobotSpeedProfile profile;
-    char message[MESSAGE_SIZE];
     if (m->built) {
         mi->reals[VI_operator_speed] = cobot_operator_speed(&m->profile, m->time);
         return MODEL_OK;
     }
-    memset(&profile, 0, sizeof profile);
-    message[0] = '\0';
-    if (parameter_profile(mi, &profile, message) != COBOT_OPERATOR_OK) {
-        cobot_operator_clear(&profile);
-        model_log(mi, MODEL_ERROR, "Operator: %s", message);
-        return MODEL_ERROR;
-    }
+    if (logged_profile(mi, &profile) != MODEL_OK) return MODEL_ERROR;
     mi->reals[VI_operator_speed] = cobot_operator_speed(&profile, mi->time);
     cobot_operator_clear(&profile);
     return MODEL_OK;
