@@ -18,20 +18,24 @@ Build time only (imports pythonfmu through the slaves).
 from __future__ import annotations
 
 import datetime
-import math
 import re
 from dataclasses import dataclass
 from typing import Optional
 from xml.etree import ElementTree as ET
 
+from ..fmi.controller_slave import ControllerSlave
+from ..fmi.operator_slave import OperatorSlave
+from ..fmi.plant_slave import CobotPlantSlave
+from .c_literals import c_double, c_string
+
 __all__ = ["ROLES", "Variable", "slave_class", "pythonfmu_description", "variables_of",
            "native_description", "config_header", "variables_header", "c_name"]
 
-#: role -> (slave class in cobotfmi.fmi.*_slave, model identifier suffix, title)
+#: role -> (pythonfmu slave class, model identifier suffix, title)
 ROLES = {
-    "cobot": ("CobotPlantSlave", "Cobot", "cobot plant"),
-    "controller": ("ControllerSlave", "Controller", "path-following controller"),
-    "operator": ("OperatorSlave", "", "human operator model"),
+    "cobot": (CobotPlantSlave, "Cobot", "cobot plant"),
+    "controller": (ControllerSlave, "Controller", "path-following controller"),
+    "operator": (OperatorSlave, "", "human operator model"),
 }
 
 GENERATION_TOOL = "cobotfmi native (C99, libc and libm only)"
@@ -77,13 +81,9 @@ def slave_class(role, architecture=None):
     The same class :mod:`cobotfmi.fmi.build` writes into its slave script: its name is
     the model identifier and its docstring gives the modelDescription's description.
     """
-    from ..fmi.controller_slave import ControllerSlave
-    from ..fmi.operator_slave import OperatorSlave
-    from ..fmi.plant_slave import CobotPlantSlave
-    base_name, _, title = ROLES[role]
     from ..fmi.build import DEFAULT_STEP_SIZE, default_stop_time
     from ..fmi.slavebase import DefaultExperiment
-    base = {cls.__name__: cls for cls in (CobotPlantSlave, ControllerSlave, OperatorSlave)}[base_name]
+    base, _, title = ROLES[role]
     name = model_identifier(role, architecture)
     experiment = DefaultExperiment(start_time=0.0, stop_time=default_stop_time(architecture),
                                    step_size=DEFAULT_STEP_SIZE)
@@ -186,30 +186,6 @@ def _vectors(variables):
         if match:
             vectors.setdefault(match.group(1), []).append((int(match.group(2)), v))
     return {base: [v for _, v in sorted(items)] for base, items in vectors.items()}
-
-
-def c_double(x):
-    """An exact C double literal."""
-    if math.isinf(x):
-        return "HUGE_VAL" if x > 0 else "(-HUGE_VAL)"
-    if math.isnan(x):
-        raise ValueError("NaN has no place in a variable table")
-    text = repr(float(x))
-    return text if ("." in text or "e" in text or "n" in text) else text + ".0"
-
-
-def c_string(text):
-    """A C string literal (UTF-8 bytes, escaped)."""
-    out = []
-    for byte in text.encode("utf-8"):
-        ch = chr(byte)
-        if ch in '"\\':
-            out.append("\\" + ch)
-        elif 32 <= byte < 127:
-            out.append(ch)
-        else:
-            out.append(f"\\{byte:03o}")
-    return '"' + "".join(out) + '"'
 
 
 def config_header(variables, identifier, guid, role, architecture=None):
