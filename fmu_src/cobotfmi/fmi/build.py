@@ -7,6 +7,7 @@ architecture's generated maps) under a name unique to its contents; see
 """
 
 import hashlib
+import re
 import shutil
 import subprocess
 import sys
@@ -157,7 +158,8 @@ def install_instantiate_guard(fmu, guard):
     The FMU's ``binaries/linux64/<model>.so`` becomes the guard (see
     instantiate_guard.c: it rejects an unusable fmuResourceLocation through the
     logger, as FMI 2.0 prescribes, and forwards every call), and pythonfmu's library
-    moves beside it as ``pythonfmu_export.so``.
+    moves beside it as ``pythonfmu_export.so``; ``resources/cobotfmi_guid.txt`` holds
+    the GUID the guard checks.
     """
     fmu = Path(fmu)
     with zipfile.ZipFile(fmu) as archive:
@@ -168,6 +170,8 @@ def install_instantiate_guard(fmu, guard):
         raise RuntimeError(f"{fmu.name}: expected one linux64 binary, found {libraries}")
     library = libraries[0]
     inner = f"binaries/linux64/{INNER_LIBRARY}"
+    description = next(data for info, data in entries if info.filename == "modelDescription.xml")
+    guid = re.search(rb'guid="([^"]*)"', description).group(1)
     staged = fmu.with_suffix(".guarded")
     with zipfile.ZipFile(staged, "w", zipfile.ZIP_DEFLATED) as archive:
         for info, data in entries:
@@ -176,6 +180,8 @@ def install_instantiate_guard(fmu, guard):
                 archive.write(guard, library)
             else:
                 archive.writestr(info, data)
+        # the GUID for the guard's check: a host need not unzip modelDescription.xml
+        archive.writestr("resources/cobotfmi_guid.txt", guid + b"\n")
     staged.replace(fmu)
     problems = check_model_description(fmu)
     if problems:

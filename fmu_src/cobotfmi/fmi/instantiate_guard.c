@@ -246,12 +246,22 @@ static int is_utf8(const char *s)
     return 1;
 }
 
-/* The guid attribute of <resources>/../modelDescription.xml into ``guid``; 0 if none. */
+/* The FMU's GUID into ``guid``; 0 if not found. From <resources>/cobotfmi_guid.txt
+ * (written by cobotfmi.fmi.build: hosts need not unzip modelDescription.xml, and fmpy's
+ * simulate_fmu does not), else from the guid attribute of <resources>/../modelDescription.xml. */
 static int read_guid(const char *resources, char *guid, size_t size)
 {
     char file[4200], text[16384], *start, *end;
     size_t n;
     FILE *stream;
+    snprintf(file, sizeof file, "%s/cobotfmi_guid.txt", resources);
+    if ((stream = fopen(file, "r")) != NULL) {
+        n = fread(guid, 1, size - 1, stream);
+        fclose(stream);
+        guid[n] = '\0';
+        while (n > 0 && (guid[n - 1] == '\n' || guid[n - 1] == '\r')) guid[--n] = '\0';
+        return n > 0;
+    }
     snprintf(file, sizeof file, "%s/../modelDescription.xml", resources);
     stream = fopen(file, "r");
     if (stream == NULL) return 0;
@@ -382,7 +392,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     if (functions == NULL) return NULL; /* nowhere to say why */
     problem = check_resources(fmuResourceLocation, path, sizeof path);
     if (problem == NULL && !read_guid(path, guid, sizeof guid))
-        problem = "cannot read the guid from modelDescription.xml beside fmuResourceLocation";
+        problem = "cannot read the FMU's GUID (resources/cobotfmi_guid.txt) at fmuResourceLocation";
     if (problem == NULL && (problem = check_request(instanceName, fmuType, fmuGUID, guid)) != NULL)
         detail = problem == WRONG_GUID ? (fmuGUID ? fmuGUID : "(NULL)") : "";
     if (problem == NULL && f == NULL) {

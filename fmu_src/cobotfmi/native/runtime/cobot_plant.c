@@ -4,6 +4,70 @@
 #include <math.h>
 #include <string.h>
 
+/* core/loop.py MAX_TURN_PER_SUBSTEP, MAX_TRAVEL_PER_SUBSTEP, MAX_SUBSTEPS */
+#define MAX_TURN_PER_SUBSTEP 0.01
+#define MAX_TRAVEL_PER_SUBSTEP 0.01
+#define MAX_SUBSTEPS 10000
+
+/* core/loop.py substeps_for: the Runge-Kutta substeps of a step; 0 (and *m) if refused. */
+static int substeps_for(double h, const double *rates, int p, double s_dot, int least, CobotMessage *m)
+{
+    double fastest = 0.0, needed;
+    int i;
+    if (!(h > 0.0 && isfinite(h))) {
+        cobot_fail(m, "the step h must be a positive finite time in s, got %g", h);
+        return 0;
+    }
+    for (i = 0; i < p; i++) fastest = fmax(fastest, fabs(rates[i]));
+    needed = fmax(fmax(fastest * h / MAX_TURN_PER_SUBSTEP, fabs(s_dot) * h / MAX_TRAVEL_PER_SUBSTEP),
+                  (double)least);
+    if (!(needed <= MAX_SUBSTEPS)) {
+        cobot_fail(m, "operator_speed = %g %s/s and steering rates up to %g rad/s over a step of %g s "
+                   "need %.3g Runge-Kutta substeps, more than %d; expected a step of at most %.3g s "
+                   "or slower inputs", s_dot, cobot_arch_length_unit, fastest, h, needed, MAX_SUBSTEPS,
+                   h * MAX_SUBSTEPS / needed);
+        return 0;
+    }
+    return needed > 1.0 ? (int)ceil(needed) : 1;
+}
+
+/* core/loop.py _check_chord: 1 (and *m) if the chord from a to b reaches the domain's edge. */
+static int chord_reaches_edge(const CobotKinematics *k, const double *a, const double *b, CobotMessage *m)
+{
+    double at_a[64], at_b[64], mid[64], point[COBOT_MAX_TASK], ma[64], mb[64];
+    const int n = k->n, count = cobot_arch_domain_count;
+    int i, j, iteration;
+    if (count > 64) return 0;
+#define AT(lam, out)                                                                  \
+    do {                                                                              \
+        for (j = 0; j < n; j++) point[j] = a[j] + (lam) * (b[j] - a[j]);              \
+        cobot_arch_domain_margins(point, k->parameters, out);                        \
+    } while (0)
+    AT(0.0, at_a);
+    AT(1.0, at_b);
+    AT(0.5, mid);
+    for (i = 0; i < count; i++) {
+        double low = 0.0, high = 1.0, lam;
+        const double golden = (sqrt(5.0) - 1.0) / 2.0;
+        if (!(mid[i] < fmin(at_a[i], at_b[i]))) continue;
+        for (iteration = 0; iteration < 40; iteration++) {
+            double x = high - golden * (high - low), y = low + golden * (high - low);
+            AT(x, ma);
+            AT(y, mb);
+            if (ma[i] < mb[i]) high = y;
+            else low = x;
+        }
+        lam = 0.5 * (low + high);
+        AT(lam, ma);
+        if (!(ma[i] > COBOT_DOMAIN_TOLERANCE)) {
+            return cobot_fail(m, "%s: the motion reached the edge of the domain within the step "
+                              "(margin %.3g): %s", cobot_arch_name, ma[i], cobot_arch_domain_messages[i]);
+        }
+    }
+#undef AT
+    return 0;
+}
+
 /* R + (a) k, elementwise, as numpy's R + a * k. */
 static void shifted(const double *R, double a, const double *k, int n, double *out)
 {
@@ -21,7 +85,7 @@ int cobot_integrate_motion(const CobotKinematics *k, const double *R, const doub
     const int n = k->n, p = k->p;
     const double dt = h / substeps;
     double Rc[COBOT_MAX_TASK], phic[COBOT_MAX_CVTS], Tc[COBOT_MAX_TASK];
-    double half[COBOT_MAX_CVTS], end[COBOT_MAX_CVTS], stage[COBOT_MAX_TASK];
+    double half[COBOT_MAX_CVTS], end[COBOT_MAX_CVTS], stage[COBOT_MAX_TASK], start[COBOT_MAX_TASK];
     CobotTangent k2, k3, k4, final;
     int step, j;
     memcpy(Rc, R, sizeof(double) * n);
@@ -42,11 +106,13 @@ int cobot_integrate_motion(const CobotKinematics *k, const double *R, const doub
         if (cobot_task_tangent(k, stage, half, Tc, &k3, m)) return 1;
         shifted(Rc, b, k3.T, n, stage);
         if (cobot_task_tangent(k, stage, end, Tc, &k4, m)) return 1;
+        memcpy(start, Rc, sizeof(double) * n);
         for (j = 0; j < n; j++) {   /* R + (dt s_dot / 6) (k1 + 2 k2 + 2 k3 + k4) */
             Rc[j] = Rc[j] + c * (Tc[j] + 2.0 * k2.T[j] + 2.0 * k3.T[j] + k4.T[j]);
         }
         memcpy(phic, end, sizeof(double) * p);
         if (cobot_check_configuration(k, Rc, m)) return 1;
+        if (chord_reaches_edge(k, start, Rc, m)) return 1;
         if (cobot_task_tangent(k, Rc, phic, k4.T, &final, m)) return 1;
         memcpy(Tc, final.T, sizeof(double) * n);
     }
@@ -117,8 +183,10 @@ int cobot_plant_component_advance(CobotPlantComponent *c, double h, CobotMessage
     CobotPlantState *s = &c->state;
     CobotTangent estimate;
     double R[COBOT_MAX_TASK], phi[COBOT_MAX_CVTS];
+    const int substeps = substeps_for(h, s->steering_rates, c->kinematics->p, s->s_dot, c->substeps, m);
+    if (substeps == 0) return 1;
     if (cobot_integrate_motion(c->kinematics, s->R, s->phi, s->T, s->steering_rates, s->s_dot, h,
-                               c->substeps, R, phi, &estimate, m)) {
+                               substeps, R, phi, &estimate, m)) {
         return 1;
     }
     memcpy(s->R, R, sizeof(double) * c->kinematics->n);
