@@ -3,6 +3,8 @@
 import json
 import math
 import re
+import subprocess
+import sys
 import tomllib
 import zipfile
 from pathlib import Path
@@ -79,6 +81,29 @@ def test_slave_scripts_differ_between_fmus(models):
 def _outputs(fmu):
     md = read_model_description(fmu)
     return {u.variable.name: sorted(d.name for d in u.dependencies) for u in md.outputs}
+
+
+STANDALONE_RUNS = """
+import sys
+from fmpy import simulate_fmu
+for name, start in [("JibCobot.fmu", {"steering_rate[1]": 0.3, "operator_speed": 1.0}),
+                    ("JibController.fmu", {"R[1]": 1.5, "operator_speed": 1.0}),
+                    ("Operator.fmu", {})]:
+    result = simulate_fmu(sys.argv[1] + "/" + name, stop_time=0.01, step_size=0.001,
+                          start_values=start)
+    print(name, len(result))
+"""
+
+
+def test_fmus_of_one_build_run_one_after_another_in_one_process(models):
+    """fmpy's simulate_fmu deletes each FMU's unzip directory after its run; the FMUs of a
+    build share their runtime package by name, so the next FMU must still find its slave."""
+    process = subprocess.run([sys.executable, "-c", STANDALONE_RUNS, str(models)],
+                             capture_output=True, text=True, timeout=300)
+    assert process.returncode == 0, process.stderr[-2000:]
+    words = process.stdout.split()
+    assert words[0::2] == ["JibCobot.fmu", "JibController.fmu", "Operator.fmu"]
+    assert all(int(rows) > 1 for rows in words[1::2]), process.stdout
 
 
 def test_plant_outputs_do_not_depend_directly_on_inputs(models):

@@ -91,7 +91,12 @@ def stage_runtime(directory, architectures=()):
     for sub in ("core", "fmi/slavebase", "generated"):
         (root / sub).mkdir(parents=True)
     (root / "__init__.py").write_text('"""cobotfmi runtime for FMUs (numpy only)."""\n')
-    (root / "fmi" / "__init__.py").write_text('"""FMU slaves."""\n')
+    # Every FMU of a build shares this package by name in a host process. A host may
+    # delete an FMU's unzip directory after its run (fmpy's simulate_fmu does), so
+    # the first FMU loaded imports every role's slave module, not only its own.
+    (root / "fmi" / "__init__.py").write_text(
+        '"""FMU slaves (all roles imported at once: see cobotfmi.fmi.build.stage_runtime)."""\n'
+        "from . import controller_slave, operator_slave, plant_slave  # noqa: F401\n")
     (root / "generated" / "__init__.py").write_text('"""Generated kinematic maps."""\n')
     for source in sources:
         shutil.copyfile(source, root / source.relative_to(PACKAGE))
