@@ -25,14 +25,8 @@ from native_fmi_support import native_models  # noqa: E402,F401  (session fixtur
 
 #: the cases the native FMUs (cobotfmi.native) do not pass yet, and why
 NATIVE_GAPS = {
-    "steering-rate-1e9": "the native plant keeps fixed Runge-Kutta substeps (cobot_plant.c)",
-    "operator-speed-1e6": "the native plant keeps fixed Runge-Kutta substeps (cobot_plant.c)",
-    "jib-crosses-its-axis-between-samples": "the native plant checks the domain at the substep "
-                                            "ends only (cobot_plant.c)",
     "set-string-not-utf8": "the native fmi2SetString accepts non-UTF-8 bytes (the error comes "
                            "later, from fmi2EnterInitializationMode)",
-    "operator-speed-1e300": "the native plant blames the CVT constraints (cobot_plant.c)",
-    "communication-step-independence": "the native plant keeps fixed Runge-Kutta substeps",
 }
 #: message fragments are those of the pythonfmu FMUs' front library and slaves; for the
 #: native FMUs a case asserts the statuses, values and that an error was logged
