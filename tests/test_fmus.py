@@ -64,7 +64,7 @@ def test_shipped_modules_have_names_unique_to_the_project(fmu):
         slave_module = archive.read("resources/slavemodule.txt").decode().strip()
     top_level = {n.split("/")[1].removesuffix(".py") for n in names
                  if n.startswith("resources/") and n.count("/") >= 1 and n != "resources/"}
-    top_level -= {"slavemodule.txt", "pythonfmu"}
+    top_level -= {"slavemodule.txt", "pythonfmu", "cobotfmi_guid.txt"}  # not importable
     assert slave_module in top_level
     for name in top_level:
         assert re.fullmatch(r"cobotfmi_[a-z0-9_]+_[0-9a-f]{12}", name), name

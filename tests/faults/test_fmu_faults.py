@@ -24,10 +24,7 @@ sys.path.insert(0, str(Path(__file__).parents[1] / "native"))
 from native_fmi_support import native_models  # noqa: E402,F401  (session fixture)
 
 #: the cases the native FMUs (cobotfmi.native) do not pass yet, and why
-NATIVE_GAPS = {
-    "set-string-not-utf8": "the native fmi2SetString accepts non-UTF-8 bytes (the error comes "
-                           "later, from fmi2EnterInitializationMode)",
-}
+NATIVE_GAPS: dict = {}
 #: message fragments are those of the pythonfmu FMUs' front library and slaves; for the
 #: native FMUs a case asserts the statuses, values and that an error was logged
 LOOSE = {"on": False}

@@ -257,7 +257,9 @@ def substeps_for(h, steering_rates, s_dot, least=1, length_unit="m"):
             f"{MAX_TURN_PER_SUBSTEP} rad of steering and {MAX_TRAVEL_PER_SUBSTEP} {length_unit} of "
             f"travel), more than {MAX_SUBSTEPS}; expected a step of at most "
             f"{h * MAX_SUBSTEPS / needed:.3g} s or slower inputs")
-    return max(int(math.ceil(needed)), 1)
+    # 1e-9 of slack: a step at a bound (1 m/s over 10 ms) takes the same substeps whatever
+    # the last bit of h (libcosim's h from integer nanoseconds)
+    return max(int(math.ceil(needed - 1e-9)), 1)
 
 
 def _check_chord(kinematics, start, end, iterations=40):

@@ -28,7 +28,8 @@ static int substeps_for(double h, const double *rates, int p, double s_dot, int 
                    h * MAX_SUBSTEPS / needed);
         return 0;
     }
-    return needed > 1.0 ? (int)ceil(needed) : 1;
+    needed = ceil(needed - 1e-9); /* as core/loop.py: the last bit of h does not count */
+    return needed > 1.0 ? (int)needed : 1;
 }
 
 /* core/loop.py _check_chord: 1 (and *m) if the chord from a to b reaches the domain's edge. */

@@ -649,6 +649,27 @@ fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
     return fmi2OK;
 }
 
+/* 1 if ``s`` is well-formed UTF-8 (no overlong forms, no surrogates). */
+static int is_utf8(const char *s) {
+    const unsigned char *p = (const unsigned char *)s;
+    while (*p) {
+        int extra = *p < 0x80 ? 0 : (*p & 0xE0) == 0xC0 ? 1 : (*p & 0xF0) == 0xE0 ? 2
+                  : (*p & 0xF8) == 0xF0 ? 3 : -1;
+        unsigned long code = extra == 0 ? *p : extra == 1 ? (*p & 0x1Fu) : extra == 2 ? (*p & 0x0Fu)
+                           : (*p & 0x07u);
+        if (extra < 0) return 0;
+        for (int i = 1; i <= extra; i++) {
+            if ((p[i] & 0xC0) != 0x80) return 0;
+            code = (code << 6) | (p[i] & 0x3Fu);
+        }
+        if ((extra == 1 && code < 0x80) || (extra == 2 && code < 0x800) || (extra == 3 && code < 0x10000)
+            || code > 0x10FFFF || (code >= 0xD800 && code <= 0xDFFF))
+            return 0;
+        p += extra + 1;
+    }
+    return 1;
+}
+
 fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                          const fmi2String value[]) {
     BEGIN("fmi2SetString", MASK_Set);
@@ -658,6 +679,8 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
         if (v == NULL || !settable(mi, v, "fmi2SetString")) return fmi2Error;
         if (value[i] == NULL)
             return refuse(mi, "fmi2SetString: '%s' = NULL; expected a string", v->name);
+        if (!is_utf8(value[i]))
+            return refuse(mi, "fmi2SetString: '%s' is not UTF-8; expected a UTF-8 string", v->name);
     }
     for (size_t i = 0; i < nvr; i++) {
         /* copy first: value[i] may be a string this FMU returned by fmi2GetString */
