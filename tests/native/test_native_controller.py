@@ -155,7 +155,7 @@ def test_initial_state_advance_and_jacobi_prediction_agree(name, tmp_path_factor
     for step in range(3):
         state = native.controller_state(c)
         close([state["s_p"], state["s_p_prime"], state["path_distance"]],
-              [component.s_p, component.s_p_prime, component.path_distance()], f"state {step}")
+              [component.s_p, component.progress_ratio, component.path_distance()], f"state {step}")
         out = compare_outputs(native, c, component, f"step {step}")
         held = out["rates"] * 0.9
         component.advance(0.01, held)
@@ -232,7 +232,7 @@ def python_loop(built, steps, h):
         controller.advance(h, rates)
         plant.advance(h)
         operator.advance(h)
-        rows.append([*plant.R, *plant.phi, controller.s_p, controller.s_p_prime, *rates])
+        rows.append([*plant.R, *plant.phi, controller.s_p, controller.progress_ratio, *rates])
     return np.array(speeds), np.array(rows)
 
 

@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from cobotfmi.fmi.slaves import OperatorSlave
+from cobotfmi.fmi.operator_slave import OperatorSlave
 from native_paths_build import OPERATOR_REALS, OPERATOR_STRINGS, compile_library, declare
 
 MODEL_OK, MODEL_ERROR = 0, 3

@@ -9,7 +9,7 @@ import struct
 import pytest
 
 from cobotfmi.core.errors import CobotValueError
-from cobotfmi.fmi.slaves import parse_numbers, parse_points
+from cobotfmi.core.parameters import parse_numbers, parse_points
 from native_paths_build import compile_library, declare
 
 

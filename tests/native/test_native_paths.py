@@ -10,7 +10,7 @@ import pytest
 
 from cobotfmi.core.errors import CobotValueError
 from cobotfmi.core.paths import make_path
-from cobotfmi.fmi.slaves import PATH_TYPES
+from cobotfmi.core.parameters import PATH_TYPES
 from native_paths_build import NativePath, compile_library, declare
 
 #: Per-call agreement of R_p, T_p, kN_p (relative to 1 + |value|).

@@ -28,7 +28,7 @@ from test_fmu_state import (FMU_NAMES, description, rows_after, run,  # noqa: F4
                             test_scenarios_run_one_after_another_do_not_interfere,
                             test_serialize_deserialize_round_trip_repeats_the_same_steps,
                             test_state_restored_into_other_instances_continues_identically,
-                            test_stepped_system_reproduces_the_project_master)
+                            test_stepping_one_step_at_a_time_reproduces_one_run)
 
 assert python_state.FMU_NAMES == FMU_NAMES
 

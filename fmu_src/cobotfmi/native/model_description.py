@@ -4,7 +4,7 @@ The variables of a native FMU (names, value references, types, units, causalitie
 variabilities, initial, start, min/max, descriptions), its UnitDefinitions,
 LogCategories, ModelStructure and DefaultExperiment are those of the pythonfmu FMU of
 the same role and architecture: :func:`pythonfmu_description` instantiates the slave
-class of :mod:`cobotfmi.fmi.slaves` in this process, exactly as the generated slave
+class of :mod:`cobotfmi.fmi` (``*_slave`` modules) in this process, exactly as the generated slave
 script of :mod:`cobotfmi.fmi.build` declares it, and takes its ``to_xml()``.
 :func:`native_description` changes only what must differ (GUID, generation tool and
 date, ``needsExecutionTool="false"``, ``canBeInstantiatedOnlyOncePerProcess="false"``,
@@ -27,7 +27,7 @@ from xml.etree import ElementTree as ET
 __all__ = ["ROLES", "Variable", "slave_class", "pythonfmu_description", "variables_of",
            "native_description", "config_header", "variables_header", "c_name"]
 
-#: role -> (slave class in cobotfmi.fmi.slaves, model identifier suffix, title)
+#: role -> (slave class in cobotfmi.fmi.<role>_slave, model identifier suffix, title)
 ROLES = {
     "cobot": ("CobotPlantSlave", "Cobot", "cobot plant"),
     "controller": ("ControllerSlave", "Controller", "path-following controller"),
@@ -77,9 +77,10 @@ def slave_class(role, architecture=None):
     The same class :mod:`cobotfmi.fmi.build` writes into its slave script: its name is
     the model identifier and its docstring gives the modelDescription's description.
     """
-    from ..fmi import slaves
+    import importlib
     base_name, _, title = ROLES[role]
-    base = getattr(slaves, base_name)
+    module = {"cobot": "plant_slave", "controller": "controller_slave", "operator": "operator_slave"}[role]
+    base = getattr(importlib.import_module(f"..fmi.{module}", __package__), base_name)
     name = model_identifier(role, architecture)
     if role == "operator":
         return type(name, (base,), {"__doc__": "Human operator: the path speed s_dot(t).",
