@@ -1035,7 +1035,9 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
     if (!(communicationStepSize > 0.0) || !isfinite(communicationStepSize))
         return refuse(mi, "fmi2DoStep: communicationStepSize = %g; expected a positive finite "
                       "step; step refused", communicationStepSize);
-    /* outputs_dirty tells the model whether inputs were set since its outputs were written */
+    /* outputs_dirty tells the model whether inputs were set since its outputs were written
+       (1, the layer's mark); a model may leave another nonzero value in it (the controller's
+       OUTPUTS_AFTER_STEP) to write its outputs only when a get needs them */
     status = model_do_step(mi, currentCommunicationPoint, communicationStepSize);
     if (status == MODEL_ERROR) return from_model(mi, status);
     if (status == MODEL_DISCARD) {
@@ -1044,7 +1046,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
         return fmi2Discard;
     }
     mi->time = currentCommunicationPoint + communicationStepSize;
-    mi->outputs_dirty = 0;
+    if (mi->outputs_dirty == 1) mi->outputs_dirty = 0;
     return (fmi2Status)status;
 }
 

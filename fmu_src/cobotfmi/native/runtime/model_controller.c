@@ -11,11 +11,14 @@
  * steering_rate_limit (0: none) and singularity_threshold.
  *
  * Jacobi masters read the outputs after a step without setting inputs first; as the
- * Python slave, the outputs written by model_do_step are those of the cobot state
- * predicted at t + h (the plant's integrator from the held steering rates). The
- * prediction is kept aside ("pending") and becomes the component's state only if the
- * next step comes without new inputs; new inputs discard it (model_calculate_outputs),
- * exactly as the Python slave's lazy prediction does.
+ * Python slave, the outputs after a step are those of the cobot state predicted at t + h
+ * (the plant's integrator from the held steering rates). As in the Python slave the
+ * prediction is lazy: model_do_step leaves OUTPUTS_AFTER_STEP in mi->outputs_dirty and
+ * the prediction is computed by the first get after the step (model_calculate_outputs),
+ * or by the next step if nothing was read; a Gauss-Seidel master, which sets new inputs
+ * before it reads, never pays for it. The prediction is kept aside ("pending") and
+ * becomes the component's state only if the next step comes without new inputs; new
+ * inputs discard it, exactly as the Python slave's lazy prediction does.
  */
 #include <math.h>
 #include <stdlib.h>
@@ -33,6 +36,10 @@
 #define STRINGIFY2(x) #x
 #define STRINGIFY(x) STRINGIFY2(x)
 #define NAME STRINGIFY(MODEL_IDENTIFIER)
+
+/* mi->outputs_dirty after a step: the outputs of the predicted state are owed (the
+ * layer's own mark, "inputs set", is 1 and replaces this one when an input is set). */
+#define OUTPUTS_AFTER_STEP 2
 
 typedef struct ControllerModel {
     CobotKinematics kinematics;
@@ -246,20 +253,6 @@ ModelStatus model_exit_initialization(ModelInstance *mi)
     return MODEL_OK;
 }
 
-ModelStatus model_calculate_outputs(ModelInstance *mi)
-{
-    ControllerModel *m = (ControllerModel *)mi->model;
-    CobotMessage message;
-    if (!m->built) {
-        return MODEL_OK;   /* before initialisation: the start values (Python: zeros) */
-    }
-    if (outputs_for_inputs(mi, m, &message)) {
-        model_log(mi, MODEL_ERROR, "%s: %s", NAME, message.text);
-        return MODEL_ERROR;
-    }
-    return MODEL_OK;
-}
-
 /* After a step: the outputs for the predicted state, kept aside in m->pending_state. */
 static int predicted_outputs(ModelInstance *mi, ControllerModel *m, CobotMessage *message)
 {
@@ -275,6 +268,21 @@ static int predicted_outputs(ModelInstance *mi, ControllerModel *m, CobotMessage
     return 0;
 }
 
+ModelStatus model_calculate_outputs(ModelInstance *mi)
+{
+    ControllerModel *m = (ControllerModel *)mi->model;
+    CobotMessage message;
+    if (!m->built) {
+        return MODEL_OK;   /* before initialisation: the start values (Python: zeros) */
+    }
+    if (mi->outputs_dirty == OUTPUTS_AFTER_STEP ? predicted_outputs(mi, m, &message)
+                                                : outputs_for_inputs(mi, m, &message)) {
+        model_log(mi, MODEL_ERROR, "%s: %s", NAME, message.text);
+        return MODEL_ERROR;
+    }
+    return MODEL_OK;
+}
+
 ModelStatus model_do_step(ModelInstance *mi, double t, double h)
 {
     ControllerModel *m = (ControllerModel *)mi->model;
@@ -284,7 +292,11 @@ ModelStatus model_do_step(ModelInstance *mi, double t, double h)
         model_log(mi, MODEL_ERROR, "%s: not initialised", NAME);
         return MODEL_ERROR;
     }
-    if (mi->outputs_dirty) {          /* inputs set since the outputs were written */
+    if (mi->outputs_dirty == OUTPUTS_AFTER_STEP && predicted_outputs(mi, m, &message)) {
+        model_log(mi, MODEL_ERROR, "%s at t = %.6g s: %s", NAME, t, message.text);
+        return MODEL_ERROR;           /* stepped again, nothing set or read: predict now */
+    }
+    if (mi->outputs_dirty == 1) {     /* inputs set since the outputs were written */
         double R[COBOT_TASK_DIMENSION + 1], phi[COBOT_CVT_COUNT + 1];
         m->pending = 0;
         gather(mi, VI_R, COBOT_TASK_DIMENSION, R);
@@ -313,11 +325,11 @@ ModelStatus model_do_step(ModelInstance *mi, double t, double h)
         }
     }
     if (cobot_controller_component_advance(&m->component, h,
-                                           m->has_delivered ? m->delivered : NULL, &message)
-        || predicted_outputs(mi, m, &message)) {
+                                           m->has_delivered ? m->delivered : NULL, &message)) {
         model_log(mi, MODEL_ERROR, "%s at t = %.6g s: %s", NAME, t + h, message.text);
         return MODEL_ERROR;
     }
+    mi->outputs_dirty = OUTPUTS_AFTER_STEP;   /* the prediction, when a get needs it */
     return MODEL_OK;
 }
 
