@@ -1,28 +1,20 @@
-#!/usr/bin/env python
-"""Benchmark: the native FMUs against the pythonfmu FMUs, in one run.
+"""Native-FMU measurements for benchmarks/bench_cosim.py (which runs them in the same
+run as the pythonfmu FMUs and prints them; this module has no main).
 
-For each paper scenario at a 1 ms communication step:
+* :func:`host_step_time`: microseconds per step of the native FMUs in
+  tests/c_host/host.c (a C master, as a Modelica or system tool loads FMUs): the
+  difference between a whole run and a one-step run of the host, divided by the steps
+  in between (the host writes its CSV every 10 ms, with ``%.17g``; that is included);
+* :func:`do_step_time`: one FMU alone (the jib controller, the jib plant) in a C loop fed
+  the inputs of a recorded native run, fmi2GetReal + fmi2DoStep + fmi2SetReal per step,
+  fmi2DoStep timed on its own with clock_gettime;
+* :func:`ctypes_call_cost` and :func:`calls_per_step`: where the project's master spends
+  its time (its FMI calls per step, the cost of one ctypes call into a native FMU).
 
-* master: microseconds per communication step of the project's master (fmpy, ctypes)
-  stepping the Operator, Cobot and Controller FMUs, native and pythonfmu, recording
-  every 10 ms, and the speed-up and multiple of real time;
-* C host: microseconds per step of the native FMUs in tests/c_host/host.c (a C
-  master, as a Modelica or system tool loads FMUs): the difference between a whole
-  run and a one-step run of the host, divided by the steps in between;
-* where the master's time goes: its FMI calls per step (ctypes) and the cost of one
-  such call into a native FMU (fmi2GetReal of one value), against the time the FMUs
-  themselves spend (the C host's figure);
-
-and for the jib the controller's (and the plant's) fmi2DoStep alone: a C loop feeding
-the FMU the inputs of the native jib-line run (controller: R, phi, s_dot; plant:
-steering rate, s_dot per step), timing each fmi2DoStep with clock_gettime. Goals (issue 9): >= 100 x real time through the
-master, >= 1000 x through the C host, the jib controller's fmi2DoStep < 1 us.
-
-    python benchmarks/bench_native.py [--pythonfmu-models DIR] [--native-models DIR]
-                                      [--repeat N] [SCENARIO ...]
+Goals (issue 9): >= 100 x real time through the master, >= 1000 x through the C host, the
+jib controller's fmi2DoStep < 1 us.
 """
 
-import argparse
 import ctypes
 import shutil
 import subprocess
@@ -130,7 +122,7 @@ def host_step_time(host, description, work):
 
 def parameter_lines(description, component):
     from fmpy import read_model_description
-    from cobotfmi.master import System
+    from cobotfmi.cosim import System
     spec = description.components[component]
     path = System.from_description(description).fmu_paths[component]
     variables = {v.name: v for v in read_model_description(str(path)).modelVariables}
@@ -157,7 +149,7 @@ def do_step_time(bench, description, result, work, component):
     inputs the recorded native run gave it."""
     import fmpy
     from fmpy import read_model_description
-    from cobotfmi.master import System
+    from cobotfmi.cosim import System
     params, variables = parameter_lines(description, component)
     (work / f"{component}-params.txt").write_text(params)
     prefixes, output = BENCH_INPUTS[component]
@@ -179,10 +171,13 @@ def do_step_time(bench, description, result, work, component):
 
 
 def ctypes_call_cost(native_models, repeat=200000):
-    """Seconds per ctypes call of fmi2GetReal (one value) into a native FMU."""
+    """Seconds per ctypes call of fmi2GetReal (one value) into a native FMU, made as the
+    engine makes it (cobotfmi.cosim.instance.fmi_function: unprototyped, ready-made
+    ctypes arguments)."""
     import fmpy
     from fmpy import read_model_description
     from fmpy.fmi2 import FMU2Slave
+    from cobotfmi.cosim.instance import fmi_function
     path = native_models / "Operator.fmu"
     model = read_model_description(str(path))
     with tempfile.TemporaryDirectory() as tmp:
@@ -192,92 +187,28 @@ def ctypes_call_cost(native_models, repeat=200000):
         fmu.setupExperiment(startTime=0.0)
         fmu.enterInitializationMode()
         fmu.exitInitializationMode()
-        function = fmu.dll.fmi2GetReal
+        function = fmi_function(fmu, "fmi2GetReal")
         vr, value = (ctypes.c_uint * 1)(8), (ctypes.c_double * 1)()
-        args = (fmu.component, vr, 1, value)
-        started = time.perf_counter()
-        for _ in range(repeat):
-            function(*args)
-        cost = (time.perf_counter() - started) / repeat
+        args = (ctypes.c_void_p(fmu.component), vr, ctypes.c_size_t(1), value)
+        best = float("inf")
+        for _ in range(5):   # the best of 5 batches: the machine is shared
+            started = time.perf_counter()
+            for _ in range(repeat // 5):
+                function(*args)
+            best = min(best, (time.perf_counter() - started) / (repeat // 5))
         fmu.fmi2FreeInstance(fmu.component)
-    return cost
+    return best
 
 
-def master_connections(description):
-    """(components, connections) of a system: each connection moves one value per step."""
-    from cobotfmi.master import System
-    system = System.from_description(description)
-    return len(system.order), len(system.connections)
+def calls_per_step(engine):
+    """FMI calls (ctypes) the engine makes per communication step, recording aside."""
+    return len(engine.step_exchange) + len(engine.steppers)
 
 
-def main(argv=None):
-    from cobotfmi.cosim import scenario_system, simulate_fmi
-    from cobotfmi.fmi.build import build_all
-    from cobotfmi.native import build_native_all
-    from cobotfmi.scenarios import PAPER_SCENARIOS, SCENARIOS
+def build_c_tools(directory):
+    """(C host, single-FMU fmi2DoStep loop) executables compiled into `directory`."""
     import fmpy
-
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("scenarios", nargs="*", default=list(PAPER_SCENARIOS))
-    parser.add_argument("--pythonfmu-models", help="built pythonfmu FMUs (default: build into a tmp dir)")
-    parser.add_argument("--native-models", help="built native FMUs (default: build into a tmp dir)")
-    parser.add_argument("--repeat", type=int, default=3, help="best of N runs (default 3)")
-    parser.add_argument("--step", type=float, default=0.001, help="communication step in s")
-    args = parser.parse_args(argv)
-    h = args.step
-    with tempfile.TemporaryDirectory(prefix="cobotfmi-bench-") as tmp:
-        tmp = Path(tmp)
-        python_models = Path(args.pythonfmu_models or tmp / "pythonfmu")
-        native_models = Path(args.native_models or tmp / "native")
-        if not args.pythonfmu_models:
-            build_all(python_models, progress=None)
-        if not args.native_models:
-            build_native_all(native_models, progress=None)
-        include = Path(fmpy.__file__).parent / "c-code"
-        host = compile_c(HOST, tmp / "host", include)
-        (tmp / "bench.c").write_text(DOSTEP_BENCH)
-        bench = compile_c(tmp / "bench.c", tmp / "bench", include)
-        rows, jib = [], None
-        for name in args.scenarios:
-            scenario = SCENARIOS[name]
-            steps = round(scenario.duration / h)
-            runs = {}
-            for label, models in (("native", native_models), ("pythonfmu", python_models)):
-                best = None
-                for _ in range(args.repeat):
-                    result = simulate_fmi(scenario, models, step_size=h)
-                    cost = result.master.stepping_wall_time / steps
-                    best = cost if best is None else min(best, cost)
-                runs[label] = (best, result)
-            description = scenario_system(scenario, h, None, native_models)
-            work = tmp / name
-            work.mkdir()
-            c_host = min(host_step_time(host, description, work) for _ in range(args.repeat))
-            rows.append((name, runs["native"][0], runs["pythonfmu"][0], c_host))
-            if jib is None and scenario.architecture.name == "Jib":
-                every = scenario_system(scenario, h, h, native_models)
-                full = simulate_fmi(scenario, native_models, step_size=h, output_interval=h)
-                jib = {role: min((do_step_time(bench, every, full, work, role)
-                                  for _ in range(args.repeat)), key=lambda r: r[1])
-                       for role in ("controller", "plant")}
-        call = ctypes_call_cost(native_models)
-        calls = master_connections(scenario_system(SCENARIOS[args.scenarios[0]], h, None, native_models))
-    print(f"communication step {h * 1e3:g} ms, best of {args.repeat}, {sys.platform}, "
-          f"Python {sys.version.split()[0]}")
-    print(f"{'scenario':16s} {'native us/step':>15s} {'pythonfmu':>10s} {'speed-up':>9s} "
-          f"{'x real time':>12s} {'C host us':>10s} {'C host x real':>14s}")
-    for name, native, python, c_host in rows:
-        print(f"{name:16s} {native * 1e6:15.2f} {python * 1e6:10.1f} {python / native:9.1f} "
-              f"{h / native:12.0f} {c_host * 1e6:10.2f} {h / c_host:14.0f}")
-    for role, (steps, stepping, loop) in (jib or {}).items():
-        print(f"jib {role} alone, {steps} steps of jib-line: fmi2DoStep {stepping * 1e9:.0f} ns, "
-              f"fmi2GetReal + fmi2DoStep + fmi2SetReal {loop * 1e9:.0f} ns per step")
-    print(f"master: one ctypes call into a native FMU (fmi2GetReal, 1 value) {call * 1e9:.0f} ns; "
-          f"{args.scenarios[0]}: {calls[0]} fmi2DoStep and {calls[1]} connections per step; "
-          "master minus C host per step: " + ", ".join(
-              f"{name} {(native - c_host) * 1e6:.1f} us" for name, native, _, c_host in rows))
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+    include = Path(fmpy.__file__).parent / "c-code"
+    (Path(directory) / "bench.c").write_text(DOSTEP_BENCH)
+    return (compile_c(HOST, Path(directory) / "host", include),
+            compile_c(Path(directory) / "bench.c", Path(directory) / "bench", include))
