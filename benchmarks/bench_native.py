@@ -101,8 +101,9 @@ def compile_c(source, output, include, extra=()):
     return output
 
 
-def host_step_time(host, description, work):
-    """Seconds per step of the C host: (whole run - one-step run) / (steps - 1)."""
+def host_step_time(host, description, work, repeat=3):
+    """Seconds per step of the C host: (whole run - one-step run) / (steps - 1), each run
+    the best of `repeat` (the machine is shared: a slow one-step run would hide steps)."""
     import dataclasses
     sys.path.insert(0, str(ROOT / "tests"))
     from test_c_host import host_configuration
@@ -113,9 +114,11 @@ def host_step_time(host, description, work):
         directory.mkdir(exist_ok=True)
         config = directory / "host.cfg"
         config.write_text(host_configuration(run, directory))
-        started = time.perf_counter()
-        subprocess.run([str(host), str(config)], check=True, capture_output=True, cwd=directory)
-        times[label] = time.perf_counter() - started
+        times[label] = float("inf")
+        for _ in range(repeat):
+            started = time.perf_counter()
+            subprocess.run([str(host), str(config)], check=True, capture_output=True, cwd=directory)
+            times[label] = min(times[label], time.perf_counter() - started)
     steps = round(description.stop_time / description.step_size)
     return (times["all"] - times["one"]) / (steps - 1)
 
