@@ -23,7 +23,7 @@ chunk of 500 steps like the engine column) and through the C host (tests/c_host/
 each as a multiple of real time, and the speed-up over the pythonfmu FMUs; for the jib
 the controller's and the plant's fmi2DoStep alone; and where the engine's time with
 native FMUs goes per step: its own Python with ctypes calls (the engine column for the
-native system), of which ctypes calls (calls per step x the cost of one call), against
+native system), of which ctypes calls (calls per step x the cost of one ctypes call), against
 the FMUs' own time (the C host's figure). Goals (issue 9): >= 100x real time through the
 engine, >= 1000x through the C host, the jib controller's fmi2DoStep < 1 us.
 
@@ -96,7 +96,7 @@ def engine_step_time(scenario, models, h, null_function=None, chunk=500):
 def native_rows(names, native_models, h, repeat, null_function, work):
     """Per scenario (engine s/step, C host s/step, engine-only s/step, FMI calls/step,
     engine s/step in its best chunk of 500 steps) of the native FMUs; the jib's
-    single-FMU fmi2DoStep figures; the cost of one ctypes call."""
+    single-FMU fmi2DoStep figures; (s per ctypes call, s per fmi2GetReal call)."""
     from cobotfmi.cosim import Engine
     host, bench = bench_native.build_c_tools(work)
     rows, jib = {}, None
@@ -121,7 +121,7 @@ def native_rows(names, native_models, h, repeat, null_function, work):
             jib = {role: min((bench_native.do_step_time(bench, every, full, directory, role)
                               for _ in range(repeat)), key=lambda r: r[1])
                    for role in ("controller", "plant")}
-    return rows, jib, bench_native.ctypes_call_cost(native_models)
+    return rows, jib, bench_native.ctypes_call_cost(native_models, null_function)
 
 
 def print_native(rows, python_rows, jib, call, h):
@@ -134,8 +134,9 @@ def print_native(rows, python_rows, jib, call, h):
     for role, (steps, stepping, loop) in (jib or {}).items():
         print(f"jib {role} alone, {steps} steps of jib-line: fmi2DoStep {stepping * 1e9:.0f} ns, "
               f"fmi2GetReal + fmi2DoStep + fmi2SetReal {loop * 1e9:.0f} ns per step")
-    print(f"engine with native FMUs, per step: one ctypes call (fmi2GetReal, 1 value) "
-          f"{call * 1e9:.0f} ns")
+    call, get_real = call
+    print(f"engine with native FMUs, per step: one ctypes call {call * 1e9:.0f} ns (a C function "
+          f"that returns at once; fmi2GetReal of 1 value of a native FMU {get_real * 1e9:.0f} ns)")
     for name, (engine, c_host, own, calls, chunked) in rows.items():
         print(f"  {name:16s} engine's own Python + ctypes {own * 1e6:5.2f} us (of which {calls} "
               f"FMI calls ~ {calls * call * 1e6:4.2f} us), FMUs (C host) {c_host * 1e6:5.2f} us, "

@@ -173,10 +173,21 @@ def do_step_time(bench, description, result, work, component):
     return int(output[0]), float(output[1]), float(output[2])
 
 
-def ctypes_call_cost(native_models, repeat=200000):
-    """Seconds per ctypes call of fmi2GetReal (one value) into a native FMU, made as the
-    engine makes it (cobotfmi.cosim.instance.fmi_function: unprototyped, ready-made
-    ctypes arguments)."""
+def best_call_time(function, args, calls=200000, batches=10):
+    """Seconds per call of function(*args), the best batch (the machine is shared)."""
+    best = float("inf")
+    for _ in range(batches):
+        started = time.perf_counter()
+        for _ in range(calls // batches):
+            function(*args)
+        best = min(best, (time.perf_counter() - started) / (calls // batches))
+    return best
+
+
+def ctypes_call_cost(native_models, null_function):
+    """(s per ctypes call of a C function that returns at once, s per fmi2GetReal of one
+    value of a native FMU): both made as the engine makes its calls
+    (cobotfmi.cosim.instance.fmi_function: unprototyped, ready-made ctypes arguments)."""
     import fmpy
     from fmpy import read_model_description
     from fmpy.fmi2 import FMU2Slave
@@ -190,17 +201,12 @@ def ctypes_call_cost(native_models, repeat=200000):
         fmu.setupExperiment(startTime=0.0)
         fmu.enterInitializationMode()
         fmu.exitInitializationMode()
-        function = fmi_function(fmu, "fmi2GetReal")
         vr, value = (ctypes.c_uint * 1)(8), (ctypes.c_double * 1)()
         args = (ctypes.c_void_p(fmu.component), vr, ctypes.c_size_t(1), value)
-        best = float("inf")
-        for _ in range(5):   # the best of 5 batches: the machine is shared
-            started = time.perf_counter()
-            for _ in range(repeat // 5):
-                function(*args)
-            best = min(best, (time.perf_counter() - started) / (repeat // 5))
+        costs = (best_call_time(null_function, args),
+                 best_call_time(fmi_function(fmu, "fmi2GetReal"), args))
         fmu.fmi2FreeInstance(fmu.component)
-    return best
+    return costs
 
 
 def calls_per_step(engine):
