@@ -125,11 +125,35 @@ def read_csv(path):
     return header, data.reshape(-1, len(header))
 
 
+def _significant_digits(path):
+    """The most significant digits any number in a CSV file is written with."""
+    digits = 0
+    with path.open(newline="") as handle:
+        for row in list(csv.reader(handle))[1:]:
+            for text in row:
+                mantissa = text.lower().split("e")[0].lstrip("+-").replace(".", "").lstrip("0")
+                digits = max(digits, len(mantissa))
+    return digits
+
+
+def _rounded(values, digits):
+    """``values`` as they read back when written with ``digits`` significant digits."""
+    return np.vectorize(lambda x: float(f"{x:.{digits}g}"))(values)
+
+
 def compare_csv(comparison, old_path, new_path):
+    """Same columns, same values; a file written with fewer digits (the previous main
+    wrote %.12g, the one CSV writer now writes repr) is compared after rounding the
+    other to its digits, so that formatting is not counted as a difference."""
     old_header, old = read_csv(old_path)
     new_header, new = read_csv(new_path)
     comparison.equal(old_header, new_header, f"{old_path.name} columns")
     if old_header == new_header:
+        old_digits, new_digits = _significant_digits(old_path), _significant_digits(new_path)
+        if old_digits < new_digits:
+            new = _rounded(new, old_digits)
+        elif new_digits < old_digits:
+            old = _rounded(old, new_digits)
         comparison.numbers(old, new, old_path.name)
 
 

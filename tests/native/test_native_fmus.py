@@ -25,7 +25,7 @@ import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
-from cobotfmi.cosim import RECORDED, scenario_system, simulate_fmi
+from cobotfmi.cosim import RECORDED, run_system, scenario_system, simulate_fmi
 from cobotfmi.scenarios import PAPER_SCENARIOS, SCENARIOS
 from cobotfmi.simulate import simulate_reference
 from native_fmi_support import native_models  # noqa: F401  (session fixture)
@@ -217,6 +217,20 @@ def test_native_fmus_stay_within_a_millimetre_of_the_reference(master_runs, nati
     np.testing.assert_allclose(native.time, reference.time, atol=1e-9)
     deviation = np.abs(native.vector("R") - reference.vector("R")).max()
     assert deviation < BOUND, f"{key}: {deviation:.3g}"
+
+
+@pytest.mark.parametrize("scheme", ["jacobi", "gauss-seidel"])
+def test_reading_outputs_does_not_change_the_run(native_models, scheme):
+    """Recording every step reads the controller's diagnostics (R_p, dR, ...) after its
+    inputs are set, recording every 10 ms only then; the cobot's motion must be the same:
+    the steering rates the plant holds are the ones the master read, as in the pythonfmu
+    controller, not the last ones the controller computed."""
+    scenario = SCENARIOS["jib-line"]
+    every_step, sampled = (run_system(scenario_system(scenario, 0.001, interval, native_models),
+                                      quiet=True, scheme=scheme) for interval in (0.001, 0.01))
+    rows = np.searchsorted(every_step.time, sampled.time - 1e-12)
+    for column in ("R[1]", "R[2]", "phi[1]", "steering_rate[1]", "s_p"):
+        assert np.array_equal(every_step[column][rows], sampled[column]), column
 
 
 # -- libcosim, through an exported SSP ------------------------------------------------------

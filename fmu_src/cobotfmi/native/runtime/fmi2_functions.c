@@ -559,6 +559,7 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
             return fmi2Error;
         }
         value[i] = mi->reals[v->index];
+        model_real_read(mi, v->index);
     }
     return status;
 }

@@ -33,6 +33,10 @@ ModelStatus model_exit_initialization(ModelInstance *mi);
 ModelStatus model_calculate_outputs(ModelInstance *mi);
             /* inputs changed since outputs were last written: recompute every output
                (the layer calls it lazily, before a get, when outputs_dirty) */
+void        model_real_read(ModelInstance *mi, int index);
+            /* a master read the Real value at dense index ``index`` (fmi2GetReal, outputs
+               up to date): the controller notes the steering rates it was given, which
+               the cobot holds over the next step (ControllerSlave's _delivered) */
 ModelStatus model_do_step(ModelInstance *mi, double t, double h);
             /* advance from t to t + h holding the inputs; write the outputs at t + h
                (the controller's Jacobi prediction, as the Python ControllerSlave does) */

@@ -47,7 +47,7 @@ typedef struct ControllerModel {
     CobotControllerComponent component;  /* its steering points at kinematics and path */
     int built;                           /* 0 until initialised (Python: component is None) */
     int was_limited;                     /* command_limited at the last step */
-    int has_delivered;                   /* the steering rates last written as outputs: */
+    int has_delivered;                   /* the steering rates a master last read: */
     double delivered[COBOT_MAX_CVTS];    /* the ones the cobot holds over the next step */
     int pending;                         /* outputs written for the predicted state ... */
     CobotControllerState pending_state;  /* ... which is this */
@@ -190,8 +190,21 @@ static void write_outputs(ModelInstance *mi, ControllerModel *m, CobotController
     mi->reals[VI_path_distance] = cobot_controller_component_path_distance(c);
     mi->reals[VI_singularity_margin] = out->command.margin;
     mi->booleans[VI_command_limited] = out->command.limited || out->rate_limited;
-    memcpy(m->delivered, out->steering_rates, sizeof(double) * COBOT_CVT_COUNT);
-    m->has_delivered = 1;
+}
+
+/* ControllerSlave._rate: a read of any steering_rate[i] hands the cobot the whole vector
+ * of steering rates now in the outputs; the next step advances with them. */
+void model_real_read(ModelInstance *mi, int index)
+{
+    ControllerModel *m = (ControllerModel *)mi->model;
+    int i;
+    for (i = 0; i < COBOT_CVT_COUNT; i++) {
+        if (VI_steering_rate[i] == index) {
+            gather(mi, VI_steering_rate, COBOT_CVT_COUNT, m->delivered);
+            m->has_delivered = 1;
+            return;
+        }
+    }
 }
 
 /* The outputs for the inputs as set (the slave's _out() with fresh inputs). */

@@ -151,6 +151,12 @@ ModelStatus model_calculate_outputs(ModelInstance *mi)
     return MODEL_OK;
 }
 
+void model_real_read(ModelInstance *mi, int index)
+{
+    (void)mi;
+    (void)index;  /* reading an output changes nothing here */
+}
+
 ModelStatus model_do_step(ModelInstance *mi, double t, double h)
 {
     OperatorModel *m = (OperatorModel *)mi->model;
