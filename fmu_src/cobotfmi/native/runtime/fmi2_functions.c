@@ -136,6 +136,7 @@ typedef struct {
 
 typedef struct {
     unsigned magic;
+    const void *owner;          /* &state_owner of the library that made it (see as_state) */
     int phase;
     double time;
     double start_time, stop_time;
@@ -699,13 +700,18 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 /* FMU state                                                                           */
 /* ---------------------------------------------------------------------------------- */
 
+/* One address per FMU library: a state made by another FMU of this project carries the
+ * same magic but another owner, and is refused before anything beyond these first two
+ * fields (the same in every FMU's FmuState) is read. */
+static const char state_owner = 0;
+
 static FmuState *as_state(ModelInstance *mi, fmi2FMUstate state, const char *function) {
     FmuState *s = (FmuState *)state;
     if (s == NULL) {
         model_log(mi, MODEL_ERROR, "%s: FMUstate is NULL", function);
         return NULL;
     }
-    if (s->magic != STATE_MAGIC) {
+    if (s->magic != STATE_MAGIC || s->owner != &state_owner) {
         model_log(mi, MODEL_ERROR, "%s: FMUstate was not made by fmi2GetFMUstate or "
                   "fmi2DeSerializeFMUstate of this FMU, or was freed", function);
         return NULL;
@@ -740,6 +746,7 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
         s = (FmuState *)calloc(1, sizeof(FmuState));
         if (s == NULL) return refuse(mi, "fmi2GetFMUstate: out of memory");
         s->magic = STATE_MAGIC;
+        s->owner = &state_owner;
     }
     s->phase = L->phase;
     s->time = mi->time;
@@ -992,6 +999,7 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
     s = (FmuState *)calloc(1, sizeof(FmuState));
     if (s == NULL) return refuse(mi, "fmi2DeSerializeFMUstate: out of memory");
     s->magic = STATE_MAGIC;
+    s->owner = &state_owner;
     if (!read_state(mi, (const unsigned char *)serializedState, size, s)) {
         destroy_state(s);
         return fmi2Error;

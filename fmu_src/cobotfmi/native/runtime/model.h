@@ -19,8 +19,32 @@ typedef struct ModelInstance {
     void   *fmi;          /* private to the generic layer */
 } ModelInstance;
 
+/* Vectors among the dense Real values: values[k] = reals[indices[k]] and back, for the
+ * VI_<vector> index arrays of config.h. */
+static inline void model_gather(const ModelInstance *mi, const int *indices, int count, double *out)
+{
+    int k;
+    for (k = 0; k < count; k++) out[k] = mi->reals[indices[k]];
+}
+
+static inline void model_scatter(ModelInstance *mi, const int *indices, int count, const double *values)
+{
+    int k;
+    for (k = 0; k < count; k++) mi->reals[indices[k]] = values[k];
+}
+
 /* Implemented by the generic layer: log through the FMI logger (printf-style). */
 void model_log(ModelInstance *mi, ModelStatus status, const char *format, ...);
+
+/* For model_state_read: 1 when the model state has the expected size, else 0 after an
+ * error message naming the model. */
+static inline int model_state_fits(ModelInstance *mi, const char *model, size_t size, size_t expected)
+{
+    if (size == expected) return 1;
+    model_log(mi, MODEL_ERROR, "%s: the FMU state has %lu bytes of model state; expected %lu",
+              model, (unsigned long)size, (unsigned long)expected);
+    return 0;
+}
 
 /* Implemented once per role. */
 void       *model_instantiate(ModelInstance *mi);   /* zeroed role state; NULL when out of memory */

@@ -63,22 +63,6 @@ typedef struct ControllerStateRecord {
 
 static const char STATE_TAG[8] = "cnctrl1";
 
-static void gather(const ModelInstance *mi, const int *indices, int count, double *out)
-{
-    int k;
-    for (k = 0; k < count; k++) {
-        out[k] = mi->reals[indices[k]];
-    }
-}
-
-static void scatter(ModelInstance *mi, const int *indices, int count, const double *values)
-{
-    int k;
-    for (k = 0; k < count; k++) {
-        mi->reals[indices[k]] = values[k];
-    }
-}
-
 static void release_path(ControllerModel *m)
 {
     cobot_path_free(m->path);
@@ -95,11 +79,11 @@ static int build_path(ModelInstance *mi, ControllerModel *m, CobotMessage *messa
     CobotPathSpec spec;
     int status;
     memset(&spec, 0, sizeof spec);
-    gather(mi, VI_path_point, n, point);
-    gather(mi, VI_path_direction, n, direction);
-    gather(mi, VI_path_center, n, center);
-    gather(mi, VI_path_axis1, n, axis1);
-    gather(mi, VI_path_axis2, n, axis2);
+    model_gather(mi, VI_path_point, n, point);
+    model_gather(mi, VI_path_direction, n, direction);
+    model_gather(mi, VI_path_center, n, center);
+    model_gather(mi, VI_path_axis1, n, axis1);
+    model_gather(mi, VI_path_axis2, n, axis2);
     spec.type = mi->strings[VI_path_type];
     spec.dimension = n;
     spec.point = point;
@@ -110,7 +94,7 @@ static int build_path(ModelInstance *mi, ControllerModel *m, CobotMessage *messa
     spec.axis1 = axis1;
     spec.axis2 = axis2;
 #ifdef VI_path_axis3_1
-    gather(mi, VI_path_axis3, n, axis3);
+    model_gather(mi, VI_path_axis3, n, axis3);
     spec.axis3 = axis3;
 #else
     (void)axis3;
@@ -143,7 +127,7 @@ static int build(ModelInstance *mi, ControllerModel *m, CobotMessage *message)
     CobotSteering steering;
     m->built = 0;
     release_path(m);
-    gather(mi, VI_ARCH_PARAMETERS, COBOT_PARAMETER_COUNT, parameters);
+    model_gather(mi, VI_ARCH_PARAMETERS, COBOT_PARAMETER_COUNT, parameters);
     if (cobot_kinematics_init(&m->kinematics, parameters, message)) return 1;
     if (build_path(mi, m, message)) {
         return cobot_fail_prefix(message, "path parameters: ");
@@ -166,8 +150,8 @@ static int build(ModelInstance *mi, ControllerModel *m, CobotMessage *message)
                                     mi->booleans[VI_s_p_start_closest] ? NULL : &s_p_start,
                                     mi->booleans[VI_s_p_prime_start_from_tangent] ? NULL
                                                                                   : &s_p_prime_start);
-    gather(mi, VI_R, COBOT_TASK_DIMENSION, R);
-    gather(mi, VI_phi, COBOT_CVT_COUNT, phi);
+    model_gather(mi, VI_R, COBOT_TASK_DIMENSION, R);
+    model_gather(mi, VI_phi, COBOT_CVT_COUNT, phi);
     if (cobot_controller_component_set_inputs(&m->component, R, phi, mi->reals[VI_operator_speed],
                                               message)
         || cobot_controller_component_initialize(&m->component, message)) {
@@ -181,10 +165,10 @@ static int build(ModelInstance *mi, ControllerModel *m, CobotMessage *message)
 static void write_outputs(ModelInstance *mi, ControllerModel *m, CobotControllerComponent *c,
                           const CobotSteeringOutput *out)
 {
-    scatter(mi, VI_steering_rate, COBOT_CVT_COUNT, out->steering_rates);
-    scatter(mi, VI_R_p, COBOT_TASK_DIMENSION, out->command.R_p);
-    scatter(mi, VI_dR, COBOT_TASK_DIMENSION, out->command.dR);
-    scatter(mi, VI_T, COBOT_TASK_DIMENSION, out->T);
+    model_scatter(mi, VI_steering_rate, COBOT_CVT_COUNT, out->steering_rates);
+    model_scatter(mi, VI_R_p, COBOT_TASK_DIMENSION, out->command.R_p);
+    model_scatter(mi, VI_dR, COBOT_TASK_DIMENSION, out->command.dR);
+    model_scatter(mi, VI_T, COBOT_TASK_DIMENSION, out->T);
     mi->reals[VI_s_p] = c->state.s_p;
     mi->reals[VI_s_p_prime] = c->state.s_p_prime;
     mi->reals[VI_path_distance] = cobot_controller_component_path_distance(c);
@@ -200,7 +184,7 @@ void model_real_read(ModelInstance *mi, int index)
     int i;
     for (i = 0; i < COBOT_CVT_COUNT; i++) {
         if (VI_steering_rate[i] == index) {
-            gather(mi, VI_steering_rate, COBOT_CVT_COUNT, m->delivered);
+            model_gather(mi, VI_steering_rate, COBOT_CVT_COUNT, m->delivered);
             m->has_delivered = 1;
             return;
         }
@@ -213,8 +197,8 @@ static int outputs_for_inputs(ModelInstance *mi, ControllerModel *m, CobotMessag
     double R[COBOT_TASK_DIMENSION + 1], phi[COBOT_CVT_COUNT + 1];
     const CobotSteeringOutput *out;
     m->pending = 0;
-    gather(mi, VI_R, COBOT_TASK_DIMENSION, R);
-    gather(mi, VI_phi, COBOT_CVT_COUNT, phi);
+    model_gather(mi, VI_R, COBOT_TASK_DIMENSION, R);
+    model_gather(mi, VI_phi, COBOT_CVT_COUNT, phi);
     if (cobot_controller_component_set_inputs(&m->component, R, phi, mi->reals[VI_operator_speed],
                                               message)
         || cobot_controller_component_output(&m->component, &out, message)) {
@@ -312,8 +296,8 @@ ModelStatus model_do_step(ModelInstance *mi, double t, double h)
     if (mi->outputs_dirty == 1) {     /* inputs set since the outputs were written */
         double R[COBOT_TASK_DIMENSION + 1], phi[COBOT_CVT_COUNT + 1];
         m->pending = 0;
-        gather(mi, VI_R, COBOT_TASK_DIMENSION, R);
-        gather(mi, VI_phi, COBOT_CVT_COUNT, phi);
+        model_gather(mi, VI_R, COBOT_TASK_DIMENSION, R);
+        model_gather(mi, VI_phi, COBOT_CVT_COUNT, phi);
         if (cobot_controller_component_set_inputs(&m->component, R, phi,
                                                   mi->reals[VI_operator_speed], &message)) {
             model_log(mi, MODEL_ERROR, "%s at t = %.6g s: %s", NAME, t, message.text);
@@ -373,11 +357,7 @@ ModelStatus model_state_read(ModelInstance *mi, const void *buffer, size_t size)
     ControllerModel *m = (ControllerModel *)mi->model;
     ControllerStateRecord record;
     CobotMessage message;
-    if (size != sizeof record) {
-        model_log(mi, MODEL_ERROR, "%s: the FMU state has %lu bytes of model state; expected %lu",
-                  NAME, (unsigned long)size, (unsigned long)sizeof record);
-        return MODEL_ERROR;
-    }
+    if (!model_state_fits(mi, NAME, size, sizeof record)) return MODEL_ERROR;
     memcpy(&record, buffer, sizeof record);
     if (memcmp(record.tag, STATE_TAG, sizeof record.tag) != 0 || (record.built != 0 && record.built != 1)) {
         model_log(mi, MODEL_ERROR, "%s: the FMU state is not a state of this controller", NAME);

@@ -38,27 +38,11 @@ typedef struct PlantStateRecord {
 
 static const char STATE_TAG[8] = "cnplnt1";
 
-static void gather(const ModelInstance *mi, const int *indices, int count, double *out)
-{
-    int k;
-    for (k = 0; k < count; k++) {
-        out[k] = mi->reals[indices[k]];
-    }
-}
-
-static void scatter(ModelInstance *mi, const int *indices, int count, const double *values)
-{
-    int k;
-    for (k = 0; k < count; k++) {
-        mi->reals[indices[k]] = values[k];
-    }
-}
-
 /* CobotPlantSlave._kinematics: the architecture parameters as set. */
 static int build_kinematics(ModelInstance *mi, PlantModel *m, CobotMessage *message)
 {
     double parameters[COBOT_PARAMETER_COUNT + 1];
-    gather(mi, VI_ARCH_PARAMETERS, COBOT_PARAMETER_COUNT, parameters);
+    model_gather(mi, VI_ARCH_PARAMETERS, COBOT_PARAMETER_COUNT, parameters);
     return cobot_kinematics_init(&m->kinematics, parameters, message);
 }
 
@@ -66,11 +50,11 @@ static int build_kinematics(ModelInstance *mi, PlantModel *m, CobotMessage *mess
 static void publish(ModelInstance *mi, const PlantModel *m)
 {
     const CobotPlantState *s = &m->component.state;
-    scatter(mi, VI_R, COBOT_TASK_DIMENSION, s->R);
-    scatter(mi, VI_phi, COBOT_CVT_COUNT, s->phi);
-    scatter(mi, VI_T, COBOT_TASK_DIMENSION, s->T);
-    scatter(mi, VI_q, COBOT_JOINT_DIMENSION, s->q);
-    scatter(mi, VI_u, COBOT_CVT_COUNT, s->u);
+    model_scatter(mi, VI_R, COBOT_TASK_DIMENSION, s->R);
+    model_scatter(mi, VI_phi, COBOT_CVT_COUNT, s->phi);
+    model_scatter(mi, VI_T, COBOT_TASK_DIMENSION, s->T);
+    model_scatter(mi, VI_q, COBOT_JOINT_DIMENSION, s->q);
+    model_scatter(mi, VI_u, COBOT_CVT_COUNT, s->u);
     mi->reals[VI_wheel_disagreement] = s->disagreement;
 }
 
@@ -80,8 +64,8 @@ static int build(ModelInstance *mi, PlantModel *m, CobotMessage *message)
     double R0[COBOT_TASK_DIMENSION + 1], phi0[COBOT_CVT_COUNT + 1];
     m->built = 0;
     if (build_kinematics(mi, m, message)) return 1;
-    gather(mi, VI_R_start, COBOT_TASK_DIMENSION, R0);
-    gather(mi, VI_phi_start, COBOT_CVT_COUNT, phi0);
+    model_gather(mi, VI_R_start, COBOT_TASK_DIMENSION, R0);
+    model_gather(mi, VI_phi_start, COBOT_CVT_COUNT, phi0);
     if (cobot_check_configuration(&m->kinematics, R0, message)) {
         return cobot_fail_prefix(message, "R_start: ");
     }
@@ -156,7 +140,7 @@ ModelStatus model_do_step(ModelInstance *mi, double t, double h)
         model_log(mi, MODEL_ERROR, "%s: not initialised", NAME);
         return MODEL_ERROR;
     }
-    gather(mi, VI_steering_rate, COBOT_CVT_COUNT, rates);
+    model_gather(mi, VI_steering_rate, COBOT_CVT_COUNT, rates);
     if (cobot_plant_component_set_inputs(&m->component, rates, s_dot, &message)
         || cobot_plant_component_advance(&m->component, h, &message)) {
         model_log(mi, MODEL_ERROR, "%s at t = %.6g s: %s", NAME, t, message.text);
@@ -190,11 +174,7 @@ ModelStatus model_state_read(ModelInstance *mi, const void *buffer, size_t size)
     PlantModel *m = (PlantModel *)mi->model;
     PlantStateRecord record;
     CobotMessage message;
-    if (size != sizeof record) {
-        model_log(mi, MODEL_ERROR, "%s: the FMU state has %lu bytes of model state; expected %lu",
-                  NAME, (unsigned long)size, (unsigned long)sizeof record);
-        return MODEL_ERROR;
-    }
+    if (!model_state_fits(mi, NAME, size, sizeof record)) return MODEL_ERROR;
     memcpy(&record, buffer, sizeof record);
     if (memcmp(record.tag, STATE_TAG, sizeof record.tag) != 0 || (record.built != 0 && record.built != 1)
         || record.substeps < 0) {
