@@ -16,20 +16,53 @@ analyze SCENARIO ... check the outer-loop design against simulations
 """
 
 import argparse
+import math
+import os
 import sys
+import tempfile
 from pathlib import Path
 
 from .analysis import analyze_scenario, write_report
 from .architecture import load_architecture
 from .cobots import ARCHITECTURES
 from .core.errors import CobotValueError
+from .cosim import interrupt
 from .cosim import RECORDED, SimulationError, fmus_present, run_system, simulate_fmi, system_toml
 from . import native
 from .fmi import build
 from .plots import scenario_figures
 from .scenarios import SCENARIOS, get_scenario
 from .simulate import simulate_reference
-from .ssp import SspError, export_ssp, run_ssp_fmpy, run_ssp_libcosim, validate_ssp
+from .ssp import SspError, export_ssp, libcosim_version, run_ssp_fmpy, run_ssp_libcosim, validate_ssp
+
+def seconds(text):
+    """argparse type of a time in s: a finite number > 0 (not 0, negative, nan or inf)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
+    if not math.isfinite(value) or not value > 0:
+        raise argparse.ArgumentTypeError(f"expected a finite number of seconds > 0, got {text!r}")
+    return value
+
+
+def output_directory(path, option="--out"):
+    """The output directory `path`, created if missing; a clear error unless it is writable.
+
+    Checked by creating (and removing) a file there, so that a run that would
+    fail to write its results is refused before it starts.
+    """
+    out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise CobotValueError(f"{option} {out}: is an existing file, not a directory")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=out, prefix=".cobot-fmi-write-check-"):
+            pass
+    except OSError as error:
+        raise CobotValueError(f"{option} {out}: cannot write there: {error.strerror}") from None
+    return out
+
 
 def resolve_scenarios(names):
     """Scenario objects for names, ``all`` or ``file.py:name``."""
@@ -98,8 +131,7 @@ def command_build(args):
 
 
 def command_export_system(args):
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = output_directory(args.out)
     for scenario in resolve_scenarios(args.scenarios):
         path = out / f"{scenario.name}.toml"
         path.write_text(system_toml(scenario, step_size=args.step))
@@ -108,8 +140,7 @@ def command_export_system(args):
 
 
 def command_run_system(args):
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = output_directory(args.out)
     csv = out / f"{Path(args.system).stem}.csv"
     results = run_system(args.system, out_csv=csv, quiet=args.quiet, models_dir=args.models)
     print(f"{Path(args.system).stem}: {results.n_steps} steps in {results.wall_time:.2f} s "
@@ -119,8 +150,7 @@ def command_run_system(args):
 
 def command_run(args):
 
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = output_directory(args.out)
     scenarios = resolve_scenarios(args.scenarios)
     args.models = _models_directory(args, "models")
     if args.engine == "fmi":
@@ -147,7 +177,7 @@ def command_run(args):
 
 def command_export_ssp(args):
     """``cobot-fmi export-ssp``: write and validate SCENARIO.ssp for each scenario."""
-    out = Path(args.out)
+    out = output_directory(args.out)
     for scenario in resolve_scenarios(args.scenarios):
         path = export_ssp(scenario, out, models_dir=args.models, step_size=args.step)
         problems = validate_ssp(path)
@@ -160,8 +190,13 @@ def command_export_ssp(args):
 def command_run_ssp(args):
     """``cobot-fmi run-ssp``: run an SSP archive with libcosim or fmpy's SSP simulator."""
     runner = {"fmpy": run_ssp_fmpy, "libcosim": run_ssp_libcosim}[args.engine]
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    if args.engine == "libcosim":
+        try:
+            libcosim_version()
+        except ImportError as error:
+            raise CobotValueError(f"run-ssp --engine libcosim (the default) needs libcosimpy: {error}; "
+                                  f"install it, or run with --engine fmpy") from None
+    out = output_directory(args.out)
     result = runner(args.ssp, step_size=args.step, stop_time=args.stop, output_interval=args.output_interval,
                     record=RECORDED)
     csv = result.write_csv(out / f"{Path(args.ssp).stem}-{args.engine}.csv")
@@ -214,7 +249,7 @@ def _add_run(sub):
                         "or models/native with --backend native)")
     p.add_argument("--backend", choices=("pythonfmu", "native"), default="pythonfmu",
                    help=BACKEND_HELP)
-    p.add_argument("--step", type=float, default=0.001,
+    p.add_argument("--step", type=seconds, default=0.001,
                    help="communication step of the co-simulation in s (default: 0.001)")
     p.add_argument("--quiet", action="store_true", help="no progress line")
     p.add_argument("--no-figures", action="store_true", help="write CSV only")
@@ -231,7 +266,7 @@ def _add_systems(sub):
     p = sub.add_parser("export-system", help="write scenarios as system descriptions (TOML)")
     p.add_argument("scenarios", nargs="+", metavar="SCENARIO")
     p.add_argument("--out", default="scenarios", help="output directory (default: scenarios)")
-    p.add_argument("--step", type=float, default=0.001, help="communication step in s")
+    p.add_argument("--step", type=seconds, default=0.001, help="communication step in s")
     p.set_defaults(func=command_export_system)
 
 
@@ -240,16 +275,16 @@ def _add_ssp(sub):
     p.add_argument("scenarios", nargs="+", metavar="SCENARIO", help=_SCENARIOS_HELP)
     p.add_argument("--out", default="ssp", help="output directory (default: ssp)")
     p.add_argument("--models", default="models", help=_MODELS_HELP)
-    p.add_argument("--step", type=float, default=0.001, help="communication step in s (default: 0.001)")
+    p.add_argument("--step", type=seconds, default=0.001, help="communication step in s (default: 0.001)")
     p.set_defaults(func=command_export_ssp)
     p = sub.add_parser("run-ssp", help="run an SSP archive with fmpy's SSP simulator or libcosim")
     p.add_argument("ssp", metavar="FILE.ssp")
     p.add_argument("--engine", choices=("fmpy", "libcosim"), default="libcosim",
                    help="libcosim (libcosimpy, default) or fmpy's SSP simulator; both step all "
                         "FMUs in parallel (Jacobi), see docs/engine.md")
-    p.add_argument("--step", type=float, default=None, help="communication step in s (default: the SSP's)")
-    p.add_argument("--stop", type=float, default=None, help="stop time in s (default: the SSP's)")
-    p.add_argument("--output-interval", type=float, default=0.01, help="recording interval in s (default 0.01)")
+    p.add_argument("--step", type=seconds, default=None, help="communication step in s (default: the SSP's)")
+    p.add_argument("--stop", type=seconds, default=None, help="stop time in s (default: the SSP's)")
+    p.add_argument("--output-interval", type=seconds, default=0.01, help="recording interval in s (default 0.01)")
     p.add_argument("--out", default="results", help="output directory (default: results)")
     p.set_defaults(func=command_run_ssp)
 
@@ -265,7 +300,7 @@ def _add_analyze(sub):
     p.add_argument("--out", default="results", help="output directory (default: results)")
     p.add_argument("--models", default="models",
                    help="directory with the FMUs; built there if missing (default: models)")
-    p.add_argument("--step", type=float, default=0.001,
+    p.add_argument("--step", type=seconds, default=0.001,
                    help="communication step h (s) of the co-simulation (default: 0.001)")
     p.add_argument("--verbose", action="store_true", help="report progress on stderr")
     p.set_defaults(func=command_analyze)
@@ -295,14 +330,25 @@ def build_parser():
 
 
 def main(argv=None):
+    """Run one sub-command; errors are messages with exit status 2.
+
+    SIGINT and SIGTERM stop the command (a co-simulation at its next block of
+    steps, keeping the rows recorded so far); the exit status is then 130 or
+    143, and the message says what was kept.
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
-    try:
-        return args.func(args)
-    except (CobotValueError, KeyError, FileNotFoundError, ValueError, RuntimeError) as error:
-        message = error.args[0] if isinstance(error, KeyError) and error.args else error
-        print(f"cobot-fmi: error: {message}", file=sys.stderr)
-        return 2
+    with interrupt.stop_on_signals():
+        try:
+            return args.func(args)
+        except interrupt.Interrupted as stopped:
+            print(f"cobot-fmi: {args.command}: {stopped}", file=sys.stderr)
+            return stopped.exit_status
+        except (CobotValueError, KeyError, FileNotFoundError, ValueError, RuntimeError, ImportError,
+                OSError) as error:
+            message = error.args[0] if isinstance(error, KeyError) and error.args else error
+            print(f"cobot-fmi: error: {message}", file=sys.stderr)
+            return 2
 
 
 if __name__ == "__main__":

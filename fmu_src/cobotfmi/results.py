@@ -11,13 +11,16 @@ shortest exact decimal form) and read by :meth:`SimulationResult.read_csv`.
 from __future__ import annotations
 
 import csv
+import fcntl
 import math
+import os
+import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["CsvWriter", "FMU_ONLY_VARIABLES", "SCENARIO_COLUMNS", "SimulationResult",
+__all__ = ["CsvWriter", "ResultFileError", "FMU_ONLY_VARIABLES", "SCENARIO_COLUMNS", "SimulationResult",
            "recorded_variables", "renamed_columns", "scenario_columns", "vector_names"]
 
 #: The columns of a scenario's result after ``time`` (s), in order:
@@ -67,44 +70,178 @@ def renamed_columns():
             if variable.split(".", 1)[1] != base}
 
 
+class ResultFileError(RuntimeError):
+    """A results file could not be written (or is being written by another process).
+
+    Attributes
+    ----------
+    path : pathlib.Path
+        The results file.
+    rows_written : int
+        Complete rows on disk when the error happened.
+    """
+
+    def __init__(self, message: str, path, rows_written: int = 0):
+        super().__init__(message)
+        self.path = Path(path)
+        self.rows_written = rows_written
+
+
 class CsvWriter:
     """A results CSV file written row block by row block (the one CSV format).
 
     The header row holds the column names; every value is written with
     ``repr`` of a Python float (the shortest string that reads back exactly).
+
+    The rows go to a temporary file beside `path` (``.NAME.*.partial``), which
+    :meth:`close` renames to `path`: a reader never sees a half-written file
+    under the target name, and an earlier file there stays until the new one
+    is complete.  Each block of rows is written with ``os.write`` to the end;
+    a block that fails (disk full, I/O error) is cut off again, so the file
+    holds only complete rows and :attr:`rows_written` counts exactly those.
+    A lock (``flock`` on ``.NAME.lock`` beside `path`) refuses a second writer
+    of the same file, in this or another process, with :class:`ResultFileError`.
     """
 
     def __init__(self, path, columns: Sequence[str]):
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.file = self.path.open("w", newline="", encoding="utf-8")
-        csv.writer(self.file, lineterminator="\n").writerow(list(columns))
+        self.rows_written = 0
+        self.failed: ResultFileError | None = None
+        self.fd = None
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as error:
+            raise ResultFileError(f"cannot write results to {self.path}: cannot create the directory "
+                                  f"{self.path.parent}: {error.strerror}", self.path) from error
+        self.lock = _ResultLock(self.path)
+        try:
+            self.fd, temporary = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".partial",
+                                                  dir=self.path.parent)
+        except OSError as error:
+            self.lock.release()
+            raise ResultFileError(f"cannot write results to {self.path}: {error.strerror}",
+                                  self.path) from error
+        self.temporary = Path(temporary)
+        os.chmod(self.temporary, 0o644)
+        self._positions = {}
         self.row_format = ",".join(["%r"] * len(columns)) + "\n"
-        self.file.flush()
+        self._append(",".join(_csv_field(c) for c in columns) + "\n", 0)
+        self.header_end = self.position()
+
+    def _append(self, text: str, rows: int) -> None:
+        if self.failed is not None:
+            raise self.failed
+        data = text.encode("utf-8")
+        good = os.lseek(self.fd, 0, os.SEEK_END)
+        try:
+            view = memoryview(data)
+            while view:
+                view = view[os.write(self.fd, view):]
+        except OSError as error:
+            os.ftruncate(self.fd, good)  # no torn row: the file ends after the last whole row
+            self.failed = ResultFileError(
+                f"could not write results to {self.path}: {error.strerror}; the file holds "
+                f"the {self.rows_written} complete rows written before", self.path, self.rows_written)
+            raise self.failed from error
+        self.rows_written += rows
 
     def write_rows(self, rows: np.ndarray) -> None:
-        """Append rows (2-D array, one column per name) and flush."""
-        self.file.write("".join([self.row_format % tuple(row) for row in rows.tolist()]))
-        self.file.flush()
+        """Append rows (2-D array, one column per name); raise ResultFileError if that fails."""
+        rows = np.asarray(rows)
+        self._append("".join([self.row_format % tuple(row) for row in rows.tolist()]), len(rows))
 
     def position(self) -> int:
         """The current end of the file (for :meth:`truncate`)."""
-        return self.file.tell()
+        position = os.lseek(self.fd, 0, os.SEEK_END)
+        self._positions[position] = self.rows_written
+        return position
 
     def truncate(self, position: int) -> None:
-        """Drop everything written after `position`."""
-        self.file.seek(position)
-        self.file.truncate()
+        """Drop everything written after `position` (a value :meth:`position` returned)."""
+        os.ftruncate(self.fd, position)
+        self.rows_written = self._positions.get(position, self.rows_written)
+        self.failed = None
 
-    def close(self) -> None:
-        self.file.close()
+    def close(self, keep: bool = True) -> Path | None:
+        """Move the file to :attr:`path` (or delete it if not `keep`); release the lock.
+
+        Returns the path the rows are in, or None if nothing was kept.
+        """
+        if self.fd is None:
+            return self.path if keep else None
+        fd, self.fd = self.fd, None
+        kept = None
+        try:
+            if keep:
+                try:
+                    os.fsync(fd)
+                except OSError:
+                    pass
+            os.close(fd)
+            if keep:
+                os.replace(self.temporary, self.path)
+                kept = self.path
+            else:
+                self.temporary.unlink(missing_ok=True)
+        finally:
+            if kept is None:
+                self.temporary.unlink(missing_ok=True)
+            self.lock.release()
+        return kept
 
     def __enter__(self):
         return self
 
-    def __exit__(self, *exc):
-        self.close()
+    def __exit__(self, kind, error, traceback):
+        self.close(keep=error is None)
         return False
+
+
+def _csv_field(text: str) -> str:
+    text = str(text)
+    if any(c in text for c in ',"\n\r'):
+        return '"' + text.replace('"', '""') + '"'
+    return text
+
+
+class _ResultLock:
+    """An exclusive ``flock`` on ``.NAME.lock`` beside a results file, refused at once if held."""
+
+    def __init__(self, path: Path):
+        self.path = path.parent / f".{path.name}.lock"
+        self.fd = None
+        while True:
+            try:
+                fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            except OSError as error:
+                raise ResultFileError(f"cannot write results to {path}: {error.strerror} "
+                                      f"({self.path})", path) from error
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                holder = os.pread(fd, 32, 0).decode("ascii", "replace").strip() or "unknown"
+                os.close(fd)
+                raise ResultFileError(
+                    f"{path} is being written by another run (process {holder}, lock {self.path}); "
+                    f"wait for it to finish or write elsewhere (--out)", path) from None
+            try:  # the holder before us may have removed the lock file: lock the current one
+                same = os.stat(self.path).st_ino == os.fstat(fd).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                break
+            os.close(fd)
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        self.fd = fd
+
+    def release(self) -> None:
+        if self.fd is not None:
+            try:
+                self.path.unlink(missing_ok=True)
+            finally:
+                os.close(self.fd)
+                self.fd = None
 
 
 class SimulationResult:
@@ -201,6 +338,8 @@ class SimulationResult:
 
     def write_csv(self, path):
         """Write the table to ``path`` with :class:`CsvWriter`; return the path."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
         with CsvWriter(path, self.columns) as writer:
             writer.write_rows(self.data)
         return writer.path

@@ -21,6 +21,7 @@ import collections
 import ctypes
 import math
 import os
+import signal
 import sys
 import time as _time
 import warnings
@@ -33,8 +34,9 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import fmi2True
 from fmpy.model_description import ModelVariable
 
-from ..results import CsvWriter, SimulationResult
-from .description import SystemDescription, load_system
+from ..results import CsvWriter, ResultFileError, SimulationResult
+from . import interrupt
+from .description import SystemDescription, SystemDescriptionError, load_system
 from .instance import FMI2_FATAL, FMI2_WARNING, Instance, SimulationError, Unzipped, fmi_function, status_label
 from .wiring import Link, System
 
@@ -44,6 +46,8 @@ SCHEMES = ("gauss-seidel", "jacobi")
 _PROGRESS_INTERVAL_S = 0.25
 _FLUSH_INTERVAL_S = 1.0
 _STEPS_BETWEEN_CLOCK_CHECKS = 64
+#: The most memory the recorded rows may take (bytes); more is refused before the run.
+MAX_RECORD_BYTES = 2 * 1024**3
 #: Inputs of one component and type fed from this many runs of consecutive buffer slots
 #: or fewer are set with one call per run straight from the buffer (no gather).
 _MAX_DIRECT_SETS = 2
@@ -143,6 +147,12 @@ class Engine:
         self.n_steps = system.n_steps
         self.every = system.record_every
         n_rows = self.n_steps // self.every + 1 + (1 if self.n_steps % self.every else 0)
+        if n_rows * len(self.columns) * 8 > MAX_RECORD_BYTES:
+            raise SystemDescriptionError([
+                f"recording {n_rows:.3g} rows of {len(self.columns)} columns would take "
+                f"{n_rows * len(self.columns) * 8 / 1024**3:.3g} GiB of memory, more than the "
+                f"{MAX_RECORD_BYTES / 1024**3:g} GiB allowed; use a larger output_interval "
+                f"(now {self.every * self.h!r} s) or a larger step_size"], self.description.name)
         self.data = np.empty((n_rows, len(self.columns)))
         self.rows = 0
         self.rows_written = 0
@@ -151,6 +161,8 @@ class Engine:
         self.phase = "loading"
         self.current: Instance | None = None  # the instance of the call under way
         self.csv: CsvWriter | None = None
+        self.kept_csv: Path | None = None  # where the CSV rows are after close()
+        self.rows_kept = 0
         self.unzipped: Unzipped | None = None
         self.started = _time.perf_counter()
         self.wall_time = math.nan
@@ -185,10 +197,10 @@ class Engine:
 
     def instantiate(self) -> "Engine":
         """Open the CSV file, load and instantiate every FMU, set it up, prepare the exchange."""
+        if self.csv_path is not None and self.csv is None:  # refused before any FMU is loaded
+            self.csv = CsvWriter(self.csv_path, self.columns)
+            self.csv_header_end = self.csv.header_end
         with self._guard("loading"):
-            if self.csv_path is not None:
-                self.csv = CsvWriter(self.csv_path, self.columns)
-                self.csv_header_end = self.csv.position()
             self.unzipped = Unzipped()
             echo_prefix = "\n" if self.progress_stream is self.echo_stream else ""
             for inst in self.instances:
@@ -238,7 +250,7 @@ class Engine:
         if count < 0 or self.k + count > self.n_steps:
             raise ValueError(f"cannot do {count} steps: {self.n_steps - self.k} remain to "
                              f"t = {self.stop} s")
-        with self._guard("stepping"):
+        with self._guard("stepping"), interrupt.deferring():
             self._advance(self.k + count)
         return self
 
@@ -252,13 +264,48 @@ class Engine:
         return self
 
     def run(self) -> SimulationResult:
-        """Instantiate, initialise, step to the stop time, release; return the result."""
-        try:
-            self.initialize()
-            self.run_to_end()
-        finally:
+        """Instantiate, initialise, step to the stop time, release; return the result.
+
+        SIGINT (Ctrl-C) is handled here (:mod:`.interrupt`): the run stops at the
+        next block of steps, the rows recorded so far are kept, and
+        :class:`~.interrupt.Interrupted` is raised.  The messages of
+        :class:`SimulationError` and :class:`~.interrupt.Interrupted` say how many
+        rows the CSV file holds, counted after it was closed.
+        """
+        with interrupt.stop_on_signals((signal.SIGINT,)), interrupt.deferring():
+            try:
+                self.initialize()
+                interrupt.check()
+                self.run_to_end()
+            except (SimulationError, interrupt.Interrupted) as error:
+                self.close()
+                raise self._with_kept_rows(error) from error.__cause__
+            except BaseException:
+                self.close()
+                raise
             self.close()
+            interrupt.check()  # a signal after the last check: the results are complete
         return self.result()
+
+    def _with_kept_rows(self, error):
+        """`error` with a last line on what the CSV file holds (or that none was written)."""
+        if isinstance(error, interrupt.Interrupted):
+            lines = [f"simulation of system '{self.description.name}' interrupted by "
+                     f"{error.signal_name} at t = {self.time:.6g} s after {self.k} of {self.n_steps} steps"]
+            error.results = self.result()
+        else:
+            lines = [str(error)]
+        if self.csv_path is not None:
+            if self.kept_csv is not None:
+                rows = self.rows_kept
+                last = float(self.data[rows - 1, 0]) if rows else math.nan
+                lines.append(f"partial results ({rows} rows up to t = {last:.6g} s) kept in {self.kept_csv}"
+                             if rows else f"no results kept: {self.kept_csv} holds only the header row")
+            else:
+                lines.append(f"no results file written ({self.csv_path})")
+        error.args = ("\n".join(lines),)
+        error.csv_path = self.kept_csv
+        return error
 
     def terminate(self) -> None:
         """fmi2Terminate every initialised instance."""
@@ -275,11 +322,16 @@ class Engine:
         for inst in reversed(self.instances):
             inst.release()
         if self.csv is not None:
+            csv, self.csv = self.csv, None
             try:
-                self._write_pending_rows()
+                if csv.failed is None and csv.rows_written < self.rows:
+                    csv.write_rows(self.data[csv.rows_written:self.rows])
+            except ResultFileError as error:
+                warnings.warn(str(error), RuntimeWarning, stacklevel=2)
             finally:
-                self.csv.close()
-                self.csv = None
+                self.rows_kept = csv.rows_written
+                self.rows_written = csv.rows_written
+                self.kept_csv = csv.close(keep=csv.rows_written > 0)
         if self.unzipped is not None:
             self.unzipped.remove()
         self.wall_time = _time.perf_counter() - self.started
@@ -595,6 +647,9 @@ class Engine:
                         rows += 1
                         next_record = min(next_record + every, n_steps)
                 inst = None
+                if interrupt.requested() is not None:
+                    self.rows, self.k = rows, k
+                    interrupt.check()
                 now = clock()
                 if now >= next_report:
                     self.rows, self.k = rows, k
@@ -627,7 +682,7 @@ class Engine:
             pass
 
     def _write_pending_rows(self) -> None:
-        if self.csv is None or self.rows_written >= self.rows:
+        if self.csv is None or self.csv.failed is not None or self.rows_written >= self.rows:
             return
         self.csv.write_rows(self.data[self.rows_written:self.rows])
         self.rows_written = self.rows
@@ -651,9 +706,6 @@ class Engine:
             lines += ["  " + m.replace("\n", "\n    ") for m in log[-20:]]
         if failed is not None and status is not None and status >= FMI2_FATAL:
             lines.append(f"'{failed.name}' is not terminated or freed: FMI 2.0 allows no call after fmi2Fatal")
-        if self.csv_path is not None:
-            last = float(self.data[self.rows - 1, 0]) if self.rows else math.nan
-            lines.append(f"partial results ({self.rows} rows up to t = {last:.6g} s) kept in {self.csv_path}")
         return SimulationError("\n".join(lines), component=failed.name if failed is not None else None,
                                time=self.time, function=function, status=status, csv_path=self.csv_path,
                                log_messages=log, results=self.result())

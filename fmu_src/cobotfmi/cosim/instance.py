@@ -9,6 +9,7 @@ through one logger callback and are routed by ``componentEnvironment`` to the
 
 from __future__ import annotations
 
+import atexit
 import collections
 import ctypes
 import itertools
@@ -46,6 +47,10 @@ FMI2_ERROR = 3
 FMI2_FATAL = 4
 #: Messages kept per instance (the oldest are dropped).
 MAX_LOG_MESSAGES = 1000
+
+
+class InstantiationError(RuntimeError):
+    """An FMU could not be instantiated (fmi2Instantiate returned NULL, or no GUID)."""
 
 
 class SimulationError(RuntimeError):
@@ -147,12 +152,54 @@ def _callbacks(token: int) -> fmi2CallbackFunctions:
     return callbacks
 
 
-class Unzipped:
-    """FMU files extracted once each into one temporary directory, removed by :meth:`remove`."""
+class _Extracted:
+    """FMU files extracted once per process and content, into one temporary directory.
+
+    An FMU library that cannot be unloaded (pythonfmu's, which holds the
+    interpreter; the front library pins itself) stays mapped after
+    fmi2FreeInstance and dlclose.  Extracting the same FMU afresh for every run
+    mapped a new copy of its libraries each time (about 1 MB per run, from
+    deleted directories); here a run reuses the directory of an earlier run of
+    the same file content, so dlopen finds the library already loaded.  The
+    directory is removed when the process exits (also after SIGINT and SIGTERM
+    handled by :mod:`.interrupt`).
+    """
 
     def __init__(self):
-        self.root = tempfile.mkdtemp(prefix="cobotfmi_engine_")
+        self.root: str | None = None
+        self.directories: dict[tuple, str] = {}
+
+    def directory(self, fmu_path: Path) -> str:
+        info = fmu_path.stat()
+        key = (str(fmu_path.resolve()), info.st_size, info.st_mtime_ns, info.st_ino)
+        if key not in self.directories or not os.path.isdir(self.directories[key]):
+            if self.root is None or not os.path.isdir(self.root):
+                self.root = tempfile.mkdtemp(prefix="cobotfmi_engine_")
+                atexit.register(self.remove)
+            target = os.path.join(self.root, f"{len(self.directories)}_{fmu_path.stem}")
+            self.directories[key] = str(fmpy.extract(str(fmu_path), target))
+        return self.directories[key]
+
+    def remove(self) -> None:
+        if self.root is not None:
+            shutil.rmtree(self.root, ignore_errors=True)
+            sys.path[:] = [p for p in sys.path if not str(p).startswith(self.root)]
+            self.root = None
+            self.directories.clear()
+
+
+_EXTRACTED = _Extracted()
+
+
+class Unzipped:
+    """The extracted directories of a run's FMU files (shared per process, see :class:`_Extracted`)."""
+
+    def __init__(self):
         self.directories: dict[Path, str] = {}
+
+    @property
+    def root(self) -> str | None:
+        return _EXTRACTED.root
 
     def directory(self, fmu_path: Path) -> str:
         """The extracted directory of an FMU file (an FMU directory is used as it is)."""
@@ -160,14 +207,12 @@ class Unzipped:
             if fmu_path.is_dir():
                 self.directories[fmu_path] = str(fmu_path)
             else:
-                target = os.path.join(self.root, f"{len(self.directories)}_{fmu_path.stem}")
-                self.directories[fmu_path] = str(fmpy.extract(str(fmu_path), target))
+                self.directories[fmu_path] = _EXTRACTED.directory(fmu_path)
         return self.directories[fmu_path]
 
     def remove(self) -> None:
-        """Delete the extracted files and the sys.path entries pythonfmu FMUs added for them."""
-        shutil.rmtree(self.root, ignore_errors=True)
-        sys.path[:] = [p for p in sys.path if not str(p).startswith(self.root)]
+        """Forget this run's directories (the files stay for the next run until the process exits)."""
+        self.directories.clear()
 
 
 def fmi_function(fmu: FMU2Slave, name: str):
@@ -231,7 +276,17 @@ class Instance:
                         modelIdentifier=model.coSimulation.modelIdentifier,
                         instanceName=self.instance_name)
         self.fmu = fmu  # library loaded: freed in release from here on
-        fmu.instantiate(visible=False, callbacks=_callbacks(self.token), loggingOn=logging)
+        if not (model.guid or "").strip():
+            raise InstantiationError(f"the modelDescription.xml of {component.fmu_path} has no guid")
+        try:
+            fmu.instantiate(visible=False, callbacks=_callbacks(self.token), loggingOn=logging)
+        except Exception as error:
+            if fmu.component is not None:
+                raise
+            raise InstantiationError(
+                f"fmi2Instantiate returned NULL: {component.fmu_path} refused to instantiate with "
+                f"the GUID {model.guid} of its modelDescription.xml (a GUID that does not match the "
+                f"FMU's binary, or another reason its log gives)") from error
         self.handle = fmu.component
 
     def set_up(self, start_time: float, stop_time: float) -> None:

@@ -218,6 +218,10 @@ class System:
         )
 
 
+#: The most communication steps a system may have (10 s at 10 ns; about a day of wall time).
+MAX_STEPS = 10**9
+
+
 def _communication_grid(description: SystemDescription) -> tuple[int, int]:
     """Number of steps and recording stride; raise SystemDescriptionError if off-grid."""
     problems = []
@@ -241,6 +245,11 @@ def _communication_grid(description: SystemDescription) -> tuple[int, int]:
             f"stop_time - start_time = {stop - start!r} s is not a whole number of "
             f"communication steps of {h!r} s ({steps:.6g} steps)"
         )
+    if n_steps > MAX_STEPS:
+        problems.append(
+            f"(stop_time - start_time) / step_size = {steps:.3g} communication steps is more than "
+            f"the {MAX_STEPS:.0e} the engine accepts (at about 1e-4 s of wall time per step for the "
+            f"scenario FMUs that would take {steps * 1e-4 / 86400:.3g} days); use a larger step_size")
     record_every = 1
     interval = description.output_interval
     if interval is not None:
@@ -257,6 +266,25 @@ def _communication_grid(description: SystemDescription) -> tuple[int, int]:
     if problems:
         raise SystemDescriptionError(problems)
     return n_steps, record_every
+
+
+def _climbing_path_problem(name: str, fmu: str | Path) -> str | None:
+    """A relative FMU path with a ``..`` that leaves its base directory is refused.
+
+    Relative paths name files inside the models directory (or beside the system
+    file); one that climbs out (``../../..``) would load whatever lies there.
+    An absolute path says openly where the FMU is and is accepted.
+    """
+    path = Path(fmu).expanduser()
+    if path.is_absolute():
+        return None
+    depth = 0
+    for part in path.parts:
+        depth += -1 if part == ".." else (0 if part == "." else 1)
+        if depth < 0:
+            return (f"component '{name}': FMU path '{fmu}' climbs out of the models directory "
+                    f"(a '..' above it); give a path inside the models directory or an absolute path")
+    return None
 
 
 def _resolve_fmu_path(fmu: str | Path, search_dirs: Sequence[Path]) -> tuple[Path | None, list[Path]]:
@@ -281,6 +309,10 @@ def _load_components(
             continue
         if spec.name != name:
             problems.append(f"component '{name}' is stored under a different name ({spec.name!r})")
+            continue
+        climb = _climbing_path_problem(name, spec.fmu)
+        if climb is not None:
+            problems.append(climb)
             continue
         path, candidates = _resolve_fmu_path(spec.fmu, search_dirs)
         if path is None:

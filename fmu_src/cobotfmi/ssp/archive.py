@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import zipfile
+from pathlib import Path
 from xml.etree import ElementTree as ET
 
 __all__ = ["OSP_ANNOTATION", "SSD_NAME", "SSP_NAMESPACES", "SspError", "SspExperiment", "ssp_experiment"]
@@ -39,10 +40,27 @@ class SspExperiment:
     step_size: float | None
 
 
+def check_archive(path) -> None:
+    """Raise :class:`SspError` unless `path` is an existing zip file (as an SSP must be)."""
+    path = Path(path)
+    if not path.exists():
+        raise SspError(f"no SSP file {path}")
+    if path.is_dir():
+        raise SspError(f"{path} is a directory, not an SSP archive (a .ssp zip file)")
+    if not zipfile.is_zipfile(path):
+        raise SspError(f"{path} is not an SSP archive: not a zip file")
+
+
 def ssp_experiment(path) -> SspExperiment:
     """Read ``ssd:DefaultExperiment`` (and the OSP step size annotation) of an SSP archive."""
-    with zipfile.ZipFile(path) as archive:
-        root = ET.fromstring(archive.read(SSD_NAME))
+    check_archive(path)
+    try:
+        with zipfile.ZipFile(path) as archive:
+            root = ET.fromstring(archive.read(SSD_NAME))
+    except KeyError:
+        raise SspError(f"{path} is not an SSP archive: it has no {SSD_NAME}") from None
+    except (zipfile.BadZipFile, ET.ParseError) as error:
+        raise SspError(f"{path} is not a readable SSP archive: {error}") from error
     experiment = root.find(_SSD + "DefaultExperiment")
     if experiment is None:
         return SspExperiment(0.0, None, None)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import math
 import shutil
 import sys
 import tempfile
@@ -34,6 +35,8 @@ else:
     _LIBCOSIM_IMPORT_ERROR = None
 
 from ..cosim import Engine, System, SystemDescription
+from ..cosim.engine import MAX_RECORD_BYTES
+from ..cosim.wiring import MAX_STEPS
 from ..results import SimulationResult, renamed_columns
 from .archive import SspError, ssp_experiment
 
@@ -46,7 +49,17 @@ def _timing(path, step_size, stop_time) -> tuple[float, float, float, int]:
     if h is None or stop is None:
         raise SspError(f"{path}: no step size or stop time in the SSP's default experiment; pass "
                        "step_size= and stop_time=")
+    for name, value in (("step_size", h), ("stop_time", stop)):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise SspError(f"{name} must be a finite number of seconds, got {value!r}")
+    if not h > 0:
+        raise SspError(f"step_size must be positive, got {h!r} s")
     start = experiment.start_time
+    if not stop > start:
+        raise SspError(f"stop_time ({stop!r} s) must be greater than start_time ({start!r} s)")
+    if (stop - start) / h > MAX_STEPS:
+        raise SspError(f"(stop_time - start_time) / step_size = {(stop - start) / h:.3g} steps is more "
+                       f"than the {MAX_STEPS:.0e} the engines accept; use a larger step_size")
     n_steps = round((stop - start) / h)
     if n_steps < 1 or abs((stop - start) / h - n_steps) > 1e-9 * max(1.0, n_steps):
         raise SspError(f"stop_time - start_time = {stop - start!r} s is not a whole number of steps of {h!r} s")
@@ -203,6 +216,9 @@ def _record_rows(n_steps: int, every: int) -> list[int]:
 def _record_every(h: float, output_interval) -> int:
     if output_interval is None:
         return 1
+    if isinstance(output_interval, bool) or not isinstance(output_interval, (int, float)) \
+            or not math.isfinite(output_interval) or not output_interval > 0:
+        raise SspError(f"output_interval must be a positive, finite number of seconds, got {output_interval!r}")
     every = round(output_interval / h)
     if every < 1 or abs(output_interval / h - every) > 1e-9 * max(1.0, every):
         raise SspError(f"output_interval = {output_interval!r} s is not a whole multiple of the step {h!r} s")
@@ -407,6 +423,9 @@ def _libcosim_observe(execution, recorded, n_steps):
     for name, index in indices.items():
         for v in execution.slave_variables(index):
             variables[(name, v.name.decode())] = (v.reference, CosimVariableType(v.type))
+    if (n_steps + 2) * (len(recorded) + 1) * 8 > MAX_RECORD_BYTES:
+        raise SspError(f"libcosim's observer would buffer {n_steps + 2:.3g} samples of {len(recorded)} "
+                       f"variables, more than {MAX_RECORD_BYTES / 1024**3:g} GiB; use a larger step_size")
     observer = CosimObserver.create_time_series(buffer_size=n_steps + 2)
     execution.add_observer(observer)
     plan = []
