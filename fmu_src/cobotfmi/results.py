@@ -125,30 +125,46 @@ class CsvWriter:
         os.chmod(self.temporary, 0o644)
         self._positions = {}
         self.row_format = ",".join(["%r"] * len(columns)) + "\n"
-        self._append(",".join(_csv_field(c) for c in columns) + "\n", 0)
+        self.header_end = None
+        try:
+            self._write_all((",".join(_csv_field(c) for c in columns) + "\n").encode("utf-8"))
+        except OSError as error:
+            self.close(keep=False)
+            raise ResultFileError(f"cannot write results to {self.path}: {error.strerror}",
+                                  self.path) from error
         self.header_end = self.position()
 
-    def _append(self, text: str, rows: int) -> None:
+    def _append(self, lines: list[str]) -> None:
+        """Write whole lines at the end; if the block fails, as many whole lines as fit."""
         if self.failed is not None:
             raise self.failed
-        data = text.encode("utf-8")
         good = os.lseek(self.fd, 0, os.SEEK_END)
         try:
-            view = memoryview(data)
-            while view:
-                view = view[os.write(self.fd, view):]
-        except OSError as error:
-            os.ftruncate(self.fd, good)  # no torn row: the file ends after the last whole row
-            self.failed = ResultFileError(
-                f"could not write results to {self.path}: {error.strerror}; the file holds "
-                f"the {self.rows_written} complete rows written before", self.path, self.rows_written)
-            raise self.failed from error
-        self.rows_written += rows
+            self._write_all("".join(lines).encode("utf-8"))
+            self.rows_written += len(lines)
+            return
+        except OSError:
+            os.ftruncate(self.fd, good)  # no torn row: retry line by line below
+        for line in lines:
+            try:
+                self._write_all(line.encode("utf-8"))
+            except OSError as error:
+                os.ftruncate(self.fd, good)
+                self.failed = ResultFileError(
+                    f"could not write results to {self.path}: {error.strerror}; it holds the "
+                    f"{self.rows_written} complete rows written before", self.path, self.rows_written)
+                raise self.failed from error
+            good = os.lseek(self.fd, 0, os.SEEK_END)
+            self.rows_written += 1
+
+    def _write_all(self, data: bytes) -> None:
+        view = memoryview(data)
+        while view:
+            view = view[os.write(self.fd, view):]
 
     def write_rows(self, rows: np.ndarray) -> None:
         """Append rows (2-D array, one column per name); raise ResultFileError if that fails."""
-        rows = np.asarray(rows)
-        self._append("".join([self.row_format % tuple(row) for row in rows.tolist()]), len(rows))
+        self._append([self.row_format % tuple(row) for row in np.asarray(rows).tolist()])
 
     def position(self) -> int:
         """The current end of the file (for :meth:`truncate`)."""
