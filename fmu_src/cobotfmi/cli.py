@@ -207,6 +207,7 @@ def command_run_ssp(args):
 
 def command_analyze(args):
     """``cobot-fmi analyze``: write SCENARIO-analysis.md and figures for each scenario."""
+    output_directory(args.out)
     scenarios = resolve_scenarios(args.scenarios)
     models = Path(args.models)
     if not all(fmus_present(models, s.architecture) for s in scenarios):

@@ -144,18 +144,23 @@ class CsvWriter:
             self.rows_written += len(lines)
             return
         except OSError:
-            os.ftruncate(self.fd, good)  # no torn row: retry line by line below
+            self._cut(good)  # no torn row: retry line by line below
         for line in lines:
             try:
                 self._write_all(line.encode("utf-8"))
             except OSError as error:
-                os.ftruncate(self.fd, good)
+                self._cut(good)
                 self.failed = ResultFileError(
                     f"could not write results to {self.path}: {error.strerror}; it holds the "
                     f"{self.rows_written} complete rows written before", self.path, self.rows_written)
                 raise self.failed from error
             good = os.lseek(self.fd, 0, os.SEEK_END)
             self.rows_written += 1
+
+    def _cut(self, position: int) -> None:
+        """End the file at `position`, and write on from there (no hole of NUL bytes)."""
+        os.ftruncate(self.fd, position)
+        os.lseek(self.fd, position, os.SEEK_SET)
 
     def _write_all(self, data: bytes) -> None:
         view = memoryview(data)
@@ -174,7 +179,7 @@ class CsvWriter:
 
     def truncate(self, position: int) -> None:
         """Drop everything written after `position` (a value :meth:`position` returned)."""
-        os.ftruncate(self.fd, position)
+        self._cut(position)
         self.rows_written = self._positions.get(position, self.rows_written)
         self.failed = None
 
