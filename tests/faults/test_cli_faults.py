@@ -353,3 +353,57 @@ def test_repeated_runs_map_no_new_fmu_libraries(system_file, models, tmp_path):
     assert len(counts) == 12
     assert counts[-1] == counts[1], counts  # (mappings of unzipped libraries, of deleted files)
     assert counts[-1][1] == 0
+
+
+GUID_MODEL_DESCRIPTION = """<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="2.0" modelName="guidstub" guid="{guid}" numberOfEventIndicators="0">
+  <CoSimulation modelIdentifier="guidstub" canHandleVariableCommunicationStepSize="true"/>
+  <ModelVariables>
+    <ScalarVariable name="y" valueReference="0" causality="output" variability="continuous">
+      <Real/>
+    </ScalarVariable>
+  </ModelVariables>
+  <ModelStructure>
+    <Outputs><Unknown index="1" dependencies=""/></Outputs>
+  </ModelStructure>
+</fmiModelDescription>
+"""
+BUILT_GUID = "{6a0cbb7e-0b8f-4f5e-9a57-1d2c3b4a5f60}"
+
+
+def _guid_fmu(directory, build_dir, guid):
+    """guidstub.fmu whose binary is built for BUILT_GUID and whose modelDescription says `guid`."""
+    import shutil
+    import zipfile
+    library = build_dir / "guidstub.so"
+    if not library.exists():
+        if shutil.which("gcc") is None:
+            pytest.skip("gcc is needed to build the GUID test FMU")
+        subprocess.run(["gcc", "-shared", "-fPIC", "-O1", f'-DBUILT_GUID="{BUILT_GUID}"',
+                        "-o", str(library), str(HERE / "cli_guid_fmu.c")], check=True)
+    fmu = directory / "guidstub.fmu"
+    with zipfile.ZipFile(fmu, "w") as archive:
+        archive.writestr("modelDescription.xml", GUID_MODEL_DESCRIPTION.format(guid=guid))
+        archive.write(library, "binaries/linux64/guidstub.so")
+    return fmu
+
+
+@pytest.mark.parametrize("guid", [BUILT_GUID, "{00000000-1111-2222-3333-444444444444}"])
+def test_fmu_whose_guid_does_not_match_its_binary(guid, tmp_path):
+    # before: fmpy's "Exception: Failed to instantiate model", named as a master failure
+    models = tmp_path / "models"
+    models.mkdir()
+    _guid_fmu(models, tmp_path, guid)
+    system = tmp_path / "guid.toml"
+    system.write_text('[system]\nstop_time = 0.01\nstep_size = 0.001\n\n'
+                      '[components.stub]\nfmu = "guidstub.fmu"\n')
+    completed = cobot_fmi(tmp_path, "run-system", system, "--models", models, "--out", tmp_path / "out")
+    if guid == BUILT_GUID:  # the stub runs: the refusal below is the GUID's
+        assert completed.returncode == 0, completed.stderr
+        np.testing.assert_allclose(rows_on_disk(tmp_path / "out" / "guid.csv")[:, 1],
+                                   np.arange(11) * 1e-3, atol=1e-12)
+        return
+    assert_message(completed, rf"component 'stub'.*fmi2Instantiate returned NULL: \S+guidstub.fmu "
+                              rf"refused to instantiate with the GUID {re.escape(guid)}")
+    assert f"does not match this binary's {BUILT_GUID}" in completed.stderr  # the FMU's own log
+    assert "kept in" not in completed.stderr and not (tmp_path / "out" / "guid.csv").exists()
