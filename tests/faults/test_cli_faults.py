@@ -407,3 +407,24 @@ def test_fmu_whose_guid_does_not_match_its_binary(guid, tmp_path):
                               rf"refused to instantiate with the GUID {re.escape(guid)}")
     assert f"does not match this binary's {BUILT_GUID}" in completed.stderr  # the FMU's own log
     assert "kept in" not in completed.stderr and not (tmp_path / "out" / "guid.csv").exists()
+
+
+def test_sigint_stops_run_ssp_with_fmpy(ssp_file, tmp_path):
+    # before: the KeyboardInterrupt landed inside a slave, which swallowed it
+    process = start_cobot_fmi(tmp_path, "run-ssp", ssp_file, "--engine", "fmpy", "--step", "1e-5",
+                              "--out", tmp_path / "out")
+    try:
+        time.sleep(6)
+        assert process.poll() is None
+        sent = time.monotonic()
+        os.kill(process.pid, signal.SIGINT)
+        _, stderr = process.communicate(timeout=10)
+        stopped_after = time.monotonic() - sent
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.communicate()
+    assert process.returncode == 130, stderr
+    assert "Traceback" not in stderr and "interrupted by SIGINT" in stderr, stderr
+    assert stopped_after < 2.0
+    assert not list((tmp_path / "out").glob("*.csv"))  # nothing claimed, nothing written

@@ -36,6 +36,7 @@ else:
 
 from ..cosim import Engine, System, SystemDescription
 from ..cosim.engine import MAX_RECORD_BYTES
+from ..cosim import interrupt
 from ..cosim.wiring import MAX_STEPS
 from ..results import SimulationResult, renamed_columns
 from .archive import SspError, ssp_experiment
@@ -360,30 +361,33 @@ def run_ssp_fmpy(path, step_size=None, stop_time=None, output_interval=None, rec
         rows = _record_rows(n_steps, every)
         data = np.empty((len(rows), len(recorded) + 1))
         row = 0
-        try:
-            for connector in fsim.find_connectors(ssd.system):
-                connector.value = 0.0
-            with _fixed_fmpy_set_value():  # (2)
-                for component in components:
-                    fsim.instantiate_fmu(component, unzipdir, start, stop, parameter_set)
-                    instantiated.append(component)
-            _fmpy_initial_exchange(components, connections)  # (3)
-            data[row] = [start] + [float(c.value) for c in sources]
-            row += 1
-            for k in range(n_steps):
-                t = start + k * h  # (4)
-                for component in components:
-                    fsim.do_step(component, t, h)
-                for start_connector, end_connector in connections:
-                    end_connector.value = start_connector.value
-                if k + 1 == rows[row]:
-                    data[row] = [start + (k + 1) * h] + [float(c.value) for c in sources]
-                    row += 1
-        finally:
-            for component in instantiated:
-                with contextlib.suppress(Exception):
-                    fsim.free_fmu(component)
-            shutil.rmtree(unzipdir, ignore_errors=True)
+        with interrupt.deferring():
+            try:
+                for connector in fsim.find_connectors(ssd.system):
+                    connector.value = 0.0
+                with _fixed_fmpy_set_value():  # (2)
+                    for component in components:
+                        fsim.instantiate_fmu(component, unzipdir, start, stop, parameter_set)
+                        instantiated.append(component)
+                _fmpy_initial_exchange(components, connections)  # (3)
+                data[row] = [start] + [float(c.value) for c in sources]
+                row += 1
+                for k in range(n_steps):
+                    t = start + k * h  # (4)
+                    if interrupt.requested() is not None:  # SIGINT/SIGTERM, recorded outside the FMUs
+                        interrupt.check()
+                    for component in components:
+                        fsim.do_step(component, t, h)
+                    for start_connector, end_connector in connections:
+                        end_connector.value = start_connector.value
+                    if k + 1 == rows[row]:
+                        data[row] = [start + (k + 1) * h] + [float(c.value) for c in sources]
+                        row += 1
+            finally:
+                for component in instantiated:
+                    with contextlib.suppress(Exception):
+                        fsim.free_fmu(component)
+                shutil.rmtree(unzipdir, ignore_errors=True)
     return _result(recorded, data[:row], "fmpy-ssp", description.name, _time.perf_counter() - started)
 
 
