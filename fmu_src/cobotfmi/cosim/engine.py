@@ -766,6 +766,11 @@ def run_system(description: SystemDescription | System | str | os.PathLike, out_
         If the description is invalid (before any FMU is loaded).
     SimulationError
         If an FMU fails during the run; the partial results stay in the CSV file.
+    cobotfmi.results.ResultFileError
+        If `out_csv` cannot be written, or another run is writing it (before any FMU
+        is loaded).
+    cobotfmi.cosim.interrupt.Interrupted
+        On SIGINT (a KeyboardInterrupt): the rows so far stay in the CSV file.
     """
     if isinstance(description, (str, os.PathLike)):
         description = load_system(description, models_dir=models_dir)

@@ -211,8 +211,12 @@ class Unzipped:
         return self.directories[fmu_path]
 
     def remove(self) -> None:
-        """Forget this run's directories (the files stay for the next run until the process exits)."""
+        """Forget this run's directories and take the sys.path entries pythonfmu FMUs added for
+        them off again (the files stay for the next run until the process exits)."""
         self.directories.clear()
+        root = _EXTRACTED.root
+        if root is not None:
+            sys.path[:] = [p for p in sys.path if not str(p).startswith(root)]
 
 
 def fmi_function(fmu: FMU2Slave, name: str):
