@@ -546,8 +546,9 @@ def test_csv_is_written_while_stepping_and_reads_back_exactly(fmus, tmp_path):
     out = tmp_path / "streamed.csv"
     with Engine(feedback_loop(fmus, stop_time=0.5), out_csv=out, quiet=True) as engine:
         engine.initialize().step(200)
-        engine.flush()
-        assert len(out.read_text().splitlines()) == 1 + 201
+        engine.flush()  # into the temporary file beside `out`, renamed to `out` when closed
+        assert len(engine.csv.temporary.read_text().splitlines()) == 1 + 201
+        assert engine.csv.temporary.parent == out.parent and not out.exists()
         result = engine.run_to_end().result()
     back = SimulationResult.read_csv(out)
     assert back.columns == result.columns
