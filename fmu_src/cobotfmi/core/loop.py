@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from .errors import CobotValueError
+from .errors import CobotValueError, SingularConfigurationError
 from .geometry import as_finite_vector
 
 
@@ -147,8 +147,16 @@ class CobotMotion:
     constant over a step: steering rates phi_dot (rad/s) and the operator's path
     speed s_dot. Over a step of length h, phi(t) = phi + phi_dot (t - t0) exactly and
     R_dot = T(R, phi(t)) s_dot is integrated by classical Runge-Kutta (fourth order)
-    in ``substeps`` steps; the first stage of each is the T of the state it starts
-    from, evaluated at the end of the step before. T keeps its orientation continuous.
+    in substeps; the first stage of each is the T of the state it starts from,
+    evaluated at the end of the step before. T keeps its orientation continuous.
+
+    The number of substeps follows the motion of each step (:func:`substeps_for`): at
+    least ``substeps``, and enough that none turns the steering by more than
+    MAX_TURN_PER_SUBSTEP rad nor travels more than MAX_TRAVEL_PER_SUBSTEP length units,
+    so that the answer does not depend on the step h beyond 1e-6 length units per
+    length unit travelled (measured: 3e-12 m over 1 m for steps of 1 ms to 0.25 s,
+    tests/faults/test_fmu_faults.py). A substep whose chord reaches the edge of the
+    domain (the jib's axis r = 0) raises SingularConfigurationError.
 
     Parameters
     ----------
@@ -156,6 +164,7 @@ class CobotMotion:
     R0 : array_like, shape (n,)
     phi0 : array_like, shape (p,)
     substeps : int
+        The least number of Runge-Kutta steps per step.
     """
 
     def __init__(self, kinematics, R0, phi0, substeps=1):
@@ -171,8 +180,10 @@ class CobotMotion:
 
     def step(self, h, steering_rates, s_dot):
         """Advance the state by h seconds with the inputs held constant."""
+        substeps = substeps_for(h, steering_rates, s_dot, self.substeps,
+                                self.kinematics.maps.LENGTH_UNIT)
         self.R, self.phi, estimate = integrate_motion(
-            self.kinematics, self.R, self.phi, self.T, steering_rates, s_dot, h, self.substeps)
+            self.kinematics, self.R, self.phi, self.T, steering_rates, s_dot, h, substeps)
         self.T = estimate.T
         self.disagreement = estimate.disagreement
 
@@ -211,9 +222,70 @@ def integrate_motion(kinematics, R, phi, T, steering_rates, s_dot, h, substeps=1
         k2 = kinematics.task_tangent(R + (0.5 * dt * s_dot) * k1, half, T).T
         k3 = kinematics.task_tangent(R + (0.5 * dt * s_dot) * k2, half, T).T
         k4 = kinematics.task_tangent(R + (dt * s_dot) * k3, end, T).T
-        R = R + (dt * s_dot / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
         phi = end
+        start, R = R, R + (dt * s_dot / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
         kinematics.check_configuration(R)
+        _check_chord(kinematics, start, R)
         estimate = kinematics.task_tangent(R, phi, k4)
         T = estimate.T
     return R, phi, estimate
+
+
+#: substep bounds of :class:`CobotMotion`
+MAX_TURN_PER_SUBSTEP = 0.01  # rad of steering
+MAX_TRAVEL_PER_SUBSTEP = 0.01  # length units of the architecture
+MAX_SUBSTEPS = 10000
+
+
+def substeps_for(h, steering_rates, s_dot, least=1, length_unit="m"):
+    """Runge-Kutta substeps for a step of ``h`` s with these inputs (see CobotMotion).
+
+    Raises
+    ------
+    CobotValueError
+        If h is not a positive finite time, or more than MAX_SUBSTEPS are needed.
+    """
+    if not (h > 0.0 and math.isfinite(h)):
+        raise CobotValueError(f"the step h must be a positive finite time in s, got {h}")
+    fastest = float(np.max(np.abs(steering_rates), initial=0.0))
+    needed = max(fastest * h / MAX_TURN_PER_SUBSTEP, abs(s_dot) * h / MAX_TRAVEL_PER_SUBSTEP,
+                 float(least))
+    if not needed <= MAX_SUBSTEPS:
+        raise CobotValueError(
+            f"operator_speed = {s_dot:g} {length_unit}/s and steering rates up to {fastest:g} rad/s "
+            f"over a step of {h:g} s need {needed:.3g} Runge-Kutta substeps (each at most "
+            f"{MAX_TURN_PER_SUBSTEP} rad of steering and {MAX_TRAVEL_PER_SUBSTEP} {length_unit} of "
+            f"travel), more than {MAX_SUBSTEPS}; expected a step of at most "
+            f"{h * MAX_SUBSTEPS / needed:.3g} s or slower inputs")
+    # 1e-9 of slack: a step at a bound (1 m/s over 10 ms) takes the same substeps whatever
+    # the last bit of h (libcosim's h from integer nanoseconds)
+    return max(int(math.ceil(needed - 1e-9)), 1)
+
+
+def _check_chord(kinematics, start, end, iterations=40):
+    """Raise SingularConfigurationError if the chord from ``start`` to ``end`` reaches
+    the edge of the domain: a domain margin (positive inside) smaller at the chord's
+    midpoint than at both ends has its minimum along the chord found by golden section,
+    and a minimum at or below DOMAIN_TOLERANCE is the edge."""
+    from .kinematics import DOMAIN_TOLERANCE
+    maps, parameters = kinematics.maps, kinematics.parameters
+
+    def margins(lam):
+        return np.asarray(maps.domain_margins(start + lam * (end - start), parameters))
+    middle = margins(0.5)
+    for index in np.flatnonzero(middle < np.minimum(margins(0.0), margins(1.0))):
+        low, high, golden = 0.0, 1.0, (math.sqrt(5.0) - 1.0) / 2.0
+        for _ in range(iterations):
+            a, b = high - golden * (high - low), low + golden * (high - low)
+            if margins(a)[index] < margins(b)[index]:
+                high = b
+            else:
+                low = a
+        lam = 0.5 * (low + high)
+        margin = float(margins(lam)[index])
+        if not margin > DOMAIN_TOLERANCE:
+            closest = start + lam * (end - start)
+            raise SingularConfigurationError(
+                f"{kinematics.name}: the motion reached the edge of the domain within the step "
+                f"(closest R = {np.round(closest, 9).tolist()}, margin {margin:.3g}, between R = "
+                f"{start.tolist()} and {end.tolist()}): {maps.DOMAIN[index]}")

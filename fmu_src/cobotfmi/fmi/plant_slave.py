@@ -13,6 +13,14 @@ class CobotPlantSlave(ArchitectureSlave):
     R_dot = T(R, phi) s_dot (eq. 2), by fourth-order Runge-Kutta over each
     communication step with the inputs held constant. No output depends directly on
     an input.
+
+    The Runge-Kutta substeps follow the motion of each step (core.loop.CobotMotion): at
+    least ``substeps``, and enough that none turns the steering by more than 0.01 rad
+    nor travels more than 0.01 length units, so the answer does not depend on the
+    communication step beyond 1e-6 length units per length unit travelled. A step
+    that would need more than 10000 substeps is refused with fmi2Error, naming the
+    largest usable step; so is one whose motion reaches the edge of the domain (the
+    jib's boom axis r = 0) between its samples.
     """
 
     fmu_state_attributes = ()

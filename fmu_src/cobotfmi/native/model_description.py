@@ -81,13 +81,18 @@ def slave_class(role, architecture=None):
     The same class :mod:`cobotfmi.fmi.build` writes into its slave script: its name is
     the model identifier and its docstring gives the modelDescription's description.
     """
+    from ..fmi.build import DEFAULT_STEP_SIZE, default_stop_time
+    from ..fmi.slavebase import DefaultExperiment
     base, _, title = ROLES[role]
     name = model_identifier(role, architecture)
+    experiment = DefaultExperiment(start_time=0.0, stop_time=default_stop_time(architecture),
+                                   step_size=DEFAULT_STEP_SIZE)
     if role == "operator":
         return type(name, (base,), {"__doc__": "Human operator: the path speed s_dot(t).",
-                                    "__module__": __name__})
+                                    "__module__": __name__, "default_experiment": experiment})
     doc = f"{architecture.name} {title}: " + base.__doc__.strip().splitlines()[0]
-    return type(name, (base,), {"__doc__": doc, "MAPS": architecture.maps(), "__module__": __name__})
+    return type(name, (base,), {"__doc__": doc, "MAPS": architecture.maps(), "__module__": __name__,
+                                "default_experiment": experiment})
 
 
 def pythonfmu_description(role, architecture=None):

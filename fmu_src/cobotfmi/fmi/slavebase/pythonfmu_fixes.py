@@ -3,6 +3,8 @@
 * :func:`pin_defining_globals`: ``findClass`` over-releases the slave module's dict.
 * :func:`guard_pythonfmu_exit`: the exit-time use-after-free of the interpreter's
   ``shared_ptr``.
+* :func:`drop_repeated_sys_path_entries`: every ``fmi2Instantiate`` inserts the
+  resources directory into ``sys.path`` once more.
 * :func:`guard_init`: an exception escaping a slave's ``__init__`` at FMU runtime
   takes pythonfmu's memory-unsafe fatal path.
 """
@@ -16,12 +18,16 @@ import os
 import sys
 from typing import Callable, Optional
 
-# One reference to the globals of the module defining each CobotSlave subclass, per
-# class creation; never released.  Compensates pythonfmu's findClass, which
-# Py_DECREFs the *borrowed* PyModule_GetDict() of the slave module on every
-# fmi2Instantiate after re-executing the module (so after creating the class once
-# more).  See ``docs/fmi.md``, "Module sharing".
-_PINNED_MODULE_GLOBALS: list = []
+def keep_module_globals_alive(module_globals: dict) -> None:
+    """Add one reference, never released, to a slave module's globals dict.
+
+    Compensates pythonfmu's findClass, which Py_DECREFs the *borrowed*
+    PyModule_GetDict() of the slave module on every fmi2Instantiate after
+    re-executing the module. The generated slave scripts call it on each
+    re-execution; :func:`pin_defining_globals` on each class creation (scripts that
+    create their class anew each time). See ``docs/fmi.md``, "Module sharing".
+    """
+    ctypes.pythonapi.Py_IncRef(ctypes.py_object(module_globals))
 
 
 def pin_defining_globals(cls: type) -> None:
@@ -30,7 +36,7 @@ def pin_defining_globals(cls: type) -> None:
     while frame is not None and frame.f_globals.get("__name__") != cls.__module__:
         frame = frame.f_back
     if frame is not None:
-        _PINNED_MODULE_GLOBALS.append(frame.f_globals)
+        keep_module_globals_alive(frame.f_globals)
 
 
 #: Real paths of the FMU binaries whose exit-time use-after-free is guarded (this process).
@@ -66,6 +72,27 @@ def guard_pythonfmu_exit(resources: Optional[str]) -> None:
             register.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
             register.restype = ctypes.c_int
             register(ctypes.cast(function, ctypes.c_void_p), None, None)
+    except Exception:  # the workaround must never break an instantiation
+        pass
+
+
+def drop_repeated_sys_path_entries() -> None:
+    """Remove the later copies of entries that occur more than once in ``sys.path``.
+
+    pythonfmu 0.7.0's ``PySlaveInstance`` inserts the FMU's resources directory at
+    the front of ``sys.path`` on every ``fmi2Instantiate`` and never removes it:
+    3,000 instantiate/free cycles left 3,006 entries. The first copy stays (the
+    slave's runtime package is imported from it). Never raises.
+    """
+    try:
+        seen: set = set()
+        kept = []
+        for entry in sys.path:
+            if entry not in seen:
+                seen.add(entry)
+                kept.append(entry)
+        if len(kept) != len(sys.path):
+            sys.path[:] = kept
     except Exception:  # the workaround must never break an instantiation
         pass
 
