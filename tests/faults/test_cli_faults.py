@@ -428,3 +428,23 @@ def test_sigint_stops_run_ssp_with_fmpy(ssp_file, tmp_path):
     assert "Traceback" not in stderr and "interrupted by SIGINT" in stderr, stderr
     assert stopped_after < 2.0
     assert not list((tmp_path / "out").glob("*.csv"))  # nothing claimed, nothing written
+
+
+def test_project_fmu_with_a_foreign_guid_in_its_model_description(system_file, models, tmp_path):
+    # before: accepted silently (the run went on with the swapped modelDescription)
+    import shutil
+    import zipfile
+    swapped = tmp_path / "models"
+    shutil.copytree(models, swapped)
+    fmu = swapped / "JibCobot.fmu"
+    foreign = "{00000000-1111-2222-3333-444444444444}"
+    with zipfile.ZipFile(models / "JibCobot.fmu") as source, zipfile.ZipFile(fmu, "w") as target:
+        for item in source.infolist():
+            data = source.read(item)
+            if item.filename == "modelDescription.xml":
+                data = re.sub(rb'guid="[^"]*"', f'guid="{foreign}"'.encode(), data)
+            target.writestr(item, data)
+    completed = cobot_fmi(tmp_path, "run-system", system_file, "--models", swapped, "--out", tmp_path / "out")
+    assert_message(completed, rf"component 'plant'.*fmi2Instantiate returned NULL: \S+JibCobot.fmu "
+                              rf"refused to instantiate with the GUID {re.escape(foreign)}")
+    assert "kept in" not in completed.stderr and not (tmp_path / "out" / "jib-line.csv").exists()
