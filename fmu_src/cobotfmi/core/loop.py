@@ -247,7 +247,7 @@ def substeps_for(h, steering_rates, s_dot, least=1, length_unit="m"):
     """
     if not (h > 0.0 and math.isfinite(h)):
         raise CobotValueError(f"the step h must be a positive finite time in s, got {h}")
-    fastest = float(np.max(np.abs(steering_rates), initial=0.0))
+    fastest = max((abs(float(rate)) for rate in steering_rates), default=0.0)
     needed = max(fastest * h / MAX_TURN_PER_SUBSTEP, abs(s_dot) * h / MAX_TRAVEL_PER_SUBSTEP,
                  float(least))
     if not needed <= MAX_SUBSTEPS:
@@ -271,9 +271,9 @@ def _check_chord(kinematics, start, end, iterations=40):
     maps, parameters = kinematics.maps, kinematics.parameters
 
     def margins(lam):
-        return np.asarray(maps.domain_margins(start + lam * (end - start), parameters))
-    middle = margins(0.5)
-    for index in np.flatnonzero(middle < np.minimum(margins(0.0), margins(1.0))):
+        return maps.domain_margins(start + lam * (end - start), parameters)
+    middle, at_start, at_end = margins(0.5), margins(0.0), margins(1.0)
+    for index in [i for i, m in enumerate(middle) if m < min(at_start[i], at_end[i])]:
         low, high, golden = 0.0, 1.0, (math.sqrt(5.0) - 1.0) / 2.0
         for _ in range(iterations):
             a, b = high - golden * (high - low), low + golden * (high - low)
