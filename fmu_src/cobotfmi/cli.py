@@ -28,7 +28,7 @@ from .cobots import ARCHITECTURES
 from .core.errors import CobotValueError
 from .cosim import interrupt
 from .cosim import RECORDED, SimulationError, fmus_present, run_system, simulate_fmi, system_toml
-from . import native
+from . import backends, native
 from .fmi import build
 from .plots import scenario_figures
 from .scenarios import SCENARIOS, get_scenario
@@ -108,9 +108,9 @@ def _progress_message(message):
     print(f"cobot-fmi: {message}", file=sys.stderr)
 
 
-def ensure_fmus(scenarios, models):
+def ensure_fmus(scenarios, models, backend="pythonfmu"):
     """Build the FMUs the scenarios need into ``models`` if any is missing or stale."""
-    build.ensure_fmus([s.architecture for s in scenarios], models, progress=_progress_message)
+    backends.ensure_fmus([s.architecture for s in scenarios], models, backend, progress=_progress_message)
 
 
 def _models_directory(args, attribute):
@@ -154,11 +154,7 @@ def command_run(args):
     scenarios = resolve_scenarios(args.scenarios)
     args.models = _models_directory(args, "models")
     if args.engine == "fmi":
-        if args.backend == "native":
-            native.ensure_native_fmus({s.architecture.name: s.architecture for s in scenarios}.values(),
-                                      args.models, progress=_progress_message)
-        else:
-            ensure_fmus(scenarios, args.models)
+        ensure_fmus(scenarios, args.models, args.backend)
     for scenario in scenarios:
         built = scenario.build()
         csv = out / f"{scenario.name}.csv"

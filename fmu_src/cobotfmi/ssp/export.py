@@ -16,7 +16,7 @@ from fmpy import read_model_description
 
 from .. import __version__
 from ..cosim import Engine, System, scenario_system
-from ..fmi.build import ensure_fmus
+from ..backends import ensure_fmus
 from ..fmi.slavebase import format_real
 from ..scenarios import get_scenario
 from .archive import _OSP, _SSC, _SSD, _SSV, OSP_ANNOTATION, SSD_NAME, SspError
