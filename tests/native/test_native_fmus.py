@@ -422,9 +422,9 @@ def test_build_and_run_choose_the_native_backend_and_its_directory(monkeypatch, 
     script = subprocess.run([sys.executable, str(ROOT / "build.py"), "--help"], capture_output=True, text=True)
     assert "--backend {pythonfmu,native}" in script.stdout
     ensured = []
-    monkeypatch.setattr(cobotfmi.native, "ensure_native_fmus",
+    monkeypatch.setattr("cobotfmi.backends.ensure_native_fmus",
                         lambda architectures, out, progress=None: ensured.append((list(architectures), out)))
-    monkeypatch.setattr("cobotfmi.cosim.simulate_fmi", lambda *a, **k: (_ for _ in ()).throw(
+    monkeypatch.setattr("cobotfmi.cli.simulate_fmi", lambda *a, **k: (_ for _ in ()).throw(
         FileNotFoundError("stop here")))
     assert main(["run", "jib-line", "--backend", "native", "--no-figures"]) == 2
     assert [(a[0].name, out) for a, out in ensured] == [("Jib", "models/native")]
