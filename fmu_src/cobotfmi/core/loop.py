@@ -262,6 +262,18 @@ def substeps_for(h, steering_rates, s_dot, least=1, length_unit="m"):
     return max(int(math.ceil(needed - 1e-9)), 1)
 
 
+def _parabola_minimum(at_start, middle, at_end):
+    """Least value of the parabola through (0, at_start), (1/2, middle), (1, at_end). Over
+    a substep (at most MAX_TRAVEL_PER_SUBSTEP long) a smooth domain margin is that
+    parabola to high accuracy, so a chord whose parabola stays above half its middle
+    value needs no search (the jib circling its axis dips at every chord's middle)."""
+    curvature = 2.0 * (at_start + at_end - 2.0 * middle)
+    if not curvature > 0.0:
+        return min(at_start, middle, at_end)
+    slope = at_end - at_start
+    return middle - slope * slope / (4.0 * curvature)
+
+
 def _check_chord(kinematics, start, end, iterations=40):
     """Raise SingularConfigurationError if the chord from ``start`` to ``end`` reaches
     the edge of the domain: a domain margin (positive inside) smaller at the chord's
@@ -273,7 +285,9 @@ def _check_chord(kinematics, start, end, iterations=40):
     def margins(lam):
         return maps.domain_margins(start + lam * (end - start), parameters)
     middle, at_start, at_end = margins(0.5), margins(0.0), margins(1.0)
-    for index in [i for i, m in enumerate(middle) if m < min(at_start[i], at_end[i])]:
+    for index in [i for i, m in enumerate(middle) if m < min(at_start[i], at_end[i])
+                  and (m <= DOMAIN_TOLERANCE
+                       or _parabola_minimum(at_start[i], m, at_end[i]) < 0.5 * m)]:
         low, high, golden = 0.0, 1.0, (math.sqrt(5.0) - 1.0) / 2.0
         for _ in range(iterations):
             a, b = high - golden * (high - low), low + golden * (high - low)

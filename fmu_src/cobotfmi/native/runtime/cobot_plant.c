@@ -32,6 +32,14 @@ static int substeps_for(double h, const double *rates, int p, double s_dot, int 
     return needed > 1.0 ? (int)needed : 1;
 }
 
+/* core/loop.py _parabola_minimum: least value of the parabola through (0, a), (1/2, m), (1, b). */
+static double parabola_minimum(double a, double m, double b)
+{
+    const double curvature = 2.0 * (a + b - 2.0 * m), slope = b - a;
+    if (!(curvature > 0.0)) return fmin(fmin(a, m), b);
+    return m - slope * slope / (4.0 * curvature);
+}
+
 /* core/loop.py _check_chord: 1 (and *m) if the chord from a to b reaches the domain's edge. */
 static int chord_reaches_edge(const CobotKinematics *k, const double *a, const double *b, CobotMessage *m)
 {
@@ -51,6 +59,8 @@ static int chord_reaches_edge(const CobotKinematics *k, const double *a, const d
         double low = 0.0, high = 1.0, lam;
         const double golden = (sqrt(5.0) - 1.0) / 2.0;
         if (!(mid[i] < fmin(at_a[i], at_b[i]))) continue;
+        if (mid[i] > COBOT_DOMAIN_TOLERANCE && !(parabola_minimum(at_a[i], mid[i], at_b[i]) < 0.5 * mid[i]))
+            continue;
         for (iteration = 0; iteration < 40; iteration++) {
             double x = high - golden * (high - low), y = low + golden * (high - low);
             AT(x, ma);
