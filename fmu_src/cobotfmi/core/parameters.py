@@ -16,6 +16,14 @@ settings -> core objects
     :func:`steering_controller` and :func:`operator_model` (used by
     :meth:`cobotfmi.scenario.Scenario.build` and by the FMU slaves).
 
+Force-driven cobots (issue 11, ``docs/force.md``) add the plant's drive
+(:class:`DriveSettings`: :func:`drive_parameters`, :func:`drive_settings`), the
+controller's mode and walls (fields of :class:`ControllerSettings`; the text grammar
+of the ``walls`` String parameter: :func:`format_walls`, :func:`parse_walls`) and the
+operator's force profiles and hand model (:func:`operator_parameters`,
+:func:`operator_spec`). A scenario that leaves them at their defaults gets exactly the
+parameters it got before.
+
 Numpy only, relative imports only: it travels into every FMU with the rest of core.
 """
 
@@ -33,6 +41,16 @@ from .paths import make_path
 
 PATH_TYPES = ("line", "circle", "helix", "spline")
 PROFILES = ("constant", "ramp", "table")
+#: operator profiles that give a force (N, or N m for an angle coordinate)
+FORCE_PROFILES = ("force", "force_table", "hand")
+#: how the plant is driven: the operator sets its speed, or applies a force
+DRIVES = ("speed", "force")
+#: what the controller commands: follow the path, move as a free body, free with walls
+MODES = ("path", "free", "walls")
+#: the side of a wall, along its direction of increasing s, that is free
+FREE_SIDES = ("left", "right")
+#: the Operator FMU's force vector length (entries beyond ``dimension`` are 0)
+OPERATOR_FORCE_SIZE = 6
 #: operator ramp specification key -> Operator FMU parameter
 RAMP_PARAMETERS = {"low": "ramp_low", "high": "ramp_high", "peak_time": "ramp_peak_time",
                    "end_time": "ramp_end_time"}
@@ -49,7 +67,16 @@ PATH_PARAMETERS = ("path_type", "path_point", "path_direction", "path_center", "
                    "path_waypoints", "path_closed")
 #: names of the Operator FMU's parameters
 OPERATOR_PARAMETERS = ("profile", "speed", *RAMP_PARAMETERS.values(), "table_times",
-                       "table_speeds")
+                       "table_speeds", "dimension", "force", "table_forces", "hand_stiffness",
+                       "hand_damping", "hand_force_limit", "hand_times", "hand_waypoints")
+#: hand model specification key -> Operator FMU parameter
+HAND_PARAMETERS = {"stiffness": "hand_stiffness", "damping": "hand_damping",
+                   "force_limit": "hand_force_limit"}
+#: names of the Cobot FMU's drive parameters (force-driven plants)
+DRIVE_PARAMETERS = ("drive", "mass", "rotational_inertia", "damping", "v_start")
+#: names of the Controller FMU's mode parameters (free mode and walls)
+MODE_PARAMETERS = ("mode", "mass", "rotational_inertia", "damping", "caster_speed", "walls",
+                   "wall_release_force")
 
 
 # -- text forms of list-valued String parameters ---------------------------------------
@@ -96,8 +123,9 @@ def architecture_parameters(kinematics):
     return dict(zip(kinematics.parameter_names, kinematics.parameters))
 
 
-def plant_parameters(architecture_values, R0, phi0):
-    """The Cobot (plant) FMU's parameters: architecture values, R(0) and phi(0).
+def plant_parameters(architecture_values, R0, phi0, drive=None):
+    """The Cobot (plant) FMU's parameters: architecture values, R(0) and phi(0), and for
+    a force-driven plant its drive parameters.
 
     Parameters
     ----------
@@ -107,8 +135,14 @@ def plant_parameters(architecture_values, R0, phi0):
         Initial configuration (task units).
     phi0 : array_like, shape (p,)
         Initial steering angles (rad).
+    drive : DriveSettings, optional
+        Written (:func:`drive_parameters`) only for ``drive.drive == "force"``: a
+        speed-driven plant gets exactly the parameters it always got.
     """
-    return {**architecture_values, "R_start": _floats(R0), "phi_start": _floats(phi0)}
+    params = {**architecture_values, "R_start": _floats(R0), "phi_start": _floats(phi0)}
+    if drive is not None and drive.drive != "speed":
+        params.update(drive_parameters(drive))
+    return params
 
 
 def plant_start(parameters):
@@ -116,6 +150,228 @@ def plant_start(parameters):
     its FMU parameters, as float arrays."""
     return (np.array(parameters["R_start"], dtype=float),
             np.array(parameters["phi_start"], dtype=float))
+
+
+@dataclass(frozen=True)
+class DriveSettings:
+    """How the operator drives the plant (``docs/force.md``).
+
+    Parameters
+    ----------
+    drive : {"speed", "force"}
+        "speed": the operator sets s_dot (input ``operator_speed``, eq. 2); "force":
+        the operator applies the task-space force F (input ``operator_force``) and the
+        plant integrates w = sqrt(T.M.T) v from w' = (T.F - b v)/sqrt(T.M.T).
+    mass : float
+        Payload mass m (kg): M_k for every length coordinate.
+    rotational_inertia : float
+        J (kg m^2): M_k for every angle coordinate (Scooter's theta).
+    damping : float
+        b (N s/m) along the motion: force -b v T.
+    v_start : float
+        Speed v(0) along T(0) (length unit/s).
+    """
+
+    drive: str = "speed"
+    mass: float = 1.0
+    rotational_inertia: float = 1.0
+    damping: float = 0.0
+    v_start: float = 0.0
+
+
+def _check_number(parameters, name, what, unit, low=None, strict=True):
+    """``parameters[name]`` as a float; CobotValueError naming it unless finite and
+    above ``low`` (strictly unless not ``strict``)."""
+    value = parameters[name]
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise CobotValueError(f"{name} = {value!r}: expected {what} in {unit}") from None
+    bad = not math.isfinite(value) or (
+        low is not None and (value <= low if strict else value < low))
+    if bad:
+        bound = "" if low is None else f" {'>' if strict else '>='} {low:g} {unit}"
+        raise CobotValueError(f"{name} = {value!r} {unit}: expected {what}, finite{bound}")
+    return value
+
+
+def _check_choice(parameters, name, choices):
+    value = parameters[name]
+    if value not in choices:
+        raise CobotValueError(f"{name} = {value!r}; expected one of {list(choices)}")
+    return value
+
+
+def _check_inertia(parameters):
+    """(mass, rotational_inertia, damping) from parameters, checked."""
+    return (_check_number(parameters, "mass", "a positive mass", "kg", 0.0),
+            _check_number(parameters, "rotational_inertia", "a positive rotational inertia",
+                          "kg m^2", 0.0),
+            _check_number(parameters, "damping", "a non-negative damping", "N s/m", 0.0,
+                          strict=False))
+
+
+def drive_parameters(settings):
+    """The Cobot FMU's drive parameters (:data:`DRIVE_PARAMETERS`) for
+    :class:`DriveSettings`."""
+    return {"drive": str(settings.drive), "mass": float(settings.mass),
+            "rotational_inertia": float(settings.rotational_inertia),
+            "damping": float(settings.damping), "v_start": float(settings.v_start)}
+
+
+def drive_settings(parameters):
+    """The :class:`DriveSettings` the Cobot FMU's parameters describe (missing ones
+    keep the defaults), checked: CobotValueError naming the parameter that is wrong
+    (a drive other than "speed"/"force", a non-positive mass or inertia, a negative
+    damping, anything not finite)."""
+    values = {**drive_parameters(DriveSettings()), **{k: parameters[k] for k in DRIVE_PARAMETERS
+                                                      if k in parameters}}
+    drive = _check_choice(values, "drive", DRIVES)
+    mass, inertia, damping = _check_inertia(values)
+    v_start = _check_number(values, "v_start", "a speed", "length unit/s")
+    return DriveSettings(drive, mass, inertia, damping, v_start)
+
+
+# -- walls: the text form of the Controller FMU's ``walls`` parameter ------------------
+
+#: wall type -> (its fields in text order, the required ones)
+WALL_FIELDS = {"line": (("point", "direction", "free"), ("point", "direction", "free")),
+               "circle": (("center", "radius", "axis1", "axis2", "free"),
+                          ("center", "radius", "free")),
+               "spline": (("waypoints", "closed", "free"), ("waypoints", "free"))}
+#: text field -> key of the wall specification (the others are the same)
+_WALL_KEYS = {"free": "free_side"}
+WALLS_GRAMMAR = ("walls separated by '|', each 'line point X Y direction X Y free left|right', "
+                 "'circle center X Y radius R [axis1 X Y] [axis2 X Y] free left|right' or "
+                 "'spline waypoints X Y; X Y; ... [closed 0|1] free left|right'")
+
+
+def _format_field(name, value):
+    if name == "free":
+        return f"free {value}"
+    if name == "closed":
+        return f"closed {int(bool(value))}"
+    if name == "radius":
+        return f"radius {float(value)!r}"
+    if name == "waypoints":
+        return f"waypoints {format_points(value)}"
+    return f"{name} {format_numbers(value)}"
+
+
+def format_walls(walls):
+    """The text form of wall specifications read back exactly by :func:`parse_walls`.
+
+    Parameters
+    ----------
+    walls : sequence of dict
+        Wall specifications: a path specification (:func:`~cobotfmi.core.paths.make_path`:
+        "line", "circle" or "spline") with ``free_side`` "left" or "right" (the free
+        side along the wall's direction of increasing s).
+
+    Returns
+    -------
+    str
+        e.g. ``"line point 1.0 0.0 direction 0.0 1.0 free left | circle center 0.0 0.0
+        radius 0.3 free right"``; ``""`` for no walls.
+    """
+    texts = []
+    for i, wall in enumerate(walls, start=1):
+        kind = wall.get("type")
+        if kind not in WALL_FIELDS:
+            raise CobotValueError(f"wall {i}: type {kind!r}; expected one of {list(WALL_FIELDS)}")
+        fields, required = WALL_FIELDS[kind]
+        allowed = {"type", *(_WALL_KEYS.get(f, f) for f in fields)}
+        unknown = sorted(set(wall) - allowed)
+        if unknown:
+            raise CobotValueError(f"wall {i} ({kind}): unexpected {unknown}; expected some of "
+                                  f"{sorted(allowed)}")
+        missing = [f for f in required if _WALL_KEYS.get(f, f) not in wall]
+        if missing:
+            raise CobotValueError(f"wall {i} ({kind}): missing {[_WALL_KEYS.get(f, f) for f in missing]}")
+        if wall["free_side"] not in FREE_SIDES:
+            raise CobotValueError(f"wall {i} ({kind}): free_side = {wall['free_side']!r}; expected "
+                                  f"one of {list(FREE_SIDES)}")
+        parts = [kind]
+        for field in fields:  # a spline's "closed" always, as parse_walls gives it back
+            key = _WALL_KEYS.get(field, field)
+            if key in wall or field == "closed":
+                parts.append(_format_field(field, wall.get(key, False)))
+        texts.append(" ".join(parts))
+    return " | ".join(texts)
+
+
+def _wall_numbers(tokens, where, name, count):
+    values = parse_numbers(" ".join(tokens), f"{where}: {name}")
+    if len(values) != count or not all(math.isfinite(v) for v in values):
+        raise CobotValueError(f"{where}: {name} needs {count} finite number(s), got "
+                              f"{' '.join(tokens)!r}")
+    return values
+
+
+def _parse_wall(text, index, dimension):
+    where = f"walls: wall {index}"
+    tokens = text.replace(",", " ").replace(";", " ; ").split()
+    if not tokens:
+        raise CobotValueError(f"{where} is empty; expected {WALLS_GRAMMAR}")
+    kind = tokens[0]
+    if kind not in WALL_FIELDS:
+        raise CobotValueError(f"{where}: type {kind!r}; expected one of {list(WALL_FIELDS)}")
+    where = f"{where} ({kind})"
+    fields, required = WALL_FIELDS[kind]
+    groups, current = {}, None
+    for token in tokens[1:]:
+        if token in fields:
+            if token in groups:
+                raise CobotValueError(f"{where}: field {token!r} given twice")
+            current = groups[token] = []
+        elif current is None or (token.isalpha() and token not in ("left", "right", "inf",
+                                                                   "nan", "true", "false")):
+            raise CobotValueError(f"{where}: unexpected {token!r}; expected one of the fields "
+                                  f"{list(fields)}")
+        else:
+            current.append(token)
+    missing = [f for f in required if f not in groups]
+    if missing:
+        raise CobotValueError(f"{where}: missing field(s) {missing}; expected {WALLS_GRAMMAR}")
+    wall = {"type": kind}
+    for name, values in groups.items():
+        if name == "free":
+            if len(values) != 1 or values[0] not in FREE_SIDES:
+                raise CobotValueError(f"{where}: free {' '.join(values)!r}; expected 'free left' "
+                                      f"or 'free right'")
+            wall["free_side"] = values[0]
+        elif name == "closed":
+            flags = {"0": False, "1": True, "false": False, "true": True}
+            if len(values) != 1 or values[0] not in flags:
+                raise CobotValueError(f"{where}: closed {' '.join(values)!r}; expected 'closed 0' "
+                                      f"or 'closed 1'")
+            wall["closed"] = flags[values[0]]
+        elif name == "radius":
+            wall["radius"] = _wall_numbers(values, where, name, 1)[0]
+        elif name == "waypoints":
+            points = parse_points(" ".join(values), dimension, f"{where}: waypoints")
+            if not all(math.isfinite(x) for p in points for x in p):
+                raise CobotValueError(f"{where}: waypoints must be finite numbers")
+            wall["waypoints"] = points
+        else:
+            wall[name] = _wall_numbers(values, where, name, dimension)
+    if kind == "spline":
+        wall.setdefault("closed", False)
+    return wall
+
+
+def parse_walls(text, dimension):
+    """The wall specifications a ``walls`` text describes (the inverse of
+    :func:`format_walls`; coordinates have ``dimension`` numbers each).
+
+    Raises
+    ------
+    CobotValueError
+        Naming the wall (1-based) and the field that is wrong, and the grammar.
+    """
+    if not text.strip():
+        return []
+    return [_parse_wall(part, i, dimension) for i, part in enumerate(text.split("|"), start=1)]
 
 
 # -- path ------------------------------------------------------------------------------
@@ -190,15 +446,34 @@ class ControllerSettings:
         Largest commanded |steering rate| (rad/s); inf for none.
     singularity_threshold : float
         Smallest |T . T_p| used by the linearising controller.
+    mode : {"path", "free", "walls"}
+        Follow ``path``; move as the free body M R'' = F - b R' (``path`` may be None);
+        free with ``walls`` (``docs/force.md``).
+    mass, rotational_inertia, damping : float
+        The payload's task inertia M (kg; kg m^2 for angle coordinates) and damping b
+        (N s/m) the free-body command assumes (mode != "path").
+    caster_speed : float
+        v0 (length unit/s): below it the free-mode turn rate is regularised.
+    walls : tuple of dict
+        Wall specifications (see :func:`format_walls`), mode "walls".
+    wall_release_force : float
+        F_release (N): the push into the free region that leaves a wall.
     """
 
-    path: Mapping
+    path: Mapping | None
     poles: tuple = (-2.0, -2.0)
     s_p0: float | None = None
     s_p_prime0: float | None = None
     agreement_gain: float = 10.0
     steering_rate_limit: float = math.inf
     singularity_threshold: float = 0.05
+    mode: str = "path"
+    mass: float = 1.0
+    rotational_inertia: float = 1.0
+    damping: float = 0.0
+    caster_speed: float = 0.05
+    walls: tuple = ()
+    wall_release_force: float = 5.0
 
 
 def controller_parameters(architecture_values, settings, start):
@@ -215,7 +490,8 @@ def controller_parameters(architecture_values, settings, start):
         where ``settings`` leave them to it).
     """
     params = dict(architecture_values)
-    params.update(path_parameters(settings.path))
+    if settings.path is not None:
+        params.update(path_parameters(settings.path))
     for i, pole in enumerate((complex(p) for p in settings.poles), start=1):
         params[f"pole_{i}_real"] = pole.real
         params[f"pole_{i}_imag"] = pole.imag
@@ -227,7 +503,19 @@ def controller_parameters(architecture_values, settings, start):
     limit = settings.steering_rate_limit
     params["steering_rate_limit"] = 0.0 if math.isinf(limit) else float(limit)
     params["singularity_threshold"] = float(settings.singularity_threshold)
+    if settings.mode != "path":  # a path-following controller gets what it always got
+        params.update(mode_parameters(settings))
     return params
+
+
+def mode_parameters(settings):
+    """The Controller FMU's mode parameters (:data:`MODE_PARAMETERS`) of
+    :class:`ControllerSettings`."""
+    return {"mode": str(settings.mode), "mass": float(settings.mass),
+            "rotational_inertia": float(settings.rotational_inertia),
+            "damping": float(settings.damping), "caster_speed": float(settings.caster_speed),
+            "walls": format_walls(settings.walls),
+            "wall_release_force": float(settings.wall_release_force)}
 
 
 def controller_settings(parameters, dimension):
@@ -236,15 +524,34 @@ def controller_settings(parameters, dimension):
     poles = [complex(parameters["pole_1_real"], parameters["pole_1_imag"]),
              complex(parameters["pole_2_real"], parameters["pole_2_imag"])]
     limit = parameters["steering_rate_limit"]
+    mode = mode_settings(parameters, dimension)
     return ControllerSettings(
-        path=path_spec(parameters, dimension),
+        path=path_spec(parameters, dimension) if mode["mode"] == "path" else None,
         poles=tuple(z.real if z.imag == 0.0 else z for z in poles),
         s_p0=None if parameters["s_p_start_closest"] else parameters["s_p_start"],
         s_p_prime0=(None if parameters["s_p_prime_start_from_tangent"]
                     else parameters["s_p_prime_start"]),
         agreement_gain=parameters["agreement_gain"],
         steering_rate_limit=limit if limit > 0.0 else math.inf,
-        singularity_threshold=parameters["singularity_threshold"])
+        singularity_threshold=parameters["singularity_threshold"], **mode)
+
+
+def mode_settings(parameters, dimension):
+    """The mode fields of :class:`ControllerSettings` (keyword -> value) that the
+    Controller FMU's mode parameters describe (missing ones keep the defaults),
+    checked: CobotValueError naming the parameter that is wrong."""
+    default = ControllerSettings(path=None)
+    values = {**mode_parameters(default), **{k: parameters[k] for k in MODE_PARAMETERS
+                                             if k in parameters}}
+    mode = _check_choice(values, "mode", MODES)
+    mass, inertia, damping = _check_inertia(values)
+    caster_speed = _check_number(values, "caster_speed", "a positive speed", "length unit/s", 0.0)
+    release = _check_number(values, "wall_release_force", "a positive force", "N", 0.0)
+    walls = tuple(parse_walls(values["walls"], dimension))
+    if walls and mode != "walls":
+        raise CobotValueError(f"walls are given but mode = {mode!r}; walls need mode 'walls'")
+    return {"mode": mode, "mass": mass, "rotational_inertia": inertia, "damping": damping,
+            "caster_speed": caster_speed, "walls": walls, "wall_release_force": release}
 
 
 def controller_start(parameters):
@@ -291,7 +598,51 @@ def operator_parameters(spec):
     if kind == "table":
         return {"profile": "table", "table_times": format_numbers(spec["times"]),
                 "table_speeds": format_numbers(spec["speeds"])}
-    raise CobotValueError(f"unknown operator type {kind!r}; expected one of {list(PROFILES)}")
+    if kind in FORCE_PROFILES:
+        return _force_operator_parameters(kind, spec)
+    raise CobotValueError(f"unknown operator type {kind!r}; expected one of "
+                          f"{list(PROFILES + FORCE_PROFILES)}")
+
+
+def _operator_dimension(kind, points):
+    """n of a force profile: the length of its vectors, the same for all, 1..6."""
+    sizes = {len(p) for p in points}
+    if len(sizes) != 1 or not 1 <= next(iter(sizes)) <= OPERATOR_FORCE_SIZE:
+        raise CobotValueError(f"{kind} operator: every vector must have the same number (1 to "
+                              f"{OPERATOR_FORCE_SIZE}) of components, got lengths {sorted(sizes)}")
+    return sizes.pop()
+
+
+def _force_operator_parameters(kind, spec):
+    """Operator FMU parameters of the force profiles "force", "force_table", "hand"."""
+    expected = {"force": {"force"}, "force_table": {"times", "forces"},
+                "hand": {"times", "waypoints", *HAND_PARAMETERS}}[kind]
+    unknown = sorted(set(spec) - expected)
+    if unknown:
+        raise CobotValueError(f"{kind} operator: unexpected {unknown}; expected some of "
+                              f"{sorted(expected)}")
+    try:
+        if kind == "force":
+            force = _floats(spec["force"])
+            n = _operator_dimension(kind, [force])
+            return {"profile": "force", "dimension": n,
+                    "force": force + [0.0] * (OPERATOR_FORCE_SIZE - n)}
+        if kind == "force_table":
+            n = _operator_dimension(kind, spec["forces"])
+            return {"profile": "force_table", "dimension": n,
+                    "table_times": format_numbers(spec["times"]),
+                    "table_forces": format_points(spec["forces"])}
+        n = _operator_dimension(kind, spec["waypoints"])
+        params = {"profile": "hand", "dimension": n, "hand_times": format_numbers(spec["times"]),
+                  "hand_waypoints": format_points(spec["waypoints"])}
+    except KeyError as error:
+        raise CobotValueError(f"{kind} operator: missing {error.args[0]!r}") from None
+    for key, name in HAND_PARAMETERS.items():
+        if key in spec:
+            value = float(spec[key])
+            # the FMU's hand_force_limit 0 stands for no limit (as steering_rate_limit)
+            params[name] = 0.0 if key == "force_limit" and math.isinf(value) else value
+    return params
 
 
 def operator_spec(parameters):
@@ -308,7 +659,35 @@ def operator_spec(parameters):
         return {"type": "table",
                 "times": parse_numbers(parameters["table_times"], "table_times"),
                 "speeds": parse_numbers(parameters["table_speeds"], "table_speeds")}
-    raise CobotValueError(f"profile = {profile!r}; expected one of {list(PROFILES)}")
+    if profile in FORCE_PROFILES:
+        return _force_operator_spec(profile, parameters)
+    raise CobotValueError(f"profile = {profile!r}; expected one of "
+                          f"{list(PROFILES + FORCE_PROFILES)}")
+
+
+def _force_operator_spec(profile, parameters):
+    dimension = parameters.get("dimension", 2)
+    if dimension != int(dimension) or not 1 <= dimension <= OPERATOR_FORCE_SIZE:
+        raise CobotValueError(f"dimension = {dimension!r}; expected an integer from 1 to "
+                              f"{OPERATOR_FORCE_SIZE} (the task-space dimension n)")
+    n = int(dimension)
+    if profile == "force":
+        force = _floats(parameters["force"])
+        if any(x != 0.0 for x in force[n:]):
+            raise CobotValueError(f"force: entries beyond dimension = {n} must be 0, got "
+                                  f"{force[n:]}")
+        return {"type": "force", "force": force[:n]}
+    if profile == "force_table":
+        return {"type": "force_table",
+                "times": parse_numbers(parameters["table_times"], "table_times"),
+                "forces": parse_points(parameters["table_forces"], n, "table_forces")}
+    spec = {"type": "hand", "times": parse_numbers(parameters["hand_times"], "hand_times"),
+            "waypoints": parse_points(parameters["hand_waypoints"], n, "hand_waypoints")}
+    for key, name in HAND_PARAMETERS.items():
+        if name in parameters:
+            value = float(parameters[name])
+            spec[key] = math.inf if key == "force_limit" and value == 0.0 else value
+    return spec
 
 
 def operator_model(spec):
