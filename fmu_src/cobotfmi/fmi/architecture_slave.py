@@ -1,6 +1,8 @@
 """What the plant and controller slaves of one architecture share: its parameters
 and its kinematics."""
 
+import numpy as np
+
 from ..core.errors import CobotValueError
 from ..core.kinematics import CobotKinematics
 from .slavebase import CobotSlave
@@ -41,6 +43,28 @@ class ArchitectureSlave(CobotSlave):
     @property
     def task_units(self):
         return [unit for _, unit, _ in self.MAPS.TASK_COORDINATES]
+
+    @property
+    def force_units(self):
+        """Unit of each operator_force element: N for a length coordinate, N.m for an
+        angle (a generalised force: F.R_dot is a power)."""
+        return ["N.m" if u == "rad" else "N" for u in self.task_units]
+
+    def _register_force_input(self, what, setter=None):
+        """The inputs operator_force[1..n] (the operator's generalised force F), held in
+        the array ``self.operator_force``; ``setter(array, k, value)`` (optional) writes
+        element k. Returns their names."""
+        self.operator_force = np.zeros(self.MAPS.TASK_DIMENSION)
+        names = []
+        for k, (c, _, d) in enumerate(self.MAPS.TASK_COORDINATES):
+            name = f"operator_force[{k + 1}]"
+            write = ((lambda v, k=k: self.operator_force.__setitem__(k, v)) if setter is None
+                     else (lambda v, k=k: setter(self.operator_force, k, v)))
+            self.add_real(name, "input", "continuous", self.force_units[k],
+                          f"{what}: operator's force F on {d} ({c})", start=0.0,
+                          getter=lambda k=k: float(self.operator_force[k]), setter=write)
+            names.append(name)
+        return names
 
     @property
     def task_names(self):

@@ -30,6 +30,7 @@ class ControllerSlave(ArchitectureSlave):
         self._register_options()
         inputs = self._register_inputs()
         self._register_outputs(*inputs)
+        self._register_modes(*inputs)  # after the path interface: its value references stay
         self.component = None
         self._was_limited = False
         #: inputs set since the last step (else the outputs are for the predicted state)
@@ -153,6 +154,48 @@ class ControllerSlave(ArchitectureSlave):
         self.add_boolean("command_limited", "output", "discrete",
                          "true while the command is bounded near the singularity or by the "
                          "steering-rate limit", getter=self._limited, depends_on=inputs)
+
+    def _register_modes(self, phi_in, R_in, inputs):
+        """Free mode and walls (issue 11): parameters, the input operator_force and the
+        outputs mode_active, wall_distance, contact_count."""
+        length = self.MAPS.LENGTH_UNIT
+        self.mode = "path"
+        self.add_string("mode", "parameter", "fixed",
+                        "'path': follow the path; 'free': move as the free body "
+                        "M R'' = F - b R'; 'walls': free, following a wall from contact until "
+                        "the operator pushes back into the free region", start="path")
+        for name, unit, text, value, low in [
+                ("mass", "kg", "free/walls: payload mass m, M_k of each length coordinate",
+                 1.0, None),
+                ("rotational_inertia", "kg.m2",
+                 "free/walls: rotational inertia J, M_k of each angle coordinate", 1.0, None),
+                ("damping", f"N.s/{length}", "free/walls: damping b along the motion", 0.0, None),
+                ("caster_speed", f"{length}/s", "free/walls: v0, below which the cobot turns "
+                 "towards the push at |a_perp|/v0 rad/s (a caster)", 0.05, None),
+                ("wall_release_force", "N", "walls: push n_in.F into the free region that "
+                 "leaves a wall (contact needs n_in.F < half of it)", 5.0, None)]:
+            setattr(self, name, value)
+            self.add_real(name, "parameter", "fixed", unit, text, start=value, min=low)
+        self.walls = ""
+        self.add_string("walls", "parameter", "fixed",
+                        "walls: 'line point X Y direction X Y free left|right | circle center X Y "
+                        "radius R free left|right | spline waypoints X Y; X Y; ... closed 0|1 "
+                        "free left|right' (task units; free side along the wall's direction)",
+                        start="")
+        force_in = self._register_force_input("free/walls", self._set_input)
+        inputs = inputs + force_in
+        self.add_integer("mode_active", "output", "discrete",
+                         "active mode: 0 path, 1 free, 2 in contact with a wall",
+                         getter=self._mode_active, depends_on=inputs)
+        self.add_real("wall_distance", "output", "continuous", length,
+                      "signed distance d of the nearest wall, > 0 on its free side (INF: no wall)",
+                      getter=self._wall_distance, depends_on=R_in)
+        self.add_integer("contact_count", "output", "discrete",
+                         "number of wall contacts so far (the one starting now included)",
+                         getter=self._contact_count, depends_on=inputs)
+        for name in [f"steering_rate[{i + 1}]" for i in range(len(self.MAPS.CVTS))] + [
+                "command_limited"]:
+            self.set_dependencies(name, depends_on=inputs)
 
     # -- inputs ---------------------------------------------------------------------
 

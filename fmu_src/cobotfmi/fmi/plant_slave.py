@@ -31,6 +31,7 @@ class CobotPlantSlave(ArchitectureSlave):
         self._register_parameters()
         self._register_inputs()
         self._register_outputs()
+        self._register_drive()  # after the speed-driven interface: its value references stay
         self.component = None
         #: parameter revision the component was built with (None: not built)
         self._built_revision = None
@@ -83,6 +84,40 @@ class CobotPlantSlave(ArchitectureSlave):
         self.path_length = 0.0
         self.add_real("path_length", "output", "continuous", maps.LENGTH_UNIT,
                       "path length travelled, integral of |s_dot| dt")
+
+    def _register_drive(self):
+        """The force drive (issue 11): parameters, the input operator_force and the
+        outputs v, R_dot, kinetic_energy, work, dissipation (state only)."""
+        n, length = self.MAPS.TASK_DIMENSION, self.MAPS.LENGTH_UNIT
+        self.drive = "speed"
+        self.add_string("drive", "parameter", "fixed",
+                        "'speed': the operator sets s_dot (operator_speed); 'force': the operator "
+                        "applies operator_force and the plant integrates its speed v from "
+                        "d/dt(m_T v^2/2) = v T.F - b v^2, m_T = T.M.T", start="speed")
+        for name, unit, text, value in [
+                ("mass", "kg", "force drive: payload mass m, M_k for each length coordinate", 1.0),
+                ("rotational_inertia", "kg.m2",
+                 "force drive: rotational inertia J, M_k for each angle coordinate", 1.0),
+                ("damping", f"N.s/{length}", "force drive: damping b along the motion "
+                 "(force -b v T)", 0.0),
+                ("v_start", f"{length}/s", "force drive: speed v(0) along T(0)", 0.0)]:
+            setattr(self, name, value)
+            self.add_real(name, "parameter", "fixed", unit, text, start=value)
+        self._register_force_input("force drive")
+        self.v = 0.0
+        self.add_real("v", "output", "continuous", f"{length}/s",
+                      "speed along the allowed direction T (R_dot = v T); speed drive: the "
+                      "operator_speed held over the last step")
+        self.add_real_vector("R_dot", "output", "continuous", [f"{u}/s" for u in self.task_units],
+                             [f"velocity R_dot = v T: d/dt {d} ({c})"
+                              for c, _, d in self.MAPS.TASK_COORDINATES], size=n)
+        for name, text in [("kinetic_energy", "kinetic energy E = m_T v^2/2 (speed drive: 0)"),
+                           ("work", "work W of the operator's force, integral of v T.F dt "
+                            "(speed drive: 0)"),
+                           ("dissipation", "damping loss D, integral of b v^2 dt (speed drive: "
+                            "0); E(t) - E(0) = W(t) - D(t)")]:
+            setattr(self, name, 0.0)
+            self.add_real(name, "output", "continuous", "J", text)
 
     def _build(self):
         R0, phi0 = plant_start(self.values_of(("R_start", "phi_start")))
