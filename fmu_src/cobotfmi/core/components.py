@@ -16,6 +16,11 @@ with the inputs held constant.
     depend on the state only.
 :class:`OperatorComponent`
     Output s_dot(t) of an operator model at the current communication point.
+:class:`ForceCobotComponent`
+    The force-driven cobot (issue 11): inputs steering rates and the operator force;
+    state R, phi, the energy state w, work and dissipation; outputs from the state.
+:class:`ModeSteeringComponent` (in :mod:`cobotfmi.core.walls`)
+    The mode-aware steering law: path, free or walls.
 """
 
 import math
@@ -24,7 +29,8 @@ import numpy as np
 
 from .errors import CobotValueError
 from .geometry import as_finite_vector
-from .loop import CobotMotion, integrate_motion
+from .force import check_force, check_nonnegative, energy_state, speed_from_energy_state
+from .loop import CobotMotion, force_substeps_for, integrate_force_motion, integrate_motion
 
 
 class SteeringComponent:
@@ -252,3 +258,99 @@ class OperatorComponent:
     def set_time(self, t):
         self.time = float(t)
         self.speed = float(self.model(self.time))
+
+
+class ForceCobotComponent:
+    """The force-driven cobot as a co-simulation component (issue 11).
+
+    State R (task units), phi (rad), the energy state w = sqrt(T.M T) v (sqrt(J)), the
+    work W of the operator force and the damping loss D (J). Inputs, held over a step:
+    steering rates (rad/s) and the operator force F (N, or N m per angle coordinate).
+    :meth:`advance` integrates :func:`~cobotfmi.core.loop.integrate_force_motion`;
+    the outputs depend on the state only.
+
+    Parameters
+    ----------
+    kinematics : CobotKinematics
+    R0, phi0 : array_like
+    M : array_like, shape (n,)
+        Diagonal task inertia (kg or kg m^2, :func:`~cobotfmi.core.force.task_inertia`).
+    damping : float
+        b (N s/m), >= 0.
+    v_start : float
+        Initial speed along T (length unit/s).
+    substeps : int
+        The least number of Runge-Kutta steps per communication step.
+
+    Attributes
+    ----------
+    R, phi, T, q, u, disagreement
+        As :class:`CobotComponent` (u: coupling speeds at speed v).
+    v : float
+        Speed along T (length unit/s).
+    R_dot : ndarray
+        v T (task units/s).
+    kinetic_energy, work, dissipation : float
+        E = w^2/2, W, D (J); E - E(0) = W - D.
+    """
+
+    def __init__(self, kinematics, R0, phi0, M, damping=0.0, v_start=0.0, substeps=1):
+        self.kinematics = kinematics
+        self.motion = CobotMotion(kinematics, R0, phi0, substeps)
+        self.M = as_finite_vector(M, "task inertia M", kinematics.task_dimension)
+        if not np.all(self.M > 0.0):
+            raise CobotValueError(f"task inertia M must be > 0 (kg, kg m^2), got {self.M.tolist()}")
+        self.damping = check_nonnegative(damping, "damping", "N s/m")
+        if not math.isfinite(v_start):
+            raise CobotValueError(f"v_start must be finite (m/s), got {v_start}")
+        self.w = energy_state(self.motion.T, self.M, float(v_start))
+        self.W = 0.0
+        self.D = 0.0
+        self.steering_rates = np.zeros(kinematics.cvt_count)
+        self.force = np.zeros(kinematics.task_dimension)
+        self._update_outputs()
+
+    def set_inputs(self, steering_rates, force):
+        self.steering_rates = as_finite_vector(steering_rates, "plant input steering_rate",
+                                               self.kinematics.cvt_count)
+        self.force = check_force(force, self.kinematics.task_dimension, "plant input operator_force")
+
+    def advance(self, h):
+        motion = self.motion
+        substeps = force_substeps_for(h, self.steering_rates, self.v, self.force, self.M,
+                                      motion.substeps, self.kinematics.maps.LENGTH_UNIT)
+        motion.R, motion.phi, self.w, self.W, self.D, estimate = integrate_force_motion(
+            self.kinematics, motion.R, motion.phi, motion.T, self.steering_rates, self.force,
+            self.M, self.damping, self.w, self.W, self.D, h, substeps)
+        motion.T = estimate.T
+        motion.disagreement = estimate.disagreement
+        self._update_outputs()
+
+    def _update_outputs(self):
+        motion, kin = self.motion, self.kinematics
+        self.R = motion.R
+        self.phi = motion.phi
+        self.T = motion.T
+        self.v = speed_from_energy_state(motion.T, self.M, self.w)
+        self.R_dot = self.v * motion.T
+        self.kinetic_energy = 0.5 * self.w * self.w
+        self.work = self.W
+        self.dissipation = self.D
+        self.q = kin.joint_coordinates(motion.R)
+        self.u = kin.coupling_speeds(motion.R, motion.T, self.v, motion.phi)
+        self.disagreement = motion.disagreement
+
+    def get_state(self):
+        return {"R": self.motion.R.copy(), "phi": self.motion.phi.copy(), "T": self.motion.T.copy(),
+                "disagreement": self.motion.disagreement, "rates": self.steering_rates.copy(),
+                "force": self.force.copy(), "w": self.w, "W": self.W, "D": self.D}
+
+    def set_state(self, state):
+        self.motion.R = np.array(state["R"], dtype=float)
+        self.motion.phi = np.array(state["phi"], dtype=float)
+        self.motion.T = np.array(state["T"], dtype=float)
+        self.motion.disagreement = float(state["disagreement"])
+        self.steering_rates = np.array(state["rates"], dtype=float)
+        self.force = np.array(state["force"], dtype=float)
+        self.w, self.W, self.D = float(state["w"]), float(state["W"]), float(state["D"])
+        self._update_outputs()

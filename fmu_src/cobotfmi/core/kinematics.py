@@ -294,3 +294,46 @@ class CobotKinematics:
             sense = 1.0 if t1 * velocity[0] + t2 * velocity[1] >= 0.0 else -1.0
             rates[i] = cvt.steering_rate(angle, sense * ratio * s_dot, sense * kappa)
         return rates
+
+    def turning_rates(self, R, T, T_dot, s_dot, phi):
+        """Steering rates phi_dot_i (rad/s) that turn the allowed direction at dT/dt.
+
+        The map :meth:`steering_rates` uses, written for a commanded rate of turn
+        T_dot = dT/dt (task units per length unit per s) instead of a curvature, so that
+        it stays defined at s_dot = 0. The coupling curve r_i(t) has dr_i/dt = J_i T s_dot
+        and d^2 r_i/dt^2 = s_dot^2 h_i + J_i T s_dot' + s_dot J_i T_dot (eqs. 16-18); the
+        heading beta_i of its velocity turns at
+        d beta_i/dt = [X x (s_dot h_i + J_i T_dot)] / |X|^2 with X = J_i T (eq. 19: the
+        tangential term drops out of the cross product, and so does the sign of s_dot),
+        and phi_dot_i = (d beta_i/dt) / (d beta_i / d phi_i) (eqs. 22, 26 corrected). With
+        T_dot = s_dot kappa N this is exactly :meth:`steering_rates` (up to rounding):
+        steering_rates(R, T, kN, s_dot, phi) == turning_rates(R, T, s_dot kN, s_dot, phi).
+        The rates are affine in T_dot.
+
+        A CVT with J_i T = 0 gets rate 0, as in :meth:`steering_rates`.
+
+        Parameters
+        ----------
+        R : ndarray, shape (n,)
+        T : ndarray, shape (n,)
+            Unit allowed direction.
+        T_dot : ndarray, shape (n,)
+            Commanded dT/dt, perpendicular to T (1/s per unit of T).
+        s_dot : float
+            Speed along T (length unit/s), any sign, may be 0.
+        phi : ndarray, shape (p,)
+            Current steering angles (rad).
+        """
+        J = self._coupling_jacobians(R, self.parameters)
+        H = self._coupling_second_terms(R, T, self.parameters)
+        T, T_dot = T.tolist(), T_dot.tolist()
+        rates = np.zeros(self.cvt_count)
+        for i, (cvt, angle, J_i, h_i) in enumerate(zip(self.cvts, phi, J, H)):
+            velocity = coupling_velocity(J_i, T)
+            ratio = math.hypot(*velocity)
+            if ratio < 1e-12:
+                continue
+            turning = coupling_acceleration(J_i, (s_dot * h_i[0], s_dot * h_i[1]), T_dot)
+            heading_rate = (velocity[0] * turning[1] - velocity[1] * turning[0]) / (ratio * ratio)
+            rates[i] = heading_rate / cvt.beta_rate(angle)
+        return rates

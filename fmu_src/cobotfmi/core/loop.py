@@ -113,31 +113,44 @@ class SteeringLaw:
         else:
             command = self.path_following.command(R, T, s_p, progress_ratio)
         rates = kin.steering_rates(R, T, command.kN, s_dot, phi)
-        if kin.redundant and self.agreement_gain > 0.0:
-            rates = rates + (self.agreement_gain * abs(s_dot)) * self.agreement_errors(R, T, phi)
-        limited = False
-        limit = self.steering_rate_limit
-        if limit < math.inf and np.any(np.abs(rates) > limit):
-            rates = np.clip(rates, -limit, limit)
-            limited = True
+        rates, limited = finish_steering_rates(kin, rates, R, T, phi, s_dot, self.agreement_gain,
+                                               self.steering_rate_limit)
         return SteeringOutput(rates, T, command, estimate.disagreement, progress_ratio * s_dot,
                               command.s_p_ddot * s_dot, limited)
 
     def agreement_errors(self, R, T, phi):
         """phi_i* - phi_i (rad), with phi_i* the steering angle that makes CVT i agree
         with T (rolling in the same sense as now)."""
-        kin = self.kinematics
-        J = kin.coupling_jacobians(R)
-        errors = np.zeros(kin.cvt_count)
-        for i, cvt in enumerate(kin.cvts):
-            direction = J[i] @ T
-            if math.hypot(direction[0], direction[1]) < 1e-12:
-                continue
-            t_phi = cvt.tangent(phi[i])
-            if float(t_phi @ direction) < 0.0:
-                direction = -direction
-            errors[i] = cvt.steering_angle(direction, near=phi[i]) - phi[i]
-        return errors
+        return agreement_errors(self.kinematics, R, T, phi)
+
+
+def finish_steering_rates(kinematics, rates, R, T, phi, s_dot, agreement_gain, limit):
+    """The last two stages of every steering law: for a redundant cobot the CVT
+    agreement term (agreement_gain |s_dot| (phi_i* - phi_i), section IV-B), then the
+    clip to the steering-rate limit (rad/s). Returns (rates, limited)."""
+    if kinematics.redundant and agreement_gain > 0.0:
+        rates = rates + (agreement_gain * abs(s_dot)) * agreement_errors(kinematics, R, T, phi)
+    limited = False
+    if limit < math.inf and np.any(np.abs(rates) > limit):
+        rates = np.clip(rates, -limit, limit)
+        limited = True
+    return rates, limited
+
+
+def agreement_errors(kin, R, T, phi):
+    """phi_i* - phi_i (rad), with phi_i* the steering angle that makes CVT i agree
+    with T (rolling in the same sense as now)."""
+    J = kin.coupling_jacobians(R)
+    errors = np.zeros(kin.cvt_count)
+    for i, cvt in enumerate(kin.cvts):
+        direction = J[i] @ T
+        if math.hypot(direction[0], direction[1]) < 1e-12:
+            continue
+        t_phi = cvt.tangent(phi[i])
+        if float(t_phi @ direction) < 0.0:
+            direction = -direction
+        errors[i] = cvt.steering_angle(direction, near=phi[i]) - phi[i]
+    return errors
 
 
 class CobotMotion:
@@ -303,3 +316,98 @@ def _check_chord(kinematics, start, end, iterations=40):
                 f"{kinematics.name}: the motion reached the edge of the domain within the step "
                 f"(closest R = {np.round(closest, 9).tolist()}, margin {margin:.3g}, between R = "
                 f"{start.tolist()} and {end.tolist()}): {maps.DOMAIN[index]}")
+
+
+# -- force drive (issue 11) --------------------------------------------------------------
+
+def force_substeps_for(h, steering_rates, v, F, M, least=1, length_unit="m"):
+    """Runge-Kutta substeps for a force-driven step of ``h`` s: :func:`substeps_for` with
+    the travel bound taken at |v| + h |F| / sqrt(min M_k), a bound on the speed over
+    the step (|dw/dt| <= |F| / sqrt(T.M T) and damping only slows).
+
+    Parameters
+    ----------
+    v : float
+        Speed along T at the start (length unit/s).
+    F : ndarray, shape (n,)
+        Operator force (N, or N m per angle coordinate).
+    M : ndarray, shape (n,)
+        Diagonal of the task inertia (kg, or kg m^2 per angle coordinate).
+    """
+    if not (h > 0.0 and math.isfinite(h)):
+        raise CobotValueError(f"the step h must be a positive finite time in s, got {h}")
+    bound = abs(v) + h * math.sqrt(float(F @ F)) / math.sqrt(float(np.min(M)))
+    return substeps_for(h, steering_rates, bound, least, length_unit)
+
+
+def integrate_force_motion(kinematics, R, phi, T, steering_rates, F, M, b, w, W, D, h,
+                           substeps=1):
+    """The force-driven cobot over h seconds with steering rates and force F held.
+
+    phi(t) = phi + phi_dot (t - t0) exactly. Classical fourth-order Runge-Kutta in
+    ``substeps`` steps on (R, w, W, D), where w = sqrt(m_T) v is the energy state
+    (kinetic energy E = w^2/2) and W, D the work of F and the damping loss (J); at
+    every stage T = T(R, phi) (oriented like the T the substep starts from),
+    m_T = T.M T, s = sqrt(m_T), v = w/s and
+
+        R' = v T,   w' = (T.F - b v)/s,   W' = v T.F,   D' = b v^2
+
+    (d/dt (m_T v^2/2) = v T.F - b v^2: the constraint forces do no work; see
+    ``docs/force.md``). The first stage of each substep is the T of the state it
+    starts from (``T`` for the first), as in :func:`integrate_motion`.
+
+    Parameters
+    ----------
+    kinematics : CobotKinematics
+    R, phi, T : ndarray
+        Configuration, steering angles (rad) and the allowed direction there.
+    steering_rates : ndarray
+        phi_dot (rad/s).
+    F : ndarray, shape (n,)
+        Operator force (N, or N m per angle coordinate).
+    M : ndarray, shape (n,)
+        Diagonal of the task inertia (kg, or kg m^2).
+    b : float
+        Damping along the motion (N s/m).
+    w, W, D : float
+        Energy state (sqrt(J)), work (J) and dissipation (J) at the start.
+    h : float
+        Duration (s).
+
+    Returns
+    -------
+    R, phi : ndarray
+    w, W, D : float
+    estimate : AllowedDirection
+        The allowed direction at the end, oriented continuously.
+    """
+    dt = h / substeps
+
+    def rates(T_stage, w_stage):
+        s = math.sqrt(float(T_stage @ (M * T_stage)))
+        v = w_stage / s
+        TF = float(T_stage @ F)
+        return v, (TF - b * v) / s, v * TF, b * v * v
+
+    for _ in range(substeps):
+        half = phi + steering_rates * (0.5 * dt)
+        end = phi + steering_rates * dt
+        T1 = T
+        v1, a1, P1, L1 = rates(T1, w)
+        T2 = kinematics.task_tangent(R + (0.5 * dt * v1) * T1, half, T).T
+        v2, a2, P2, L2 = rates(T2, w + 0.5 * dt * a1)
+        T3 = kinematics.task_tangent(R + (0.5 * dt * v2) * T2, half, T).T
+        v3, a3, P3, L3 = rates(T3, w + 0.5 * dt * a2)
+        T4 = kinematics.task_tangent(R + (dt * v3) * T3, end, T).T
+        v4, a4, P4, L4 = rates(T4, w + dt * a3)
+        phi = end
+        start = R
+        R = R + (dt / 6.0) * (v1 * T1 + (2.0 * v2) * T2 + (2.0 * v3) * T3 + v4 * T4)
+        w = w + (dt / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+        W = W + (dt / 6.0) * (P1 + 2.0 * P2 + 2.0 * P3 + P4)
+        D = D + (dt / 6.0) * (L1 + 2.0 * L2 + 2.0 * L3 + L4)
+        kinematics.check_configuration(R)
+        _check_chord(kinematics, start, R)
+        estimate = kinematics.task_tangent(R, phi, T4)
+        T = estimate.T
+    return R, phi, w, W, D, estimate
