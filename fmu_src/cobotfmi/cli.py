@@ -28,6 +28,7 @@ from .cobots import ARCHITECTURES
 from .core.errors import CobotValueError
 from .cosim import interrupt
 from .cosim import RECORDED, SimulationError, fmus_present, run_system, simulate_fmi, system_toml
+from .cosim.scenario_system import is_force_driven
 from . import backends, native
 from .fmi import build
 from .plots import scenario_figures
@@ -87,9 +88,16 @@ def resolve_scenarios(names):
 
 
 def command_list(args):
+    force_driven = {name for name, scenario in SCENARIOS.items() if is_force_driven(scenario)}
     print("Scenarios:")
     for name, scenario in SCENARIOS.items():
-        print(f"  {name:18s} {scenario.description}")
+        if name not in force_driven:
+            print(f"  {name:18s} {scenario.description}")
+    if force_driven:
+        print("Force-driven scenarios (the operator pushes; free mode and virtual walls):")
+        for name, scenario in SCENARIOS.items():
+            if name in force_driven:
+                print(f"  {name:18s} {scenario.description}")
     print("Cobots:")
     for name, architecture in ARCHITECTURES.items():
         print(f"  {name:18s} {architecture.description}")
@@ -164,11 +172,25 @@ def command_run(args):
             result = simulate_reference(scenario)
             result.write_csv(csv)
         figures = [] if args.no_figures else scenario_figures(built, result, out)
-        distance = result["path_distance"]
         print(f"{scenario.name}: {result.engine} engine, {result.time[-1]:g} s simulated in "
-              f"{result.wall_time:.2f} s; path distance {distance[0]:.3g} -> {distance[-1]:.3g}; "
+              f"{result.wall_time:.2f} s; {_run_summary(scenario, result)}; "
               f"wrote {csv}" + (f" and {len(figures)} figures" if figures else ""))
     return 0
+
+
+def _run_summary(scenario, result):
+    """What a run's one-line report says about the motion."""
+    if not is_force_driven(scenario):
+        distance = result["path_distance"]
+        return f"path distance {distance[0]:.3g} -> {distance[-1]:.3g}"
+    E, W, D = result["kinetic_energy"], result["work"], result["dissipation"]
+    balance = abs((E[-1] - E[0]) - (W[-1] - D[-1]))
+    text = (f"speed {result['v'][0]:.3g} -> {result['v'][-1]:.3g} m/s, energy balance "
+            f"|dE - (W - D)| = {balance:.2g} J")
+    if getattr(scenario, "walls", None):
+        text += (f", {int(result['contact_count'][-1])} wall contact(s), nearest wall distance "
+                 f"{result['wall_distance'].min():.3g} m")
+    return text
 
 
 def command_export_ssp(args):

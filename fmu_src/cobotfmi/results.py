@@ -20,7 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["CsvWriter", "ResultFileError", "FMU_ONLY_VARIABLES", "SCENARIO_COLUMNS", "SimulationResult",
+__all__ = ["CsvWriter", "ResultFileError", "FMU_ONLY_VARIABLES", "FORCE_COLUMNS", "SCENARIO_COLUMNS",
+           "SimulationResult",
            "recorded_variables", "renamed_columns", "scenario_columns", "vector_names"]
 
 #: The columns of a scenario's result after ``time`` (s), in order:
@@ -41,6 +42,18 @@ SCENARIO_COLUMNS = (
     ("wheel_disagreement", "plant.wheel_disagreement", "1", 1),
     ("singularity_margin", "controller.singularity_margin", "1", 1),
 )
+#: The columns a force-driven scenario (issue 11, drive "force") has after the scenario
+#: columns, in the same form; "n" elements of the Operator's operator_force[1..6].
+FORCE_COLUMNS = (
+    ("v", "plant.v", "m/s", 1),
+    ("operator_force", "operator.operator_force", "N (N m per angle coordinate)", "n"),
+    ("mode_active", "controller.mode_active", "1 (0 path, 1 free, 2 contact)", 1),
+    ("wall_distance", "controller.wall_distance", "m", 1),
+    ("contact_count", "controller.contact_count", "1", 1),
+    ("kinetic_energy", "plant.kinetic_energy", "J", 1),
+    ("work", "plant.work", "J", 1),
+    ("dissipation", "plant.dissipation", "J", 1),
+)
 #: Variables the FMU system records after the scenario columns (no reference counterpart).
 FMU_ONLY_VARIABLES = ("controller.steering_rate", "plant.u", "plant.q")
 
@@ -50,18 +63,28 @@ def vector_names(base, count):
     return [f"{base}[{i}]" for i in range(1, count + 1)]
 
 
-def scenario_columns(n, p):
-    """The reference columns of a scenario with n configuration and p steering coordinates."""
+def _schema(force_driven):
+    return SCENARIO_COLUMNS + (FORCE_COLUMNS if force_driven else ())
+
+
+def scenario_columns(n, p, force_driven=False):
+    """The reference columns of a scenario with n configuration and p steering coordinates
+    (a force-driven one: then the :data:`FORCE_COLUMNS`)."""
     sizes = {"n": n, "p": p}
     columns = ["time"]
-    for base, _, _, size in SCENARIO_COLUMNS:
+    for base, _, _, size in _schema(force_driven):
         columns += [base] if size == 1 else vector_names(base, sizes[size])
     return columns
 
 
-def recorded_variables():
-    """``component.variable`` names a scenario's FMU system records, in column order."""
-    return [variable for _, variable, _, _ in SCENARIO_COLUMNS] + list(FMU_ONLY_VARIABLES)
+def recorded_variables(n=None, force_driven=False):
+    """``component.variable`` names a scenario's FMU system records, in column order
+    (a force-driven one: ``n`` elements of the Operator's operator_force)."""
+    names = [variable for _, variable, _, _ in SCENARIO_COLUMNS]
+    if force_driven:
+        for _, variable, _, size in FORCE_COLUMNS:
+            names += vector_names(variable, n) if size == "n" else [variable]
+    return names + list(FMU_ONLY_VARIABLES)
 
 
 def renamed_columns():

@@ -35,8 +35,9 @@ import numpy as np
 
 from .controller import PathFollowingLaw
 from .errors import CobotValueError
+from .force import check_nonnegative, check_positive
 from .loop import SteeringLaw
-from .operator import make_operator
+from .operator import make_force_profile, make_operator
 from .paths import make_path
 
 PATH_TYPES = ("line", "circle", "helix", "spline")
@@ -179,22 +180,6 @@ class DriveSettings:
     v_start: float = 0.0
 
 
-def _check_number(parameters, name, what, unit, low=None, strict=True):
-    """``parameters[name]`` as a float; CobotValueError naming it unless finite and
-    above ``low`` (strictly unless not ``strict``)."""
-    value = parameters[name]
-    try:
-        value = float(value)
-    except (TypeError, ValueError):
-        raise CobotValueError(f"{name} = {value!r}: expected {what} in {unit}") from None
-    bad = not math.isfinite(value) or (
-        low is not None and (value <= low if strict else value < low))
-    if bad:
-        bound = "" if low is None else f" {'>' if strict else '>='} {low:g} {unit}"
-        raise CobotValueError(f"{name} = {value!r} {unit}: expected {what}, finite{bound}")
-    return value
-
-
 def _check_choice(parameters, name, choices):
     value = parameters[name]
     if value not in choices:
@@ -204,11 +189,9 @@ def _check_choice(parameters, name, choices):
 
 def _check_inertia(parameters):
     """(mass, rotational_inertia, damping) from parameters, checked."""
-    return (_check_number(parameters, "mass", "a positive mass", "kg", 0.0),
-            _check_number(parameters, "rotational_inertia", "a positive rotational inertia",
-                          "kg m^2", 0.0),
-            _check_number(parameters, "damping", "a non-negative damping", "N s/m", 0.0,
-                          strict=False))
+    return (check_positive(parameters["mass"], "mass", "kg"),
+            check_positive(parameters["rotational_inertia"], "rotational_inertia", "kg m^2"),
+            check_nonnegative(parameters["damping"], "damping", "N s/m"))
 
 
 def drive_parameters(settings):
@@ -228,7 +211,9 @@ def drive_settings(parameters):
                                                       if k in parameters}}
     drive = _check_choice(values, "drive", DRIVES)
     mass, inertia, damping = _check_inertia(values)
-    v_start = _check_number(values, "v_start", "a speed", "length unit/s")
+    v_start = float(values["v_start"])
+    if not math.isfinite(v_start):
+        raise CobotValueError(f"v_start must be finite (length unit/s), got {v_start}")
     return DriveSettings(drive, mass, inertia, damping, v_start)
 
 
@@ -545,8 +530,8 @@ def mode_settings(parameters, dimension):
                                              if k in parameters}}
     mode = _check_choice(values, "mode", MODES)
     mass, inertia, damping = _check_inertia(values)
-    caster_speed = _check_number(values, "caster_speed", "a positive speed", "length unit/s", 0.0)
-    release = _check_number(values, "wall_release_force", "a positive force", "N", 0.0)
+    caster_speed = check_positive(values["caster_speed"], "caster_speed", "length unit/s")
+    release = check_positive(values["wall_release_force"], "wall_release_force", "N")
     walls = tuple(parse_walls(values["walls"], dimension))
     if walls and mode != "walls":
         raise CobotValueError(f"walls are given but mode = {mode!r}; walls need mode 'walls'")
@@ -690,6 +675,10 @@ def _force_operator_spec(profile, parameters):
     return spec
 
 
-def operator_model(spec):
-    """The operator model s_dot(t) of an operator specification."""
+def operator_model(spec, dimension=None):
+    """The operator model of an operator specification: s_dot(t) for a speed profile,
+    the force profile F(t, R, R_dot) (:func:`~cobotfmi.core.operator.make_force_profile`,
+    ``dimension`` force components if given) for a force profile."""
+    if spec.get("type") in FORCE_PROFILES:
+        return make_force_profile(spec, dimension)
     return make_operator(spec)

@@ -6,6 +6,18 @@ The system (Fig. 7 of the paper, split at its natural interfaces)::
     Cobot.R, Cobot.phi      ──► Controller.R, Controller.phi
     Controller.steering_rate ──► Cobot.steering_rate
 
+A force-driven scenario (issue 11, ``drive = "force"``)::
+
+    Operator.operator_force[k] ──► Cobot.operator_force[k], Controller.operator_force[k]
+    Cobot.R[k], Cobot.R_dot[k] ──► Operator.R[k], Operator.R_dot[k]   (the hand)
+    Cobot.v                    ──► Controller.operator_speed
+    Cobot.R, Cobot.phi         ──► Controller.R, Controller.phi
+    Controller.steering_rate   ──► Cobot.steering_rate
+
+The Cobot's outputs depend on its state only, the Operator's force directly on R and
+R_dot, the Controller's steering rates directly on all its inputs: the evaluation
+order is Cobot -> Operator -> Controller, without an algebraic loop.
+
 :func:`scenario_system` turns a :class:`~cobotfmi.scenario.Scenario` into a
 :class:`~cobotfmi.cosim.description.SystemDescription` (the data the TOML files
 in ``scenarios/`` hold), :func:`system_toml` writes it as TOML, and
@@ -44,6 +56,31 @@ def operator_parameters(spec):
     return fmu_parameters.operator_parameters(spec)
 
 
+def is_force_driven(scenario):
+    """Whether the operator drives the scenario's cobot by a force (issue 11)."""
+    return getattr(scenario, "drive", "speed") == "force"
+
+
+def drive_settings(scenario):
+    """The plant's :class:`~cobotfmi.core.parameters.DriveSettings` of a scenario."""
+    default = fmu_parameters.DriveSettings()
+    return fmu_parameters.DriveSettings(
+        **{name: getattr(scenario, name, getattr(default, name))
+           for name in fmu_parameters.DRIVE_PARAMETERS})
+
+
+def plant_parameters(scenario, built):
+    """The Cobot FMU's parameter values for a scenario."""
+    return fmu_parameters.plant_parameters(
+        fmu_parameters.architecture_parameters(built.kinematics), built.R0, built.phi0,
+        drive_settings(scenario))
+
+
+def recorded(scenario, n):
+    """``component.variable`` names a scenario's system records, in column order."""
+    return recorded_variables(n, force_driven=True) if is_force_driven(scenario) else list(RECORDED)
+
+
 def scenario_system(scenario, step_size=0.001, output_interval=None, models_dir=None):
     """The :class:`~cobotfmi.cosim.description.SystemDescription` for a scenario.
 
@@ -59,21 +96,26 @@ def scenario_system(scenario, step_size=0.001, output_interval=None, models_dir=
     """
     built = scenario.build()
     plant_fmu, controller_fmu = fmu_names(scenario.architecture)
+    n = built.kinematics.task_dimension
     interval = output_interval or scenario.output_interval
     interval = max(1, round(interval / step_size)) * step_size
     steps = round(scenario.duration / step_size)
     system = SystemDescription(name=scenario.name, stop_time=steps * step_size, step_size=step_size,
-                               output_interval=interval, output_variables=list(RECORDED),
+                               output_interval=interval, output_variables=recorded(scenario, n),
                                fmu_search_dirs=[Path(models_dir)] if models_dir else [])
     system.add_component("operator", "Operator.fmu", operator_parameters(scenario.operator))
-    kin = built.kinematics
-    plant = dict(zip(kin.parameter_names, kin.parameters))
-    plant["R_start"] = [float(x) for x in built.R0]
-    plant["phi_start"] = [float(x) for x in built.phi0]
-    system.add_component("plant", plant_fmu, plant)
+    system.add_component("plant", plant_fmu, plant_parameters(scenario, built))
     system.add_component("controller", controller_fmu, controller_parameters(scenario, built))
-    system.connect("operator.operator_speed", "plant.operator_speed")
-    system.connect("operator.operator_speed", "controller.operator_speed")
+    if is_force_driven(scenario):
+        for k in range(1, n + 1):
+            system.connect(f"operator.operator_force[{k}]", f"plant.operator_force[{k}]")
+            system.connect(f"operator.operator_force[{k}]", f"controller.operator_force[{k}]")
+            system.connect(f"plant.R[{k}]", f"operator.R[{k}]")
+            system.connect(f"plant.R_dot[{k}]", f"operator.R_dot[{k}]")
+        system.connect("plant.v", "controller.operator_speed")
+    else:
+        system.connect("operator.operator_speed", "plant.operator_speed")
+        system.connect("operator.operator_speed", "controller.operator_speed")
     system.connect("plant.R", "controller.R")
     system.connect("plant.phi", "controller.phi")
     system.connect("controller.steering_rate", "plant.steering_rate")

@@ -1,5 +1,6 @@
 """The Controller FMU's slave: the path-following controller."""
 
+import math
 from types import SimpleNamespace
 
 import numpy as np
@@ -251,6 +252,15 @@ class ControllerSlave(ArchitectureSlave):
         if self.component is None or self.error_message is not None:
             return 0.0
         return float(self.component.path_distance())
+
+    def _mode_active(self):
+        return 0
+
+    def _wall_distance(self):
+        return math.inf
+
+    def _contact_count(self):
+        return 0
 
     def _limited(self):
         out = self._out()

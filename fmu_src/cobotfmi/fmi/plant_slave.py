@@ -1,8 +1,9 @@
 """The Cobot FMU's slave: the cobot plant in steering space."""
 
-from ..core.components import CobotComponent
+from ..core.components import CobotComponent, ForceCobotComponent
 from ..core.errors import CobotValueError
-from ..core.parameters import plant_start
+from ..core.force import task_inertia
+from ..core.parameters import DRIVE_PARAMETERS, drive_settings, plant_start
 from .architecture_slave import ArchitectureSlave
 
 
@@ -33,6 +34,8 @@ class CobotPlantSlave(ArchitectureSlave):
         self._register_outputs()
         self._register_drive()  # after the speed-driven interface: its value references stay
         self.component = None
+        #: drive "force" (ForceCobotComponent) rather than "speed" (CobotComponent)
+        self.force_driven = False
         #: parameter revision the component was built with (None: not built)
         self._built_revision = None
 
@@ -121,7 +124,15 @@ class CobotPlantSlave(ArchitectureSlave):
 
     def _build(self):
         R0, phi0 = plant_start(self.values_of(("R_start", "phi_start")))
-        self.component = CobotComponent(self._kinematics(), R0, phi0, int(self.substeps))
+        drive = drive_settings(self.values_of(DRIVE_PARAMETERS))
+        kinematics = self._kinematics()
+        if drive.drive == "force":
+            M = task_inertia(self.MAPS.TASK_COORDINATES, drive.mass, drive.rotational_inertia)
+            self.component = ForceCobotComponent(kinematics, R0, phi0, M, drive.damping,
+                                                 drive.v_start, int(self.substeps))
+        else:
+            self.component = CobotComponent(kinematics, R0, phi0, int(self.substeps))
+        self.force_driven = drive.drive == "force"
         self._built_revision = self.parameter_revision
         self._publish()
 
@@ -133,6 +144,13 @@ class CobotPlantSlave(ArchitectureSlave):
         self.q[:] = c.q
         self.u[:] = c.u
         self.wheel_disagreement = float(c.disagreement)
+        if self.force_driven:
+            self.v = float(c.v)
+            self.kinetic_energy, self.work = float(c.kinetic_energy), float(c.work)
+            self.dissipation = float(c.dissipation)
+        else:  # the speed held over the last step; no energy bookkeeping
+            self.v = float(c.s_dot)
+        self.R_dot[:] = self.v * c.T
 
     def on_enter_initialization_mode(self):
         self._try(self._build)  # the outputs at the start, readable in initialisation mode
@@ -143,12 +161,20 @@ class CobotPlantSlave(ArchitectureSlave):
             self._try(self._build)
 
     def step(self, current_time, step_size):
+        c = self.component
         try:
-            self.component.set_inputs(self.steering_rate, self.operator_speed)
-            self.component.advance(step_size)
+            if self.force_driven:
+                v_before = c.v
+                c.set_inputs(self.steering_rate, self.operator_force)
+                c.advance(step_size)
+                # the trapezoid of |v| (exact while v keeps its sign over the step)
+                self.path_length += 0.5 * (abs(v_before) + abs(c.v)) * step_size
+            else:
+                c.set_inputs(self.steering_rate, self.operator_speed)
+                c.advance(step_size)
+                self.path_length += abs(self.operator_speed) * step_size
         except CobotValueError as error:
             return self.report_error(f"{type(self).__name__} at t = {current_time:.6g} s: {error}")
-        self.path_length += abs(self.operator_speed) * step_size
         self._publish()
         return True
 
