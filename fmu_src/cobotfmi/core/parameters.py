@@ -35,10 +35,12 @@ import numpy as np
 
 from .controller import PathFollowingLaw
 from .errors import CobotValueError
-from .force import check_nonnegative, check_positive
+from .components import ModeSteeringComponent
+from .force import FreeModeLaw, check_nonnegative, check_positive, task_inertia
 from .loop import SteeringLaw
 from .operator import make_force_profile, make_operator
 from .paths import make_path
+from .walls import WallModes, make_walls
 
 PATH_TYPES = ("line", "circle", "helix", "spline")
 PROFILES = ("constant", "ramp", "table")
@@ -472,7 +474,7 @@ def controller_parameters(architecture_values, settings, start):
     start : (float, float)
         The initial controller state (s_p(0), s_p'(0)) the scenario resolves to; written
         to ``s_p_start`` and ``s_p_prime_start`` (the FMU derives them again itself
-        where ``settings`` leave them to it).
+        where ``settings`` leave them to it). Not used without a path (free mode, walls).
     """
     params = dict(architecture_values)
     if settings.path is not None:
@@ -480,10 +482,11 @@ def controller_parameters(architecture_values, settings, start):
     for i, pole in enumerate((complex(p) for p in settings.poles), start=1):
         params[f"pole_{i}_real"] = pole.real
         params[f"pole_{i}_imag"] = pole.imag
-    params["s_p_start_closest"] = settings.s_p0 is None
-    params["s_p_start"] = float(start[0])
-    params["s_p_prime_start_from_tangent"] = settings.s_p_prime0 is None
-    params["s_p_prime_start"] = float(start[1])
+    if settings.path is not None:  # the path law's start (free mode and walls have none)
+        params["s_p_start_closest"] = settings.s_p0 is None
+        params["s_p_start"] = float(start[0])
+        params["s_p_prime_start_from_tangent"] = settings.s_p_prime0 is None
+        params["s_p_prime_start"] = float(start[1])
     params["agreement_gain"] = float(settings.agreement_gain)
     limit = settings.steering_rate_limit
     params["steering_rate_limit"] = 0.0 if math.isinf(limit) else float(limit)
@@ -513,8 +516,8 @@ def controller_settings(parameters, dimension):
     return ControllerSettings(
         path=path_spec(parameters, dimension) if mode["mode"] == "path" else None,
         poles=tuple(z.real if z.imag == 0.0 else z for z in poles),
-        s_p0=None if parameters["s_p_start_closest"] else parameters["s_p_start"],
-        s_p_prime0=(None if parameters["s_p_prime_start_from_tangent"]
+        s_p0=None if parameters.get("s_p_start_closest", True) else parameters["s_p_start"],
+        s_p_prime0=(None if parameters.get("s_p_prime_start_from_tangent", True)
                     else parameters["s_p_prime_start"]),
         agreement_gain=parameters["agreement_gain"],
         steering_rate_limit=limit if limit > 0.0 else math.inf,
@@ -563,6 +566,38 @@ def steering_controller(kinematics, settings):
                                          singularity_threshold=settings.singularity_threshold)
     return SteeringLaw(kinematics, controller, settings.agreement_gain,
                               settings.steering_rate_limit)
+
+
+def mode_steering(kinematics, settings):
+    """The mode-aware steering component of a free or walls controller (issue 11).
+
+    Parameters
+    ----------
+    kinematics : cobotfmi.core.kinematics.CobotKinematics
+    settings : ControllerSettings
+        With mode "free" or "walls" (mode "path" is :func:`steering_controller`'s).
+
+    Returns
+    -------
+    cobotfmi.core.components.ModeSteeringComponent
+        Its free-mode law has the task inertia of ``mass`` and ``rotational_inertia``
+        (:func:`~cobotfmi.core.force.task_inertia`), ``damping`` and ``caster_speed``; in
+        walls mode its wall law uses the controller's poles, singularity threshold,
+        agreement gain and steering-rate limit.
+    """
+    if settings.mode not in ("free", "walls"):
+        raise CobotValueError(f"mode = {settings.mode!r}; the mode-aware steering is for "
+                              f"'free' or 'walls'")
+    M = task_inertia(kinematics.maps.TASK_COORDINATES, settings.mass, settings.rotational_inertia)
+    free_law = FreeModeLaw(kinematics, M, settings.damping, settings.caster_speed,
+                           settings.agreement_gain, settings.steering_rate_limit)
+    wall_modes = None
+    if settings.mode == "walls":
+        walls = make_walls(settings.walls, kinematics.task_dimension)
+        wall_modes = WallModes(kinematics, walls, settings.poles, settings.singularity_threshold,
+                               settings.agreement_gain, settings.steering_rate_limit,
+                               settings.wall_release_force)
+    return ModeSteeringComponent(kinematics, settings.mode, free_law, wall_modes)
 
 
 # -- operator --------------------------------------------------------------------------

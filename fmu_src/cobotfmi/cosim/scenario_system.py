@@ -26,6 +26,7 @@ column names.  :func:`controller_parameters` and :func:`operator_parameters`
 map a scenario to FMU parameter values.
 """
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -44,10 +45,23 @@ def fmus_present(models_dir, architecture):
     return all((Path(models_dir) / name).is_file() for name in ("Operator.fmu",) + fmu_names(architecture))
 
 
+def controller_settings(scenario):
+    """The :class:`~cobotfmi.core.parameters.ControllerSettings` of a scenario: its own
+    for a speed-driven one, with the mode, inertia and walls for a force-driven one."""
+    if not is_force_driven(scenario):
+        return scenario.controller_settings()
+    values = {f.name: getattr(scenario, f.name)
+              for f in dataclasses.fields(fmu_parameters.ControllerSettings)}
+    values["path"] = None if scenario.path is None else dict(scenario.path)
+    values["poles"] = tuple(scenario.poles)
+    values["walls"] = tuple(dict(w) for w in scenario.walls)
+    return fmu_parameters.ControllerSettings(**values)
+
+
 def controller_parameters(scenario, built):
     """The Controller FMU's parameter values for a scenario."""
     return fmu_parameters.controller_parameters(
-        fmu_parameters.architecture_parameters(built.kinematics), scenario.controller_settings(),
+        fmu_parameters.architecture_parameters(built.kinematics), controller_settings(scenario),
         (built.s_p0, built.s_p_prime0))
 
 

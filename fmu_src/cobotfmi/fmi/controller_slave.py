@@ -7,8 +7,9 @@ import numpy as np
 
 from ..core.components import SteeringComponent
 from ..core.errors import CobotValueError
-from ..core.parameters import (CONTROLLER_OPTIONS, PATH_PARAMETERS, controller_settings,
-                               steering_controller)
+from ..core.parameters import (CONTROLLER_OPTIONS, MODE_PARAMETERS, PATH_PARAMETERS,
+                               controller_settings, mode_steering, steering_controller)
+from ..core.walls import MODE_CONTACT, MODE_PATH
 from .architecture_slave import ArchitectureSlave
 
 
@@ -33,6 +34,8 @@ class ControllerSlave(ArchitectureSlave):
         self._register_outputs(*inputs)
         self._register_modes(*inputs)  # after the path interface: its value references stay
         self.component = None
+        #: mode "free" or "walls": a ModeSteeringComponent (else a SteeringComponent)
+        self.mode_driven = False
         self._was_limited = False
         #: inputs set since the last step (else the outputs are for the predicted state)
         self._fresh = True
@@ -133,10 +136,10 @@ class ControllerSlave(ArchitectureSlave):
         for k in range(n):
             self.add_real(f"R_p[{k + 1}]", "output", "continuous", units[k],
                           f"reference point R_p(s_p), {self.task_names[k]}",
-                          getter=lambda k=k: float(out().command.R_p[k]), depends_on=())
+                          getter=lambda k=k: float(self._command().R_p[k]), depends_on=())
             self.add_real(f"dR[{k + 1}]", "output", "continuous", units[k],
                           f"configuration error R - R_p, {self.task_names[k]} (eq. 34)",
-                          getter=lambda k=k: float(out().command.dR[k]), depends_on=R_in)
+                          getter=lambda k=k: float(self._command().dR[k]), depends_on=R_in)
             self.add_real(f"T[{k + 1}]", "output", "continuous", "1",
                           f"allowed direction computed from phi, element {k + 1}",
                           getter=lambda k=k: float(out().T[k]), depends_on=phi_in + R_in)
@@ -151,7 +154,7 @@ class ControllerSlave(ArchitectureSlave):
                       getter=self._path_distance, depends_on=R_in)
         self.add_real("singularity_margin", "output", "continuous", "1",
                       "T . T_p (det M = -T . T_p; the controller is singular at 0)",
-                      getter=lambda: float(out().command.singularity_margin), depends_on=phi_in + R_in)
+                      getter=lambda: float(self._command().singularity_margin), depends_on=phi_in + R_in)
         self.add_boolean("command_limited", "output", "discrete",
                          "true while the command is bounded near the singularity or by the "
                          "steering-rate limit", getter=self._limited, depends_on=inputs)
@@ -221,7 +224,10 @@ class ControllerSlave(ArchitectureSlave):
         try:
             if self._stale:
                 if self._fresh or not c.predict_inputs():
-                    c.set_inputs(self._R, self._phi, self._s_dot)
+                    if self.mode_driven:
+                        c.set_inputs(self._R, self._phi, self._s_dot, self.operator_force)
+                    else:
+                        c.set_inputs(self._R, self._phi, self._s_dot)
                 self._stale = False
             return c.output
         except CobotValueError as error:
@@ -240,10 +246,26 @@ class ControllerSlave(ArchitectureSlave):
             command = SimpleNamespace(R_p=np.zeros(n), dR=np.zeros(n), singularity_margin=1.0,
                                       limited=False)
             type(self)._NO_OUTPUT = SimpleNamespace(steering_rates=np.zeros(p), T=np.zeros(n),
-                                                     command=command, rate_limited=False)
+                                                     command=command, rate_limited=False,
+                                                     mode_active=MODE_PATH, wall=-1,
+                                                     wall_distance=math.inf, contact_count=0)
         return self._NO_OUTPUT
 
+    def _command(self):
+        """The path-following command of the current output; in free mode (no path law
+        active) a stand-in: R_p = R, dR = 0, singularity margin 1, not limited."""
+        command = self._out().command
+        if command is None:
+            return SimpleNamespace(R_p=self._R.copy(), dR=np.zeros(self.MAPS.TASK_DIMENSION),
+                                   singularity_margin=1.0, limited=False)
+        return command
+
     def _state_value(self, name):
+        if self.mode_driven:  # the wall law's state in contact, 0 in free mode
+            modes = None if self.component is None else self.component.wall_modes
+            if modes is None or modes.mode != MODE_CONTACT:
+                return 0.0
+            return float(modes.s_p if name == "s_p" else modes.progress_ratio)
         if self.component is None or getattr(self.component, name) is None:
             return 0.0
         return float(getattr(self.component, name))
@@ -251,31 +273,46 @@ class ControllerSlave(ArchitectureSlave):
     def _path_distance(self):
         if self.component is None or self.error_message is not None:
             return 0.0
+        if self.mode_driven:  # |d| of the wall in contact, 0 in free mode
+            out = self._out()
+            if out.mode_active != MODE_CONTACT:
+                return 0.0
+            return abs(float(out.decision.checks[out.wall].where.distance))
         return float(self.component.path_distance())
 
+    def _mode_value(self, name, path_value):
+        if not self.mode_driven:
+            return path_value
+        return getattr(self._out(), name)
+
     def _mode_active(self):
-        return 0
+        return int(self._mode_value("mode_active", MODE_PATH))
 
     def _wall_distance(self):
-        return math.inf
+        return float(self._mode_value("wall_distance", math.inf))
 
     def _contact_count(self):
-        return 0
+        return int(self._mode_value("contact_count", 0))
 
     def _limited(self):
         out = self._out()
-        return bool(out.command.limited or out.rate_limited)
+        return bool(self._command().limited or out.rate_limited)
 
     # -- life cycle -------------------------------------------------------------------
 
     def _build(self):
         """The controller component for the current parameter values, initialised with
         the current inputs."""
-        parameters = self.values_of(PATH_PARAMETERS + CONTROLLER_OPTIONS)
+        parameters = self.values_of(PATH_PARAMETERS + CONTROLLER_OPTIONS + MODE_PARAMETERS)
         settings = controller_settings(parameters, self.MAPS.TASK_DIMENSION)
-        steering = steering_controller(self._kinematics(), settings)
-        component = SteeringComponent(steering, settings.s_p0, settings.s_p_prime0)
-        component.set_inputs(self._R, self._phi, self._s_dot)
+        self.mode_driven = settings.mode != "path"
+        if self.mode_driven:
+            component = mode_steering(self._kinematics(), settings)
+            component.set_inputs(self._R, self._phi, self._s_dot, self.operator_force)
+        else:
+            steering = steering_controller(self._kinematics(), settings)
+            component = SteeringComponent(steering, settings.s_p0, settings.s_p_prime0)
+            component.set_inputs(self._R, self._phi, self._s_dot)
         component.initialize()
         self.component = component
         self._stale = False
@@ -292,19 +329,35 @@ class ControllerSlave(ArchitectureSlave):
         out = self._out()
         if self.error_message is not None:
             return False
-        limited = bool(out.command.limited)
+        command = self._command()
+        limited = bool(command.limited)
         if limited != self._was_limited:
             self._was_limited = limited
             if limited:
                 self.log_warning(
-                    f"t = {current_time:.6g} s: T . T_p = {out.command.singularity_margin:.3g} is below the "
+                    f"t = {current_time:.6g} s: T . T_p = {command.singularity_margin:.3g} is below the "
                     f"singularity threshold {self.singularity_threshold:g}; the command is bounded")
             else:
                 self.log_info(f"t = {current_time:.6g} s: the singularity margin has recovered")
+        if self.mode_driven:
+            self._log_mode_switch(current_time, out)
         self.component.advance(step_size, self._delivered)
         self._fresh = False
         self._stale = True
         return True
+
+    def _log_mode_switch(self, current_time, out):
+        decision = out.decision
+        if decision is None or not (decision.entered or decision.released):
+            return
+        if decision.entered:
+            check = decision.checks[decision.wall]
+            self.log_info(f"t = {current_time:.6g} s: contact {decision.contact_count} with wall "
+                          f"{decision.wall + 1} at d = {check.where.distance:.4g} "
+                          f"{self.MAPS.LENGTH_UNIT} (trigger distance {check.trigger:.4g})")
+        else:
+            self.log_info(f"t = {current_time:.6g} s: released from the wall (n_in.F above "
+                          f"wall_release_force = {self.wall_release_force:g} N)")
 
     def get_internal_state(self):
         return {"component": None if self.component is None else self.component.get_state(),
