@@ -10,10 +10,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .core.components import SteeringComponent, OperatorComponent, CobotComponent
+from .core.components import (CobotComponent, ForceCobotComponent, ForceOperatorComponent,
+                              ModeSteeringComponent, OperatorComponent, SteeringComponent)
 from .core.errors import CobotValueError
+from .core.force import FreeModeLaw, check_nonnegative, check_positive, task_inertia
 from .core.geometry import check_unit_tangent
+from .core.operator import make_force_profile
 from .core.parameters import ControllerSettings, operator_model, steering_controller
+from .core.walls import WallModes, make_walls
+
+DRIVES = ("speed", "force")
+MODES = ("path", "free", "walls")
 
 
 @dataclass
@@ -26,10 +33,12 @@ class Scenario:
     architecture : cobotfmi.architecture.Architecture
     R0 : list of float
         Initial configuration (task units).
-    path : dict
-        Path specification for :func:`cobotfmi.core.paths.make_path`.
+    path : dict or None
+        Path specification for :func:`cobotfmi.core.paths.make_path`; may be None
+        unless ``mode`` is "path".
     operator : dict
-        Operator specification for :func:`cobotfmi.core.operator.make_operator`.
+        Operator specification: for :func:`cobotfmi.core.operator.make_operator` (speed
+        drive) or :func:`cobotfmi.core.operator.make_force_profile` (force drive).
     duration : float
         Simulated time (s).
     parameters : dict
@@ -53,7 +62,29 @@ class Scenario:
         Sampling interval of results (s).
     description : str
     figures : tuple of str
-        Which paper-style figures to draw ("plane", "error", "task3d", "coupling").
+        Which paper-style figures to draw ("plane", "error", "task3d", "coupling",
+        "walls", "speed").
+    drive : str
+        "speed" (the operator sets the path speed, the paper's loop) or "force" (the
+        operator applies a force, issue 11; see ``docs/force.md``).
+    mass : float
+        Payload mass m (kg), force drive.
+    rotational_inertia : float
+        J (kg m^2) for an angle task coordinate (Scooter's theta), force drive.
+    damping : float
+        b (N s/m) along the motion, force drive.
+    v_start : float
+        Initial speed along T(0) (m/s), force drive.
+    mode : str
+        "path" (follow ``path``), "free" (free mode) or "walls" (free mode with
+        virtual walls); force drive for the last two.
+    walls : list of dict
+        Wall specifications (:class:`cobotfmi.core.walls.Wall`): a path specification
+        plus ``free_side`` "left" | "right"; mode "walls" only.
+    caster_speed : float
+        v0 (m/s): below it free mode turns like a caster.
+    wall_release_force : float
+        F_release (N): contact ends when the force points into the free region by more.
     """
 
     name: str
@@ -75,6 +106,15 @@ class Scenario:
     output_interval: float = 0.01
     description: str = ""
     figures: tuple = ("plane",)
+    drive: str = "speed"
+    mass: float = 1.0
+    rotational_inertia: float = 1.0
+    damping: float = 0.0
+    v_start: float = 0.0
+    mode: str = "path"
+    walls: list = field(default_factory=list)
+    caster_speed: float = 0.05
+    wall_release_force: float = 5.0
 
     def build(self):
         """The run-time objects of this scenario (a :class:`BuiltScenario`)."""
@@ -93,13 +133,66 @@ class Scenario:
         if not (self.duration > 0.0 and math.isfinite(self.duration)):
             raise CobotValueError(f"{self.name}: duration must be positive, got {self.duration}")
         T0 = kinematics.task_tangent(R0, phi0).T
-        steering = steering_controller(kinematics, self.controller_settings())
-        s_p0, s_p_prime0 = steering.path_following.initial_state(R0, T0, self.s_p0, self.s_p_prime0)
-        return BuiltScenario(self, kinematics, steering.path_following.path,
-                             operator_model(self.operator), steering, R0, phi0, T0, s_p0,
-                             s_p_prime0)
+        if self.drive not in DRIVES:
+            raise CobotValueError(f"{self.name}: drive = {self.drive!r}; expected one of {list(DRIVES)}")
+        if self.mode not in MODES:
+            raise CobotValueError(f"{self.name}: mode = {self.mode!r}; expected one of {list(MODES)}")
+        if self.drive == "speed":
+            if self.mode != "path":
+                raise CobotValueError(f"{self.name}: mode {self.mode!r} needs drive = 'force' "
+                                      f"(free mode and walls follow the operator's force)")
+            steering = steering_controller(kinematics, self.controller_settings())
+            s_p0, s_p_prime0 = steering.path_following.initial_state(R0, T0, self.s_p0,
+                                                                     self.s_p_prime0)
+            return BuiltScenario(self, kinematics, steering.path_following.path,
+                                 operator_model(self.operator), steering, R0, phi0, T0, s_p0,
+                                 s_p_prime0)
+        return self._build_force(kinematics, R0, phi0, T0)
+
+    def _build_force(self, kinematics, R0, phi0, T0):
+        """The run-time objects of a force-driven scenario (issue 11)."""
+        name, n = self.name, kinematics.task_dimension
+        try:
+            M = task_inertia(kinematics.maps.TASK_COORDINATES, self.mass, self.rotational_inertia)
+            damping = check_nonnegative(self.damping, "damping", "N s/m")
+            caster_speed = check_positive(self.caster_speed, "caster_speed", "m/s")
+            release = check_positive(self.wall_release_force, "wall_release_force", "N")
+            if not math.isfinite(self.v_start):
+                raise CobotValueError(f"v_start must be finite (m/s), got {self.v_start}")
+            profile = make_force_profile(self.operator, n)
+        except CobotValueError as error:
+            raise CobotValueError(f"{name}: {error}") from None
+        steering = path = None
+        s_p0 = s_p_prime0 = None
+        if self.mode == "path":
+            if self.path is None:
+                raise CobotValueError(f"{name}: mode 'path' needs a path")
+            steering = steering_controller(kinematics, self.controller_settings())
+            path = steering.path_following.path
+            s_p0, s_p_prime0 = steering.path_following.initial_state(R0, T0, self.s_p0,
+                                                                     self.s_p_prime0)
+        if self.walls and self.mode != "walls":
+            raise CobotValueError(f"{name}: walls are given but mode = {self.mode!r}; expected "
+                                  f"mode 'walls' (or no walls)")
+        free_law = FreeModeLaw(kinematics, M, damping, caster_speed, self.agreement_gain,
+                               self.steering_rate_limit)
+        wall_modes = None
+        if self.mode == "walls":
+            if not self.walls:
+                raise CobotValueError(f"{name}: mode 'walls' needs at least one wall")
+            try:
+                walls = make_walls(self.walls, n)
+                wall_modes = WallModes(kinematics, walls, self.poles, self.singularity_threshold,
+                                       self.agreement_gain, self.steering_rate_limit, release)
+                wall_modes.check_start(R0)
+            except CobotValueError as error:
+                raise type(error)(f"{name}: {error}") from None
+        return BuiltScenario(self, kinematics, path, profile, steering, R0, phi0, T0, s_p0,
+                             s_p_prime0, drive="force", M=M, damping=damping, free_law=free_law,
+                             wall_modes=wall_modes)
 
     def controller_settings(self):
+        # (force drive: only used in mode "path")
         """What this scenario tells its path-following controller (the settings the
         Controller FMU's parameters carry, see :mod:`cobotfmi.core.parameters`)."""
         return ControllerSettings(path=dict(self.path), poles=tuple(self.poles), s_p0=self.s_p0,
@@ -122,13 +215,39 @@ class BuiltScenario:
     T0: np.ndarray
     s_p0: float
     s_p_prime0: float
+    drive: str = "speed"
+    #: force drive: the diagonal task inertia (kg, kg m^2), damping (N s/m), the free-mode
+    #: law and the wall mode machine (walls mode)
+    M: np.ndarray | None = None
+    damping: float = 0.0
+    free_law: object = None
+    wall_modes: object = None
 
     def components(self):
         """Controller, plant and operator co-simulation components, initialised at t = 0
         (what the FMUs wrap; for running the loop in-process without FMI)."""
+        if self.drive == "force":
+            return self._force_components()
         controller = SteeringComponent(self.steering, self.s_p0, self.s_p_prime0)
         plant = CobotComponent(self.kinematics, self.R0, self.phi0)
         operator = OperatorComponent(self.operator)
         controller.set_inputs(plant.R, plant.phi, operator.speed)
+        controller.initialize()
+        return controller, plant, operator
+
+    def _force_components(self):
+        """Controller (:class:`ModeSteeringComponent`), plant (:class:`ForceCobotComponent`)
+        and operator (:class:`ForceOperatorComponent`) of a force-driven scenario."""
+        scenario = self.scenario
+        plant = ForceCobotComponent(self.kinematics, self.R0, self.phi0, self.M, self.damping,
+                                    scenario.v_start)
+        operator = ForceOperatorComponent(self.operator)
+        operator.set_inputs(plant.R, plant.R_dot)
+        path_component = None
+        if scenario.mode == "path":
+            path_component = SteeringComponent(self.steering, self.s_p0, self.s_p_prime0)
+        controller = ModeSteeringComponent(self.kinematics, scenario.mode, self.free_law,
+                                           self.wall_modes, path_component)
+        controller.set_inputs(plant.R, plant.phi, plant.v, operator.force)
         controller.initialize()
         return controller, plant, operator

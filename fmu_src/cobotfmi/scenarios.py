@@ -17,6 +17,11 @@
     a closed C2 spline through six waypoints around an oval, started outside it
     heading +y, with a speed table; 15 s.
 
+``FORCE_SCENARIOS`` holds the force-driven ones (issue 11, ``docs/force.md``):
+``unicycle-free``, ``scooter-free`` (free mode under a constant force),
+``unicycle-wall`` (the operator's hand, the wall x = 1 m) and ``jib-axis-wall``
+(a circular wall r >= 0.3 m about the jib's boom axis).
+
 Every scenario uses a double outer-loop pole at -2 per unit path length
 (nu = -4 dR - 4 dR').
 """
@@ -29,10 +34,13 @@ from .scenario import Scenario
 SQRT_HALF = math.sqrt(0.5)
 
 SCENARIOS = {}
+#: The force-driven scenarios of issue 11 (kept apart from SCENARIOS: the speed-driven
+#: machinery that iterates over SCENARIOS does not apply to them).
+FORCE_SCENARIOS = {}
 
 
 def _register(scenario):
-    SCENARIOS[scenario.name] = scenario
+    (FORCE_SCENARIOS if scenario.drive == "force" else SCENARIOS)[scenario.name] = scenario
     return scenario
 
 
@@ -94,6 +102,71 @@ _register(Scenario(
     figures=("plane",),
 ))
 
+# -- force-driven cobots (issue 11) -----------------------------------------------------
+
+#: the operator's hand of the wall scenarios: K_h (N/m), B_h (N s/m), F_max (N)
+HAND = {"stiffness": 300.0, "damping": 30.0, "force_limit": 60.0}
+
+_register(Scenario(
+    name="unicycle-free",
+    description="Unicycle in free mode under a constant force: the free body M R'' = F - b R'.",
+    architecture=UNICYCLE,
+    R0=[0.0, 0.0],
+    T0=[1.0, 0.0],
+    path=None,
+    drive="force", mode="free", mass=50.0, damping=5.0, v_start=0.5,
+    operator={"type": "force", "force": [0.0, 10.0]},
+    duration=6.0,
+    figures=("walls", "speed"),
+))
+
+_register(Scenario(
+    name="scooter-free",
+    description="Scooter as a planar rigid body in free mode under a constant force and torque.",
+    architecture=SCOOTER,
+    R0=[0.0, 0.0, 0.0],
+    T0=[1.0, 0.0, 0.0],
+    path=None,
+    drive="force", mode="free", mass=50.0, rotational_inertia=5.0, damping=0.0, v_start=0.5,
+    operator={"type": "force", "force": [5.0, 10.0, 1.0]},
+    duration=4.0,
+    figures=("walls", "speed"),
+))
+
+_register(Scenario(
+    name="unicycle-wall",
+    description="Unicycle pulled by the operator's hand into the virtual wall x = 1 m, along "
+                "it, and back into the free region.",
+    architecture=UNICYCLE,
+    R0=[0.0, 0.0],
+    T0=[1.0, 0.0],
+    path=None,
+    drive="force", mode="walls", mass=50.0, damping=5.0, v_start=0.0,
+    steering_rate_limit=3.0,
+    walls=[{"type": "line", "point": [1.0, 0.0], "direction": [0.0, 1.0], "free_side": "left"}],
+    operator={"type": "hand", "times": [0.0, 3.0, 6.0, 8.0],
+              "waypoints": [[0.0, 0.0], [1.5, 1.0], [1.5, 1.0], [0.5, 1.5]], **HAND},
+    duration=10.0,
+    figures=("walls", "speed"),
+))
+
+_register(Scenario(
+    name="jib-axis-wall",
+    description="Jib pulled straight across its boom axis: a circular wall r >= 0.3 m keeps "
+                "it off the singularity r = 0.",
+    architecture=JIB,
+    parameters={"rho": 1.0},
+    R0=[0.8, 0.0],
+    T0=[0.0, 1.0],
+    path=None,
+    drive="force", mode="walls", mass=20.0, damping=2.0, v_start=0.0,
+    walls=[{"type": "circle", "center": [0.0, 0.0], "radius": 0.3, "free_side": "right"}],
+    operator={"type": "hand", "times": [0.0, 4.0], "waypoints": [[0.8, 0.0], [-0.8, 0.1]],
+              **HAND},
+    duration=8.0,
+    figures=("walls", "speed"),
+))
+
 #: The scenarios of the paper itself (Figs. 8-12).
 PAPER_SCENARIOS = ("jib-line", "jib-circle", "scooter-helix")
 
@@ -101,6 +174,7 @@ PAPER_SCENARIOS = ("jib-line", "jib-circle", "scooter-helix")
 def get_scenario(name):
     """The built-in scenario called ``name``."""
     try:
-        return SCENARIOS[name]
+        return SCENARIOS[name] if name in SCENARIOS else FORCE_SCENARIOS[name]
     except KeyError:
-        raise KeyError(f"unknown scenario {name!r}; expected one of {sorted(SCENARIOS)}") from None
+        raise KeyError(f"unknown scenario {name!r}; expected one of "
+                       f"{sorted(SCENARIOS) + sorted(FORCE_SCENARIOS)}") from None

@@ -9,15 +9,54 @@ s_dot(t):
 
 Solved with DOP853 at tight tolerances (rtol 1e-10 by default): the ground truth
 for the co-simulation of the FMUs.
+
+Force-driven scenarios (issue 11, ``docs/force.md``) are one ODE on
+(R, phi, w, W, D, s_p, s_p') with the operator force (the hand model too) evaluated
+continuously; the mode switches of walls mode are solve_ivp events (terminal, the
+integration restarts in the new mode): :func:`simulate_force_reference`.
+:func:`simulate_components` runs the discrete co-simulation components in-process.
 """
 
+import math
 import time as _time
 
 import numpy as np
 from scipy.integrate import solve_ivp
 
 from .core.errors import CobotValueError
-from .results import SimulationResult
+from .core.walls import MODE_CONTACT, MODE_FREE, MODE_PATH
+from .results import SimulationResult, vector_names
+
+#: The columns of a force-driven scenario's result after ``time`` (s), in order:
+#: (column or vector base, unit, size), size "n" the task dimension, "p" the steering
+#: angles. The names are the FMU variables' (plant.R, plant.v, ..., controller.mode_active).
+FORCE_COLUMNS = (
+    ("R", "task units", "n"),
+    ("phi", "rad", "p"),
+    ("v", "m/s", 1),
+    ("R_dot", "task units/s", "n"),
+    ("kinetic_energy", "J", 1),
+    ("work", "J", 1),
+    ("dissipation", "J", 1),
+    ("operator_force", "N or N m", "n"),
+    ("mode_active", "1", 1),
+    ("wall_distance", "m", 1),
+    ("contact_count", "1", 1),
+    ("T", "task units per m", "n"),
+)
+
+
+def force_columns(n, p):
+    """The columns of a force-driven result with n task and p steering coordinates."""
+    sizes = {"n": n, "p": p}
+    columns = ["time"]
+    for base, _, size in FORCE_COLUMNS:
+        columns += [base] if size == 1 else vector_names(base, sizes[size])
+    return columns
+
+
+def _force_units():
+    return {base: unit for base, unit, _ in FORCE_COLUMNS} | {"time": "s"}
 
 
 def simulate_reference(scenario, rtol=1e-10, atol=1e-12, output_interval=None):
@@ -35,6 +74,8 @@ def simulate_reference(scenario, rtol=1e-10, atol=1e-12, output_interval=None):
     -------
     SimulationResult
     """
+    if getattr(scenario, "drive", "speed") == "force":
+        return simulate_force_reference(scenario, rtol, atol, output_interval)
     built = scenario.build()
     kin, steering, operator = built.kinematics, built.steering, built.operator
     n, p = kin.task_dimension, kin.cvt_count
@@ -72,4 +113,213 @@ def simulate_reference(scenario, rtol=1e-10, atol=1e-12, output_interval=None):
     result = SimulationResult.from_states(built, grid, states, engine="reference")
     result.wall_time = wall
     result.evaluations = evaluations
+    return result
+
+
+class _ForceDynamics:
+    """The right-hand side of the force-driven loop in one mode (path, free, or contact
+    with one wall), with T's orientation carried between evaluations."""
+
+    def __init__(self, built):
+        self.built = built
+        kin = self.kinematics = built.kinematics
+        self.n, self.p = kin.task_dimension, kin.cvt_count
+        self.M, self.b = built.M, built.damping
+        self.T = built.T0
+        self.mode, self.wall = MODE_PATH if built.scenario.mode == "path" else MODE_FREE, -1
+
+    def split(self, y):
+        n, p = self.n, self.p
+        return y[:n], y[n:n + p], y[n + p], y[n + p + 3], y[n + p + 4]
+
+    def motion(self, t, y):
+        """T, v and F at (t, y)."""
+        R, phi, w, _, _ = self.split(y)
+        T = self.kinematics.task_tangent(R, phi, self.T).T
+        self.T = T
+        v = w / math.sqrt(float(T @ (self.M * T)))
+        return R, phi, T, v, self.built.operator(t, R, v * T)
+
+    def __call__(self, t, y):
+        built, n, p = self.built, self.n, self.p
+        R, phi, T, v, F = self.motion(t, y)
+        s = math.sqrt(float(T @ (self.M * T)))
+        s_p, progress = y[n + p + 3], y[n + p + 4]
+        dy = np.zeros_like(y)
+        if self.mode == MODE_FREE:
+            dy[n:n + p] = built.free_law.evaluate(R, phi, v, F, T).steering_rates
+        else:
+            law = built.steering if self.mode == MODE_PATH else built.wall_modes.laws[self.wall]
+            out = law.evaluate(R, phi, v, s_p, progress, T)
+            dy[n:n + p] = out.steering_rates
+            dy[n + p + 3] = out.s_p_rate
+            dy[n + p + 4] = out.progress_ratio_rate
+        TF = float(T @ F)
+        dy[:n] = v * T
+        dy[n + p] = (TF - self.b * v) / s
+        dy[n + p + 1] = v * TF
+        dy[n + p + 2] = self.b * v * v
+        return dy
+
+    def contact_event(self, j):
+        """g(t, y) = max(d - d_trig, n_in.F - F_release/2), < 0 when wall j calls for
+        contact (continuous: d_trig is taken at a_s clipped to >= 0, h_last = 0)."""
+        modes = self.built.wall_modes
+
+        def event(t, y):
+            R, phi, T, v, F = self.motion(t, y)
+            c = modes.check(j, R, T, phi, v, F, h_last=0.0)
+            return max(c.where.distance - c.trigger, c.inward_force - 0.5 * modes.release_force)
+        event.terminal, event.direction = True, -1
+        return event
+
+    def release_event(self):
+        """g(t, y) = F_release - n_in.F of the wall in contact (< 0: release)."""
+        modes, j = self.built.wall_modes, self.wall
+
+        def event(t, y):
+            R, _, _, _, F = self.motion(t, y)
+            return modes.release_force - float(modes.walls[j].locate(R).n_in @ F)
+        event.terminal, event.direction = True, -1
+        return event
+
+
+def simulate_force_reference(scenario, rtol=1e-10, atol=1e-12, output_interval=None):
+    """The reference simulator of a force-driven scenario (issue 11).
+
+    One ODE on (R, phi, w, W, D, s_p, s_p'), DOP853; in walls mode the mode switches
+    of :class:`~cobotfmi.core.walls.WallModes` are terminal events (contact: wall j's
+    max(d - d_trig, n_in.F - F_release/2) falls through 0; release: F_release - n_in.F
+    falls through 0), and the integration restarts in the new mode, the wall law from
+    the closest point with ds_p/ds_T = T.T_p. The mode is also decided once at t = 0.
+
+    Returns
+    -------
+    SimulationResult
+        Columns :func:`force_columns`; attributes ``mode_switches`` (list of
+        (time, mode_active, wall index)) and ``evaluations``.
+    """
+    built = scenario.build()
+    dyn = _ForceDynamics(built)
+    kin, modes = built.kinematics, built.wall_modes
+    n, p = dyn.n, dyn.p
+    interval = output_interval or scenario.output_interval
+    steps = int(round(scenario.duration / interval))
+    grid = np.linspace(0.0, steps * interval, steps + 1)
+    w0 = math.sqrt(float(built.T0 @ (built.M * built.T0))) * scenario.v_start
+    s_p0 = built.s_p0 if built.s_p0 is not None else 0.0
+    pr0 = built.s_p_prime0 if built.s_p_prime0 is not None else 0.0
+    y = np.concatenate([built.R0, built.phi0, [w0, 0.0, 0.0, s_p0, pr0]])
+    t, times, states, labels, switches, evaluations = 0.0, [], [], [], [], 0
+    started = _time.perf_counter()
+    if modes is not None:
+        R, phi, T, v, F = dyn.motion(0.0, y)
+        decision = modes.decide(R, T, phi, v, F)
+        if decision.mode == MODE_CONTACT:
+            modes.commit(decision)
+            dyn.mode, dyn.wall = MODE_CONTACT, decision.wall
+            y[n + p + 3], y[n + p + 4] = decision.s_p, decision.progress_ratio
+            switches.append((0.0, MODE_CONTACT, decision.wall))
+    while True:
+        if modes is None:
+            events = None
+        elif dyn.mode == MODE_CONTACT:
+            events = [dyn.release_event()]
+        else:
+            events = [dyn.contact_event(j) for j in range(len(modes.walls))]
+        remaining = grid[grid > t] if times else grid[grid >= t]
+        solution = solve_ivp(dyn, (t, grid[-1]), y, method="DOP853", t_eval=remaining,
+                             rtol=rtol, atol=atol, events=events)
+        if solution.status < 0:
+            raise CobotValueError(f"{scenario.name}: the reference integration failed: "
+                                  f"{solution.message}")
+        evaluations += solution.nfev
+        times.extend(solution.t.tolist())
+        states.extend(solution.y.T)
+        labels.extend([(dyn.mode, dyn.wall, modes.contact_count if modes else 0)] * solution.t.size)
+        if solution.status == 0:
+            break
+        hit = next(k for k, te in enumerate(solution.t_events) if te.size)
+        t, y = float(solution.t_events[hit][0]), solution.y_events[hit][0].copy()
+        if dyn.mode == MODE_CONTACT:
+            modes.mode, modes.wall = MODE_FREE, -1
+            dyn.mode, dyn.wall = MODE_FREE, -1
+        else:
+            R, phi, T, _, _ = dyn.motion(t, y)
+            s_p, progress = modes.laws[hit].path_following.initial_state(R, T)
+            modes.mode, modes.wall = MODE_CONTACT, hit
+            modes.contact_count += 1
+            dyn.mode, dyn.wall = MODE_CONTACT, hit
+            y[n + p + 3], y[n + p + 4] = s_p, progress
+        switches.append((t, dyn.mode, dyn.wall))
+        if t >= grid[-1]:
+            break
+    wall = _time.perf_counter() - started
+    result = _force_result(built, dyn, np.array(times), np.array(states), labels, "reference")
+    result.wall_time = wall
+    result.evaluations = evaluations
+    result.mode_switches = switches
+    return result
+
+
+def _force_result(built, dyn, time, states, labels, engine):
+    """The :func:`force_columns` table from the ODE states and the mode of each sample."""
+    kin, modes = built.kinematics, built.wall_modes
+    n, p = dyn.n, dyn.p
+    columns = force_columns(n, p)
+    rows = np.empty((len(time), len(columns)))
+    dyn.T = built.T0
+    for k, (t, y, (mode, _, count)) in enumerate(zip(time, states, labels)):
+        R, phi, T, v, F = dyn.motion(t, y)
+        w, W, D = y[n + p], y[n + p + 1], y[n + p + 2]
+        distance = (min(wall.locate(R).distance for wall in modes.walls) if modes is not None
+                    else math.inf)
+        rows[k] = np.concatenate([[t], R, phi, [v], v * T, [0.5 * w * w, W, D], F,
+                                  [mode, distance, count], T])
+    return SimulationResult(columns, rows, engine, built.scenario.name, _force_units())
+
+
+def simulate_components(scenario, step=1e-3, output_interval=None):
+    """A force-driven scenario through the discrete co-simulation components
+    in-process (what the FMUs wrap), Gauss-Seidel in the order plant -> operator ->
+    controller -> plant with communication step ``step`` (s).
+
+    Returns
+    -------
+    SimulationResult
+        Columns :func:`force_columns`, sampled every ``output_interval`` (default the
+        scenario's); attribute ``mode_switches`` (list of (time, mode_active, wall)).
+    """
+    built = scenario.build()
+    controller, plant, operator = built.components()
+    kin = built.kinematics
+    n, p = kin.task_dimension, kin.cvt_count
+    steps = int(round(scenario.duration / step))
+    every = max(1, int(round((output_interval or scenario.output_interval) / step)))
+    rows, switches, mode = [], [], None
+    columns = force_columns(n, p)
+    for k in range(steps + 1):
+        t = k * step
+        operator.set_inputs(plant.R, plant.R_dot)
+        F = operator.force
+        controller.set_inputs(plant.R, plant.phi, plant.v, F)
+        out = controller.output
+        if out.mode_active != mode:
+            if mode is not None:
+                switches.append((t, out.mode_active, out.wall))
+            mode = out.mode_active
+        if k % every == 0:
+            rows.append(np.concatenate([[t], plant.R, plant.phi, [plant.v], plant.R_dot,
+                                        [plant.kinetic_energy, plant.work, plant.dissipation], F,
+                                        [out.mode_active, out.wall_distance, out.contact_count],
+                                        plant.T]))
+        if k == steps:
+            break
+        plant.set_inputs(out.steering_rates, F)
+        controller.advance(step)
+        plant.advance(step)
+        operator.advance(step)
+    result = SimulationResult(columns, np.array(rows), "components", scenario.name, _force_units(),
+                              step_size=step, n_steps=steps)
+    result.mode_switches = switches
     return result

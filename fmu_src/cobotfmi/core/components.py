@@ -19,8 +19,9 @@ with the inputs held constant.
 :class:`ForceCobotComponent`
     The force-driven cobot (issue 11): inputs steering rates and the operator force;
     state R, phi, the energy state w, work and dissipation; outputs from the state.
-:class:`ModeSteeringComponent` (in :mod:`cobotfmi.core.walls`)
-    The mode-aware steering law: path, free or walls.
+:class:`ModeSteeringComponent`
+    The mode-aware steering law of a force-driven cobot: path, free or walls
+    (:mod:`cobotfmi.core.force`, :mod:`cobotfmi.core.walls`).
 """
 
 import math
@@ -31,6 +32,7 @@ from .errors import CobotValueError
 from .geometry import as_finite_vector
 from .force import check_force, check_nonnegative, energy_state, speed_from_energy_state
 from .loop import CobotMotion, force_substeps_for, integrate_force_motion, integrate_motion
+from .walls import MODE_CONTACT, MODE_FREE, MODE_NAMES, MODE_PATH
 
 
 class SteeringComponent:
@@ -354,3 +356,275 @@ class ForceCobotComponent:
         self.force = np.array(state["force"], dtype=float)
         self.w, self.W, self.D = float(state["w"]), float(state["W"]), float(state["D"])
         self._update_outputs()
+
+
+class ModeOutput:
+    """Result of :attr:`ModeSteeringComponent.output`.
+
+    Attributes
+    ----------
+    steering_rates : ndarray
+        phi_dot (rad/s).
+    T : ndarray
+        Allowed direction from phi.
+    mode_active : int
+        0 path, 1 free, 2 contact with a wall.
+    wall : int
+        Index of the wall in contact (-1 otherwise).
+    wall_distance : float
+        Signed distance of the nearest wall (m, > 0 free); inf without walls.
+    contact_count : int
+        Contacts so far, this one included.
+    rate_limited : bool
+    disagreement : float
+    command : ControlCommand or None
+        The path-following command in path mode and in contact, None in free mode.
+    steering : SteeringOutput, FreeModeOutput
+        The law's own output.
+    decision : ModeDecision or None
+        The wall mode machine's decision (walls mode).
+    """
+
+    __slots__ = ("steering_rates", "T", "mode_active", "wall", "wall_distance", "contact_count",
+                 "rate_limited", "disagreement", "command", "steering", "decision")
+
+    def __init__(self, steering, mode_active, wall=-1, wall_distance=math.inf, contact_count=0,
+                 decision=None):
+        self.steering = steering
+        self.steering_rates = steering.steering_rates
+        self.T = steering.T
+        self.rate_limited = steering.rate_limited
+        self.disagreement = steering.disagreement
+        self.command = getattr(steering, "command", None)
+        self.mode_active = mode_active
+        self.wall = wall
+        self.wall_distance = wall_distance
+        self.contact_count = contact_count
+        self.decision = decision
+
+
+class ModeSteeringComponent:
+    """The steering law of a force-driven cobot as a co-simulation component: path,
+    free or walls mode (issue 11).
+
+    Inputs R (task units), phi (rad), s_dot = the cobot's speed v (length unit/s) and
+    the operator force F (N, N m). Outputs (:class:`ModeOutput`) depend directly on the
+    inputs and on the committed mode: in walls mode the mode machine
+    (:class:`~cobotfmi.core.walls.WallModes`) decides from the committed mode and the
+    current inputs, and :meth:`advance` commits the decision.
+
+    Parameters
+    ----------
+    kinematics : CobotKinematics
+    mode : str
+        "path", "free" or "walls".
+    free_law : FreeModeLaw
+        Free mode (needed for "free" and "walls"; its M and damping also serve
+        :meth:`predict_inputs`).
+    wall_modes : WallModes, optional
+        The walls (mode "walls").
+    path_component : SteeringComponent, optional
+        The path-following law (mode "path").
+    """
+
+    def __init__(self, kinematics, mode, free_law=None, wall_modes=None, path_component=None):
+        if mode not in MODE_NAMES:
+            raise CobotValueError(f"controller mode = {mode!r}; expected one of {list(MODE_NAMES)}")
+        if mode == "path" and path_component is None:
+            raise CobotValueError("mode 'path' needs a path-following law (a path)")
+        if mode in ("free", "walls") and free_law is None:
+            raise CobotValueError(f"mode {mode!r} needs the free-mode law (mass, damping, caster_speed)")
+        if mode == "walls" and wall_modes is None:
+            raise CobotValueError("mode 'walls' needs walls")
+        self.kinematics = kinematics
+        self.mode = mode
+        self.free_law = free_law
+        self.wall_modes = wall_modes
+        self.path_component = path_component
+        self.R = np.zeros(kinematics.task_dimension)
+        self.phi = np.zeros(kinematics.cvt_count)
+        self.s_dot = 0.0
+        self.force = np.zeros(kinematics.task_dimension)
+        self.T_reference = None
+        self._output = None
+        self._prediction = None
+
+    # -- inputs ---------------------------------------------------------------------
+
+    def set_inputs(self, R, phi, s_dot, force):
+        """Set all inputs; the outputs are recomputed on demand."""
+        if self.path_component is not None:
+            self.path_component.set_inputs(R, phi, s_dot)
+        self.R = as_finite_vector(R, "controller input R", self.kinematics.task_dimension)
+        self.phi = as_finite_vector(phi, "controller input phi", self.kinematics.cvt_count)
+        if not math.isfinite(s_dot):
+            raise CobotValueError(f"controller input operator_speed must be finite, got {s_dot}")
+        self.s_dot = float(s_dot)
+        self.force = check_force(force, self.kinematics.task_dimension, "controller input operator_force")
+        self._output = None
+        self._prediction = None
+
+    def inputs_changed(self):
+        """The input arrays were changed in place."""
+        if self.path_component is not None:
+            self.path_component.inputs_changed()
+        self._output = None
+
+    def initialize(self):
+        """Resolve the initial state from the current inputs (call once): the
+        orientation of T, the path law's start, and in walls mode a check that R is
+        strictly on the free side of every wall (CobotValueError otherwise)."""
+        R = self.kinematics.check_configuration(self.R)
+        if self.path_component is not None:
+            self.path_component.initialize()
+        if self.wall_modes is not None:
+            self.wall_modes.check_start(R)
+        self.T_reference = self.kinematics.task_tangent(R, self.phi).T
+        self._output = None
+
+    # -- outputs --------------------------------------------------------------------
+
+    @property
+    def has_output(self):
+        return self._output is not None
+
+    @property
+    def output(self):
+        """The :class:`ModeOutput` for the current inputs and the committed mode."""
+        if self._output is None:
+            self.kinematics.check_configuration(self.R)
+            self._output = self._evaluate()
+        return self._output
+
+    def _evaluate(self):
+        if self.mode == "path":
+            return ModeOutput(self.path_component.output, MODE_PATH)
+        R, phi, v, F = self.R, self.phi, self.s_dot, self.force
+        if self.mode == "free":
+            return ModeOutput(self.free_law.evaluate(R, phi, v, F, self.T_reference), MODE_FREE)
+        modes = self.wall_modes
+        T = self.kinematics.task_tangent(R, phi, self.T_reference).T
+        decision = modes.decide(R, T, phi, v, F)
+        if decision.mode == MODE_CONTACT:
+            steering = modes.laws[decision.wall].evaluate(R, phi, v, decision.s_p,
+                                                          decision.progress_ratio, self.T_reference)
+        else:
+            steering = self.free_law.evaluate(R, phi, v, F, self.T_reference)
+        return ModeOutput(steering, decision.mode, decision.wall, decision.wall_distance,
+                          decision.contact_count, decision)
+
+    # -- time -----------------------------------------------------------------------
+
+    def advance(self, h, applied_rates=None):
+        """Commit the mode of the current output and integrate the wall (or path) law's
+        state over a step of h seconds (as :meth:`SteeringComponent.advance`)."""
+        if self.path_component is not None:
+            self.path_component.advance(h, applied_rates)
+        out = self.output
+        modes = self.wall_modes
+        if modes is not None:
+            decision = out.decision
+            if decision.mode == MODE_CONTACT:
+                ds = self.s_dot * h
+                s_p_ddot = out.command.s_p_ddot
+                decision.s_p += decision.progress_ratio * ds + 0.5 * s_p_ddot * ds * ds
+                decision.progress_ratio += s_p_ddot * ds
+            modes.commit(decision)
+            modes.h_last = float(h)
+        self.T_reference = out.T
+        rates = out.steering_rates if applied_rates is None else applied_rates
+        self._prediction = {"R": self.R.copy(), "phi": self.phi.copy(), "T": out.T,
+                            "rates": np.array(rates, dtype=float), "s_dot": self.s_dot,
+                            "force": self.force.copy(), "h": float(h)}
+        self._output = None
+
+    def predict_inputs(self):
+        """Replace the inputs by the force-driven cobot's state predicted at the end of
+        the last step (Jacobi masters): :func:`~cobotfmi.core.loop.integrate_force_motion`
+        from the last inputs with the rates and force held (the force input itself is
+        kept). Returns False if there is nothing to predict from."""
+        if self.mode == "path" and self.free_law is None:
+            return self.path_component.predict_inputs()
+        p = self._prediction
+        if p is None:
+            return False
+        law, kin = self.free_law, self.kinematics
+        M, b = law.M, law.damping
+        w = energy_state(p["T"], M, p["s_dot"])
+        substeps = force_substeps_for(p["h"], p["rates"], p["s_dot"], p["force"], M, 1,
+                                      kin.maps.LENGTH_UNIT)
+        R, phi, w, _, _, estimate = integrate_force_motion(
+            kin, p["R"], p["phi"], p["T"], p["rates"], p["force"], M, b, w, 0.0, 0.0, p["h"],
+            substeps)
+        self.R, self.phi, self.T_reference = R, phi, estimate.T
+        self.s_dot = speed_from_energy_state(estimate.T, M, w)
+        if self.path_component is not None:
+            self.path_component.set_inputs(R, phi, self.s_dot)
+            self.path_component.T_reference = estimate.T
+        self._prediction = None
+        self._output = None
+        return True
+
+    # -- state ------------------------------------------------------------------------
+
+    def get_state(self):
+        p = self._prediction
+        return {"R": self.R.copy(), "phi": self.phi.copy(), "s_dot": self.s_dot,
+                "force": self.force.copy(),
+                "T_reference": None if self.T_reference is None else self.T_reference.copy(),
+                "walls": None if self.wall_modes is None else self.wall_modes.get_state(),
+                "path": None if self.path_component is None else self.path_component.get_state(),
+                "prediction": None if p is None else {k: (v.copy() if isinstance(v, np.ndarray)
+                                                          else v) for k, v in p.items()}}
+
+    def set_state(self, state):
+        self.R = np.array(state["R"], dtype=float)
+        self.phi = np.array(state["phi"], dtype=float)
+        self.s_dot = float(state["s_dot"])
+        self.force = np.array(state["force"], dtype=float)
+        T = state["T_reference"]
+        self.T_reference = None if T is None else np.array(T, dtype=float)
+        if self.wall_modes is not None:
+            self.wall_modes.set_state(state["walls"])
+        if self.path_component is not None:
+            self.path_component.set_state(state["path"])
+        p = state.get("prediction")
+        self._prediction = None if p is None else {
+            k: (np.array(v, dtype=float) if k in ("R", "phi", "T", "rates", "force") else float(v))
+            for k, v in p.items()}
+        self._output = None
+
+
+class ForceOperatorComponent:
+    """An operator force profile F(t, R, R_dot) sampled at the communication points
+    (:mod:`cobotfmi.core.operator`). Inputs R and R_dot (the plant's outputs, read by
+    the hand model); output ``force`` (N, N m)."""
+
+    def __init__(self, profile, start_time=0.0):
+        self.profile = profile
+        self.time = float(start_time)
+        n = profile.dimension
+        self.R = np.zeros(n)
+        self.R_dot = np.zeros(n)
+        self._force = None
+
+    def set_inputs(self, R, R_dot):
+        n = self.profile.dimension
+        self.R = as_finite_vector(R, "operator input R", n)
+        self.R_dot = as_finite_vector(R_dot, "operator input R_dot", n)
+        self._force = None
+
+    @property
+    def force(self):
+        """F at the current time and inputs (N, or N m per angle coordinate)."""
+        if self._force is None:
+            self._force = self.profile(self.time, self.R, self.R_dot)
+        return self._force
+
+    def advance(self, h):
+        self.time += h
+        self._force = None
+
+    def set_time(self, t):
+        self.time = float(t)
+        self._force = None
