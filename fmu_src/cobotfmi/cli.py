@@ -4,8 +4,9 @@ Sub-commands
 ------------
 list                 the scenarios and cobots that are built in
 build                build the FMUs (Operator, and a Cobot and a Controller per architecture)
-run SCENARIO ...     run scenarios (names, ``all``, or ``FILE.py:NAME`` for a scenario
-                     declared in a file of your own) through the FMUs (or, with
+run SCENARIO ...     run scenarios (names, ``all``, ``force`` for the force-driven ones, or
+                     ``FILE.py:NAME`` for a scenario declared in a file of your own)
+                     through the FMUs (or, with
                      ``--engine reference``, the reference simulator) and write CSV
                      results and figures
 run-system FILE      run a system described in a TOML file with the project's engine
@@ -32,7 +33,7 @@ from .cosim.scenario_system import is_force_driven
 from . import backends, native
 from .fmi import build
 from .plots import scenario_figures
-from .scenarios import SCENARIOS, get_scenario
+from .scenarios import FORCE_SCENARIOS, SCENARIOS, get_scenario
 from .simulate import simulate_reference
 from .ssp import SspError, export_ssp, libcosim_version, run_ssp_fmpy, run_ssp_libcosim, validate_ssp
 
@@ -66,12 +67,15 @@ def output_directory(path, option="--out"):
 
 
 def resolve_scenarios(names):
-    """Scenario objects for names, ``all`` or ``file.py:name``."""
+    """Scenario objects for names, ``all`` (the path-following scenarios), ``force`` (the
+    force-driven ones) or ``file.py:name``."""
 
     chosen = []
     for name in names:
         if name == "all":
             chosen.extend(SCENARIOS.values())
+        elif name == "force":
+            chosen.extend(FORCE_SCENARIOS.values())
         elif ".py:" in name or name.endswith(".py"):
             file, _, key = name.partition(":")
             _, module = load_architecture(file)
@@ -88,16 +92,12 @@ def resolve_scenarios(names):
 
 
 def command_list(args):
-    force_driven = {name for name, scenario in SCENARIOS.items() if is_force_driven(scenario)}
     print("Scenarios:")
     for name, scenario in SCENARIOS.items():
-        if name not in force_driven:
-            print(f"  {name:18s} {scenario.description}")
-    if force_driven:
-        print("Force-driven scenarios (the operator pushes; free mode and virtual walls):")
-        for name, scenario in SCENARIOS.items():
-            if name in force_driven:
-                print(f"  {name:18s} {scenario.description}")
+        print(f"  {name:18s} {scenario.description}")
+    print("Force-driven scenarios (the operator pushes: free mode, virtual walls; 'force' runs all):")
+    for name, scenario in FORCE_SCENARIOS.items():
+        print(f"  {name:18s} {scenario.description}")
     print("Cobots:")
     for name, architecture in ARCHITECTURES.items():
         print(f"  {name:18s} {architecture.description}")
@@ -248,7 +248,8 @@ def command_analyze(args):
     return 0
 
 
-_SCENARIOS_HELP = "a scenario name, 'all', or FILE.py:NAME"
+_SCENARIOS_HELP = ("a scenario name, 'all' (the path-following ones), 'force' (the "
+                   "force-driven ones), or FILE.py:NAME")
 _MODELS_HELP = "directory of the FMUs; missing or stale ones are built (default: models)"
 
 

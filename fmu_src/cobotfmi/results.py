@@ -42,17 +42,23 @@ SCENARIO_COLUMNS = (
     ("wheel_disagreement", "plant.wheel_disagreement", "1", 1),
     ("singularity_margin", "controller.singularity_margin", "1", 1),
 )
-#: The columns a force-driven scenario (issue 11, drive "force") has after the scenario
-#: columns, in the same form; "n" elements of the Operator's operator_force[1..6].
+#: The columns of a force-driven scenario's result (issue 11, drive "force") after
+#: ``time``, in the same form, instead of :data:`SCENARIO_COLUMNS` (the reference engine's
+#: :func:`cobotfmi.simulate.force_columns` has the same names in the same order);
+#: operator_force: the first n of the Operator's operator_force[1..6].
 FORCE_COLUMNS = (
+    ("R", "plant.R", "task units", "n"),
+    ("phi", "plant.phi", "rad", "p"),
     ("v", "plant.v", "m/s", 1),
-    ("operator_force", "operator.operator_force", "N (N m per angle coordinate)", "n"),
-    ("mode_active", "controller.mode_active", "1 (0 path, 1 free, 2 contact)", 1),
-    ("wall_distance", "controller.wall_distance", "m", 1),
-    ("contact_count", "controller.contact_count", "1", 1),
+    ("R_dot", "plant.R_dot", "task units/s", "n"),
     ("kinetic_energy", "plant.kinetic_energy", "J", 1),
     ("work", "plant.work", "J", 1),
     ("dissipation", "plant.dissipation", "J", 1),
+    ("operator_force", "operator.operator_force", "N or N m", "n"),
+    ("mode_active", "controller.mode_active", "1", 1),
+    ("wall_distance", "controller.wall_distance", "m", 1),
+    ("contact_count", "controller.contact_count", "1", 1),
+    ("T", "plant.T", "task units per m", "n"),
 )
 #: Variables the FMU system records after the scenario columns (no reference counterpart).
 FMU_ONLY_VARIABLES = ("controller.steering_rate", "plant.u", "plant.q")
@@ -64,12 +70,12 @@ def vector_names(base, count):
 
 
 def _schema(force_driven):
-    return SCENARIO_COLUMNS + (FORCE_COLUMNS if force_driven else ())
+    return FORCE_COLUMNS if force_driven else SCENARIO_COLUMNS
 
 
 def scenario_columns(n, p, force_driven=False):
     """The reference columns of a scenario with n configuration and p steering coordinates
-    (a force-driven one: then the :data:`FORCE_COLUMNS`)."""
+    (a force-driven one: those of :data:`FORCE_COLUMNS`)."""
     sizes = {"n": n, "p": p}
     columns = ["time"]
     for base, _, _, size in _schema(force_driven):
@@ -79,11 +85,13 @@ def scenario_columns(n, p, force_driven=False):
 
 def recorded_variables(n=None, force_driven=False):
     """``component.variable`` names a scenario's FMU system records, in column order
-    (a force-driven one: ``n`` elements of the Operator's operator_force)."""
-    names = [variable for _, variable, _, _ in SCENARIO_COLUMNS]
-    if force_driven:
-        for _, variable, _, size in FORCE_COLUMNS:
-            names += vector_names(variable, n) if size == "n" else [variable]
+    (a force-driven one: :data:`FORCE_COLUMNS`, the first ``n`` elements of the Operator's
+    operator_force)."""
+    if not force_driven:
+        return [variable for _, variable, _, _ in SCENARIO_COLUMNS] + list(FMU_ONLY_VARIABLES)
+    names = []
+    for _, variable, _, size in FORCE_COLUMNS:
+        names += vector_names(variable, n) if variable.startswith("operator.") else [variable]
     return names + list(FMU_ONLY_VARIABLES)
 
 
