@@ -28,6 +28,7 @@ map a scenario to FMU parameter values.
 
 import dataclasses
 import math
+import re
 from pathlib import Path
 
 from ..core import parameters as fmu_parameters
@@ -95,6 +96,21 @@ def recorded(scenario, n):
     return recorded_variables(n, force_driven=True) if is_force_driven(scenario) else list(RECORDED)
 
 
+def unused_inputs(scenario, n):
+    """Component -> the constant 0 values of the inputs the scenario's system does not
+    connect (every input of a system is connected or given a constant): in a
+    speed-driven system the force inputs and the hand's R, R_dot; in a force-driven one
+    the plant's operator_speed and the hand's inputs beyond the task dimension n."""
+    size = fmu_parameters.OPERATOR_FORCE_SIZE
+    if not is_force_driven(scenario):
+        return {"operator": {"R": [0.0] * size, "R_dot": [0.0] * size},
+                "plant": {"operator_force": [0.0] * n},
+                "controller": {"operator_force": [0.0] * n}}
+    return {"operator": {f"{base}[{k}]": 0.0 for base in ("R", "R_dot")
+                         for k in range(n + 1, size + 1)},
+            "plant": {"operator_speed": 0.0}, "controller": {}}
+
+
 def scenario_system(scenario, step_size=0.001, output_interval=None, models_dir=None):
     """The :class:`~cobotfmi.cosim.description.SystemDescription` for a scenario.
 
@@ -117,9 +133,12 @@ def scenario_system(scenario, step_size=0.001, output_interval=None, models_dir=
     system = SystemDescription(name=scenario.name, stop_time=steps * step_size, step_size=step_size,
                                output_interval=interval, output_variables=recorded(scenario, n),
                                fmu_search_dirs=[Path(models_dir)] if models_dir else [])
-    system.add_component("operator", "Operator.fmu", operator_parameters(scenario.operator))
-    system.add_component("plant", plant_fmu, plant_parameters(scenario, built))
-    system.add_component("controller", controller_fmu, controller_parameters(scenario, built))
+    unused = unused_inputs(scenario, n)
+    system.add_component("operator", "Operator.fmu", operator_parameters(scenario.operator),
+                         unused["operator"])
+    system.add_component("plant", plant_fmu, plant_parameters(scenario, built), unused["plant"])
+    system.add_component("controller", controller_fmu, controller_parameters(scenario, built),
+                         unused["controller"])
     if is_force_driven(scenario):
         for k in range(1, n + 1):
             system.connect(f"operator.operator_force[{k}]", f"plant.operator_force[{k}]")
@@ -134,6 +153,11 @@ def scenario_system(scenario, step_size=0.001, output_interval=None, models_dir=
     system.connect("plant.phi", "controller.phi")
     system.connect("controller.steering_rate", "plant.steering_rate")
     return system
+
+
+def _toml_key(key):
+    """A TOML key: bare if it can be, else quoted (``"R[3]"``)."""
+    return key if re.fullmatch(r"[A-Za-z0-9_-]+", key) else _toml_value(key)
 
 
 def _toml_value(value):
@@ -160,8 +184,14 @@ def system_toml(scenario, step_size=0.001, output_interval=None):
     for name, component in system.components.items():
         lines += [f"[components.{name}]", f"fmu = {_toml_value(str(component.fmu))}", "",
                   f"[components.{name}.parameters]"]
-        lines += [f"{key} = {_toml_value(value)}" for key, value in component.parameters.items()]
+        lines += [f"{_toml_key(key)} = {_toml_value(value)}"
+                  for key, value in component.parameters.items()]
         lines.append("")
+        if component.inputs:
+            lines.append(f"[components.{name}.inputs]")
+            lines += [f"{_toml_key(key)} = {_toml_value(value)}"
+                      for key, value in component.inputs.items()]
+            lines.append("")
     for connection in system.connections:
         lines += ["[[connections]]", f"from = {_toml_value(connection.source)}",
                   f"to = {_toml_value(connection.target)}", ""]
