@@ -116,7 +116,8 @@ def test_plant_outputs_do_not_depend_directly_on_inputs(models):
 def test_controller_steering_rates_depend_on_all_inputs(models):
     outputs = _outputs(models / "ScooterController.fmu")
     assert outputs["steering_rate[2]"] == sorted(
-        ["phi[1]", "phi[2]", "phi[3]", "R[1]", "R[2]", "R[3]", "operator_speed"])
+        ["phi[1]", "phi[2]", "phi[3]", "R[1]", "R[2]", "R[3]", "operator_speed",
+         "operator_force[1]", "operator_force[2]", "operator_force[3]"])
     assert outputs["s_p"] == [] and outputs["R_p[1]"] == []
 
 

@@ -152,12 +152,17 @@ def test_validation_names_what_is_wrong(ssp_files, tmp_path, case):
 def test_connectors_have_the_fmu_variables_types_and_units(ssp_files, tmp_path):
     root = ssd_root(ssp_files["scooter-helix"])
     units = {u.get("name") for u in root.findall("ssd:Units/ssc:Unit", NS)}
+    connected = {(c.get("endElement"), c.get("endConnector"))
+                 for c in root.findall("ssd:System/ssd:Connections/ssd:Connection", NS)}
     for component in root.findall("ssd:System/ssd:Elements/ssd:Component", NS):
         fmu = tmp_path / f"{component.get('name')}.fmu"
         with zipfile.ZipFile(ssp_files["scooter-helix"]) as archive:
             fmu.write_bytes(archive.read(component.get("source")))
         model = read_model_description(str(fmu))
-        interface = {v.name: v for v in model.modelVariables if v.causality in ("input", "output")}
+        # every output and every connected input (the unconnected ones, such as the force
+        # inputs of a speed-driven system, take the constants bound by the parameter set)
+        interface = {v.name: v for v in model.modelVariables if v.causality == "output" or (
+            v.causality == "input" and (component.get("name"), v.name) in connected)}
         connectors = component.findall("ssd:Connectors/ssd:Connector", NS)
         assert sorted(c.get("name") for c in connectors) == sorted(interface)
         for connector in connectors:

@@ -138,8 +138,9 @@ def system_ssd(description, models_dir=None, connectors="all", input_start_value
     models_dir : path-like, optional
         Where relative FMU paths of the description are looked up.
     connectors : {"all", "connected"}
-        ``"all"``: a connector for every input and output of every FMU (its
-        whole interface); ``"connected"``: only those used by connections
+        ``"all"``: a connector for every output and connected input of every FMU
+        (unconnected inputs take their bound constants); ``"connected"``: only
+        those used by connections
         (fmpy's SSP simulator reads every output connector after every step,
         so this is much faster there).
     input_start_values : bool
@@ -182,7 +183,8 @@ def system_ssd(description, models_dir=None, connectors="all", input_start_value
         component = ET.SubElement(elements, _SSD + "Component", {
             "name": name, "type": "application/x-fmu-sharedlibrary",
             "source": fmu_members[fmu_paths[name]]})
-        used_units += _connectors(component, name, model, None if connectors == "all" else used)
+        used_units += _connectors(component, name, model, None if connectors == "all" else used,
+                                  used)
         spec = description.components[name]
         items = _scalar_parameters(spec, model)
         items += _scalar_parameters(dataclasses.replace(spec, parameters=spec.inputs), model)
@@ -219,8 +221,12 @@ def _fmu_members(fmu_paths):
     return resources, fmu_members
 
 
-def _connectors(component, name, model, used):
-    """Add a component's ``ssd:Connectors`` (all inputs and outputs, or those in `used`).
+def _connectors(component, name, model, used, connected):
+    """Add a component's ``ssd:Connectors`` (all outputs and connected inputs, or those
+    in `used`). An unconnected input (e.g. a force-driven cobot's ``operator_speed``, or
+    the force inputs of a speed-driven system) gets no connector: its constant is bound
+    by the component's parameter set (fmpy's SSP simulator fails on an input connector
+    without a connection).
 
     Returns the units of its Real connectors.
     """
@@ -231,6 +237,8 @@ def _connectors(component, name, model, used):
             continue
         if used is not None and (name, variable.name) not in used:
             continue
+        if variable.causality == "input" and (name, variable.name) not in connected:
+            continue  # an unconnected input: its constant is bound by the parameter set
         connector = ET.SubElement(connectors_el, _SSD + "Connector",
                                   {"name": variable.name, "kind": variable.causality})
         if variable.type == "Real":
