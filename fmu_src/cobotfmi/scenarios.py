@@ -160,6 +160,9 @@ _register(Scenario(
     T0=[0.0, 1.0],
     path=None,
     drive="force", mode="walls", mass=20.0, damping=2.0, v_start=0.0,
+    # a curved wall needs the law's trigger distance a_s/|p_fast| well inside its radius
+    # (0.1 m against 0.3 m; with the default -2 the jib crosses by 43 mm, docs/force.md)
+    poles=(-10.0, -10.0),
     walls=[{"type": "circle", "center": [0.0, 0.0], "radius": 0.3, "free_side": "right"}],
     operator={"type": "hand", "times": [0.0, 4.0], "waypoints": [[0.8, 0.0], [-0.8, 0.1]],
               **HAND},

@@ -149,8 +149,10 @@ class _ForceDynamics:
         if self.mode == MODE_FREE:
             dy[n:n + p] = built.free_law.evaluate(R, phi, v, F, T).steering_rates
         else:
-            law = built.steering if self.mode == MODE_PATH else built.wall_modes.laws[self.wall]
-            out = law.evaluate(R, phi, v, s_p, progress, T)
+            if self.mode == MODE_PATH:
+                out = built.steering.evaluate(R, phi, v, s_p, progress, T)
+            else:
+                out, _ = built.wall_modes.steer(self.wall, s_p, progress, R, phi, v, F, T)
             dy[n:n + p] = out.steering_rates
             dy[n + p + 3] = out.s_p_rate
             dy[n + p + 4] = out.progress_ratio_rate

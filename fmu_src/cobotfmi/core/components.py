@@ -506,8 +506,8 @@ class ModeSteeringComponent:
         T = self.kinematics.task_tangent(R, phi, self.T_reference).T
         decision = modes.decide(R, T, phi, v, F)
         if decision.mode == MODE_CONTACT:
-            steering = modes.laws[decision.wall].evaluate(R, phi, v, decision.s_p,
-                                                          decision.progress_ratio, self.T_reference)
+            steering, _ = modes.steer(decision.wall, decision.s_p, decision.progress_ratio, R,
+                                      phi, v, F, self.T_reference)
         else:
             steering = self.free_law.evaluate(R, phi, v, F, self.T_reference)
         return ModeOutput(steering, decision.mode, decision.wall, decision.wall_distance,

@@ -156,10 +156,21 @@ def trigger_distance(a_s, kappa_max, p_fast, v, h_last):
     it is continuous and 0 when moving away).
     """
     a_s = min(max(a_s, 0.0), 1.0)
+    return max(a_s / abs(p_fast), turn_distance(a_s, kappa_max)) + abs(v) * h_last * a_s
+
+
+def turn_distance(a_s, kappa_max):
+    """(1 - c)/kappa_max (m), c = sqrt(1 - a_s^2): the normal travel of a turn from
+    approach sine a_s (clipped to [0, 1]) to the wall's direction at curvature
+    kappa_max (0 for kappa_max = inf; inf for kappa_max = 0 while approaching)."""
+    a_s = min(max(a_s, 0.0), 1.0)
+    if kappa_max == math.inf or a_s == 0.0:
+        return 0.0
+    if not kappa_max > 0.0:
+        return math.inf
     c = math.sqrt(max(0.0, 1.0 - a_s * a_s))
-    turn = 0.0 if kappa_max == math.inf else ((1.0 - c) / kappa_max if kappa_max > 0.0 else
-                                              (math.inf if a_s > 0.0 else 0.0))
-    return max(a_s / abs(p_fast), turn) + abs(v) * h_last * a_s
+    # 1 - c = a_s^2 / (1 + c), without cancellation at small a_s
+    return a_s * a_s / ((1.0 + c) * kappa_max)
 
 
 def fastest_real_pole(poles):
@@ -302,6 +313,31 @@ class WallModes:
         s_p, progress_ratio = self.laws[j].path_following.initial_state(R, T)
         return ModeDecision(MODE_CONTACT, j, s_p, progress_ratio, True, False,
                             self.contact_count + 1, checks)
+
+    def steer(self, j, s_p, progress_ratio, R, phi, v, F, T_reference):
+        """The steering in contact with wall j: the path-following law with the wall as
+        its path (state s_p, ds_p/ds_T), and the turn guard.
+
+        Turn guard: while approaching (a_s > 0) with d <= (1 - c)/kappa_max +
+        |v| h_last a_s, the wall law's own turn may be too slow once clipped (its
+        outer loop pulls towards the wall from afar); the rates are then those of a
+        turn towards the free side at kappa_max, which is tangent to the wall after
+        exactly (1 - c)/kappa_max of normal travel. Inactive without a steering-rate
+        limit. Returns (SteeringOutput, guarded).
+        """
+        out = self.laws[j].evaluate(R, phi, v, s_p, progress_ratio, T_reference)
+        if not self.steering_rate_limit < math.inf:
+            return out, False
+        c = self.check(j, R, out.T, phi, v, F)
+        if not (c.approach > 0.0 and c.where.distance <= turn_distance(c.approach, c.kappa_max)
+                + abs(v) * self.h_last * c.approach) or c.kappa_max in (0.0, math.inf):
+            return out, False
+        N = turn_direction(out.T, c.where.n_in)
+        rates = self.kinematics.turning_rates(R, out.T, (v * c.kappa_max) * N, v, phi)
+        limit = self.steering_rate_limit
+        out.steering_rates = np.clip(rates, -limit, limit)
+        out.rate_limited = True
+        return out, True
 
     def commit(self, decision):
         """Make a decision the committed mode (and the wall law's state)."""
