@@ -223,3 +223,21 @@ def test_force_component_refuses_nan_force():
     plant = ForceCobotComponent(UNICYCLE.kinematics(), [0.0, 0.0], [0.0], [50.0, 50.0])
     with pytest.raises(CobotValueError, match="operator_force"):
         plant.set_inputs([0.0], [float("nan"), 0.0])
+
+
+def test_force_integrator_is_fourth_order():
+    """Halving the substep divides the error of a steered, pushed Scooter step by ~16."""
+    kin = SCOOTER.kinematics()
+    M, F, b = np.array([50.0, 50.0, 5.0]), np.array([5.0, 10.0, 1.0]), 1.5
+    R0, phi0 = np.zeros(3), np.array([0.0, 0.3, -0.2])
+    T0 = kin.task_tangent(R0, phi0).T
+    rates = np.array([0.8, -0.5, 0.6])
+
+    def run(substeps):
+        R, phi, w, W, D, _ = integrate_force_motion(kin, R0, phi0, T0, rates, F, M, b,
+                                                    energy_state(T0, M, 0.7), 0.0, 0.0, 0.4,
+                                                    substeps)
+        return np.concatenate([R, [w, W, D]])
+    exact = run(256)
+    errors = [np.max(np.abs(run(k) - exact)) for k in (4, 8)]
+    assert 12.0 < errors[0] / errors[1] < 20.0

@@ -161,3 +161,11 @@ def test_speed_drive_refuses_free_mode():
     scenario = dataclasses.replace(get_scenario("jib-line"), mode="free")
     with pytest.raises(CobotValueError, match="needs drive = 'force'"):
         scenario.build()
+
+
+def test_force_figures_are_drawn(reference, tmp_path):
+    from cobotfmi.plots import scenario_figures
+    scenario = FORCE_SCENARIOS["unicycle-wall"]
+    paths = scenario_figures(scenario.build(), reference("unicycle-wall"), tmp_path)
+    assert [p.name for p in paths] == ["unicycle-wall-walls.png", "unicycle-wall-speed.png"]
+    assert all(p.stat().st_size > 10000 for p in paths)

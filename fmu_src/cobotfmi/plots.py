@@ -138,14 +138,99 @@ def convergence_figure(built, result, path):
     return _finish(fig, ax, f"{result.scenario_name}: error decay ({result.engine})", path)
 
 
+# -- force-driven cobots (issue 11) -------------------------------------------------------
+
+ARROW_INTERVAL = 0.5  # s between drawn force arrows
+
+
+def _wall_curve(wall, R, count=600):
+    """Points of a wall for drawing: a closed wall whole, an open one over the stretch
+    the cobot came near (2 m beyond either end of its closest points)."""
+    path = wall.path
+    if path.closed:
+        s = np.linspace(0.0, path.length, count)
+    else:
+        near = [path.closest(r)[0] for r in R[:: max(1, len(R) // 50)]]
+        s = np.linspace(min(near) - 2.0, max(near) + 2.0, count)
+    return np.array([path.point(x).R for x in s])
+
+
+def walls_figure(built, result, path):
+    """The plane of a force-driven run: the wall(s) with their free side, the cobot's
+    path (contact drawn thicker), the hand target's path and the operator force as
+    arrows (N, to the scale in the legend). Planar task spaces show (x, y); the
+    Scooter shows its first two coordinates."""
+    R, F = result.vector("R"), result.vector("operator_force")
+    mode = result["mode_active"]
+    labels = _axis_labels(built)
+    fig, ax = plt.subplots(figsize=(6.5, 6))
+    walls = built.wall_modes.walls if built.wall_modes is not None else []
+    for k, wall in enumerate(walls):
+        curve = _wall_curve(wall, R)
+        ax.plot(curve[:, 0], curve[:, 1], color="k", lw=2,
+                label="virtual wall" if k == 0 else None)
+        middle = curve[len(curve) // 2]
+        n_in = wall.locate(middle + 1e-9).n_in
+        ax.annotate("free", middle, middle + 0.15 * n_in, fontsize=8,
+                    arrowprops={"arrowstyle": "<-", "lw": 0.8})
+    ax.plot(R[:, 0], R[:, 1], color="C0", lw=0.9, label="cobot $R$")
+    contact = np.where(mode == 2, 1.0, np.nan)
+    ax.plot(R[:, 0] * contact, R[:, 1] * contact, color="C3", lw=2.5, label="in contact")
+    profile = built.operator
+    if hasattr(profile, "target"):
+        targets = np.array([profile.target(t)[0] for t in result.time])
+        ax.plot(targets[:, 0], targets[:, 1], "--", color="C2", lw=1, label="hand target $x_h$")
+        ax.plot(profile.waypoints[:, 0], profile.waypoints[:, 1], "s", color="C2", ms=4)
+    idx = _marker_indices(result, ARROW_INTERVAL)
+    largest = max(float(np.max(np.linalg.norm(F[:, :2], axis=1))), 1e-12)
+    extent = max(float(np.ptp(R[:, 0])), float(np.ptp(R[:, 1])), 0.5)
+    scale = 0.15 * extent / largest  # m per N
+    ax.quiver(R[idx, 0], R[idx, 1], F[idx, 0] * scale, F[idx, 1] * scale, angles="xy",
+              scale_units="xy", scale=1.0, color="C1", width=0.004,
+              label=f"operator force (arrow {0.15 * extent:.2g} m = {largest:.3g} N)")
+    ax.set_xlabel(labels[0])
+    ax.set_ylabel(labels[1])
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(True, lw=0.3)
+    return _finish(fig, ax, f"{result.scenario_name}: force-driven motion ({result.engine}, "
+                   f"force every {ARROW_INTERVAL:g} s)", path)
+
+
+def speed_figure(built, result, path):
+    """Speed v along T (m/s), the wall distance (m) and the active mode over time (s)."""
+    t = result.time
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(7, 5), sharex=True,
+                                      gridspec_kw={"height_ratios": [3, 1]})
+    unit = built.kinematics.maps.LENGTH_UNIT
+    top.plot(t, result["v"], color="C0", label="speed $v$ along $T$")
+    top.set_ylabel(f"speed v ({unit}/s)")
+    top.grid(True, lw=0.3)
+    distance = result["wall_distance"]
+    if np.any(np.isfinite(distance)):
+        right = top.twinx()
+        right.plot(t, distance, color="C3", lw=0.8, label="wall distance $d$")
+        right.set_ylabel(f"wall distance d ({unit})")
+        right.legend(loc="lower right", fontsize=8)
+    bottom.step(t, result["mode_active"], where="post", color="k")
+    bottom.set_yticks([0, 1, 2], ["path", "free", "contact"])
+    bottom.set_ylim(-0.3, 2.3)
+    bottom.set_xlabel("time t (s)")
+    bottom.set_ylabel("mode")
+    bottom.grid(True, lw=0.3)
+    return _finish(fig, top, f"{result.scenario_name}: speed and mode ({result.engine})", path)
+
+
 FIGURES = {"plane": plane_figure, "error": error_figure, "task3d": task3d_figure,
-           "coupling": coupling_figure}
+           "coupling": coupling_figure, "walls": walls_figure, "speed": speed_figure}
 
 
 def scenario_figures(built, result, directory):
-    """Draw the scenario's figures into ``directory``; return their paths."""
+    """Draw the scenario's figures into ``directory``; return their paths (a
+    force-driven scenario has no path, so no convergence figure)."""
     paths = []
     for kind in built.scenario.figures:
         paths.append(FIGURES[kind](built, result, directory / f"{result.scenario_name}-{kind}.png"))
-    paths.append(convergence_figure(built, result, directory / f"{result.scenario_name}-convergence.png"))
+    if getattr(built, "drive", "speed") == "speed":
+        paths.append(convergence_figure(built, result,
+                                        directory / f"{result.scenario_name}-convergence.png"))
     return paths
