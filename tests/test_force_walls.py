@@ -174,7 +174,7 @@ def test_post_contact_distance_decays_as_the_poles_predict(poles):
     else:
         A = (-a - p2 * d0) / (p1 - p2)
         y = A * np.exp(p1 * s) + (d0 - A) * np.exp(p2 * s)
-    assert np.max(np.abs(result["wall_distance"][after] - y)) < 1e-6 * d0
+    assert np.max(np.abs(result["wall_distance"][after] - y)) < 1e-8 * d0
     assert result["mode_active"][-1] == MODE_CONTACT
 
 

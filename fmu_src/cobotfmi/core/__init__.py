@@ -19,5 +19,8 @@ paths       Pre-planned paths S_P parameterised by arc length s_p.
 controller  The path-following law, eqs. (34)-(40).
 loop        The steering law and the cobot's motion: the two halves of Fig. 7.
 components  The same as co-simulation components (what the FMUs wrap).
-operator    Models of the human operator's path speed s_dot(t).
+operator    Models of the human operator: the path speed s_dot(t), and the forces of
+            force-driven cobots (constant, table, the hand model).
+force       Force-driven cobots: task inertia, the energy state, free mode (issue 11).
+walls       Virtual walls: signed distance, anticipation, the free/contact mode machine.
 """
