@@ -3,7 +3,6 @@ discrete components: the free body's closed form, the energy balance, the walls 
 crossing, one release without chatter, the jib kept off its axis), and bad input."""
 
 import dataclasses
-import math
 
 import numpy as np
 import pytest
@@ -169,3 +168,19 @@ def test_force_figures_are_drawn(reference, tmp_path):
     paths = scenario_figures(scenario.build(), reference("unicycle-wall"), tmp_path)
     assert [p.name for p in paths] == ["unicycle-wall-walls.png", "unicycle-wall-speed.png"]
     assert all(p.stat().st_size > 10000 for p in paths)
+
+
+def test_force_driven_path_following():
+    """Mode "path" under force drive: the path law steers, the operator's force sets the
+    speed; the reference engine and the components agree, and energy balances."""
+    scenario = dataclasses.replace(FORCE_SCENARIOS["unicycle-free"], mode="path", name="force-line",
+                     path={"type": "line", "point": [0.0, 0.5], "direction": [1.0, 0.0]},
+                     operator={"type": "force", "force": [8.0, 2.0]}, duration=4.0)
+    reference = simulate_reference(scenario)
+    discrete = simulate_components(scenario, 1e-3)
+    assert np.all(reference["mode_active"] == 0) and np.all(discrete["mode_active"] == 0)
+    assert np.max(np.abs(reference.vector("R") - discrete.vector("R"))) < 2e-3
+    E, W, D = reference["kinetic_energy"], reference["work"], reference["dissipation"]
+    assert np.max(np.abs(E - E[0] - (W - D))) <= 1e-8 * np.max(np.abs(W))
+    # converged onto the line y = 0.5 m
+    assert abs(reference.vector("R")[-1, 1] - 0.5) < 0.02

@@ -433,7 +433,8 @@ class ModeSteeringComponent:
         if mode == "path" and path_component is None:
             raise CobotValueError("mode 'path' needs a path-following law (a path)")
         if mode in ("free", "walls") and free_law is None:
-            raise CobotValueError(f"mode {mode!r} needs the free-mode law (mass, damping, caster_speed)")
+            raise CobotValueError(f"mode {mode!r} needs the free-mode law (mass, damping, "
+                                  f"caster_speed)")
         if mode == "walls" and wall_modes is None:
             raise CobotValueError("mode 'walls' needs walls")
         self.kinematics = kinematics
@@ -460,7 +461,8 @@ class ModeSteeringComponent:
         if not math.isfinite(s_dot):
             raise CobotValueError(f"controller input operator_speed must be finite, got {s_dot}")
         self.s_dot = float(s_dot)
-        self.force = check_force(force, self.kinematics.task_dimension, "controller input operator_force")
+        self.force = check_force(force, self.kinematics.task_dimension,
+                                 "controller input operator_force")
         self._output = None
         self._prediction = None
 

@@ -262,8 +262,9 @@ class WallModes:
         self.p_fast = fastest_real_pole(poles)
         self.release_force = check_positive(release_force, "wall_release_force", "N")
         self.steering_rate_limit = float(steering_rate_limit)
-        self.laws = [SteeringLaw(kinematics, PathFollowingLaw(w.path, poles=poles,
-                                                              singularity_threshold=singularity_threshold),
+        self.laws = [SteeringLaw(kinematics,
+                                 PathFollowingLaw(w.path, poles=poles,
+                                                  singularity_threshold=singularity_threshold),
                                  agreement_gain, steering_rate_limit) for w in self.walls]
         self.mode = MODE_FREE
         self.wall = -1
