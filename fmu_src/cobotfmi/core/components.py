@@ -520,9 +520,9 @@ class ModeSteeringComponent:
     def advance(self, h, applied_rates=None):
         """Commit the mode of the current output and integrate the wall (or path) law's
         state over a step of h seconds (as :meth:`SteeringComponent.advance`)."""
+        out = self.output
         if self.path_component is not None:
             self.path_component.advance(h, applied_rates)
-        out = self.output
         modes = self.wall_modes
         if modes is not None:
             decision = out.decision
