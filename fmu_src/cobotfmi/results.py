@@ -44,7 +44,7 @@ SCENARIO_COLUMNS = (
 )
 #: The columns of a force-driven scenario's result (issue 11, drive "force") after
 #: ``time``, in the same form, instead of :data:`SCENARIO_COLUMNS` (the reference engine's
-#: :func:`cobotfmi.simulate.force_columns` has the same names in the same order);
+#: :func:`cobotfmi.simulate.force_columns` reads it);
 #: operator_force: the first n of the Operator's operator_force[1..6].
 FORCE_COLUMNS = (
     ("R", "plant.R", "task units", "n"),

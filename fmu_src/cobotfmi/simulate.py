@@ -25,38 +25,17 @@ from scipy.integrate import solve_ivp
 
 from .core.errors import CobotValueError
 from .core.walls import MODE_CONTACT, MODE_FREE, MODE_PATH
-from .results import SimulationResult, vector_names
-
-#: The columns of a force-driven scenario's result after ``time`` (s), in order:
-#: (column or vector base, unit, size), size "n" the task dimension, "p" the steering
-#: angles. The names are the FMU variables' (plant.R, plant.v, ..., controller.mode_active).
-FORCE_COLUMNS = (
-    ("R", "task units", "n"),
-    ("phi", "rad", "p"),
-    ("v", "m/s", 1),
-    ("R_dot", "task units/s", "n"),
-    ("kinetic_energy", "J", 1),
-    ("work", "J", 1),
-    ("dissipation", "J", 1),
-    ("operator_force", "N or N m", "n"),
-    ("mode_active", "1", 1),
-    ("wall_distance", "m", 1),
-    ("contact_count", "1", 1),
-    ("T", "task units per m", "n"),
-)
+from .results import FORCE_COLUMNS, SimulationResult, scenario_columns
 
 
 def force_columns(n, p):
-    """The columns of a force-driven result with n task and p steering coordinates."""
-    sizes = {"n": n, "p": p}
-    columns = ["time"]
-    for base, _, size in FORCE_COLUMNS:
-        columns += [base] if size == 1 else vector_names(base, sizes[size])
-    return columns
+    """The columns of a force-driven result with n task and p steering coordinates
+    (:data:`cobotfmi.results.FORCE_COLUMNS`, the one schema the FMU runs share)."""
+    return scenario_columns(n, p, force_driven=True)
 
 
 def _force_units():
-    return {base: unit for base, unit, _ in FORCE_COLUMNS} | {"time": "s"}
+    return {base: unit for base, _, unit, _ in FORCE_COLUMNS} | {"time": "s"}
 
 
 def simulate_reference(scenario, rtol=1e-10, atol=1e-12, output_interval=None):
