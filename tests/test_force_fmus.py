@@ -342,3 +342,37 @@ def test_nan_force_is_an_fmi_error_and_nothing_is_lost(models, tmp_path):
     kept = error.results
     assert kept is not None and kept.time[-1] == pytest.approx(0.1)
     assert np.all(np.isfinite(kept.vector("R")))
+
+
+# -- FMU state and the committed system files ---------------------------------------------
+
+def test_fmu_state_round_trip_across_a_wall_contact(models):
+    """Saved before the contact of unicycle-wall and restored: the same contact, the
+    same rows (the plant's energy state, the operator's time, the controller's mode)."""
+    description = scenario_system(FORCE_SCENARIOS["unicycle-wall"], models_dir=models)
+    description.stop_time = 2.5
+    with Engine(description, quiet=True) as engine:
+        engine.initialize().step(1500)
+        state = engine.get_state()
+        serialized = engine.serialize_state(state)
+        first = engine.rows
+        engine.step(500)
+        expected = engine.recorded[first:].copy()
+        restored = engine.deserialize_state(serialized)
+        engine.set_state(restored)
+        engine.free_state(restored)
+        engine.free_state(state)
+        first = engine.rows
+        engine.step(500)
+        actual = engine.recorded[first:].copy()
+        column = engine.system.columns.index("contact_count")
+    assert np.array_equal(expected, actual)
+    assert expected[0, column] == 0 and expected[-1, column] == 1
+
+
+@pytest.mark.parametrize("name", sorted(FORCE_SCENARIOS))
+def test_committed_force_system_files_match_the_scenarios(name):
+    from conftest import ROOT
+    committed = (ROOT / "scenarios" / f"{name}.toml").read_text()
+    assert committed == system_toml(FORCE_SCENARIOS[name]), (
+        f"scenarios/{name}.toml is stale: run `cobot-fmi export-system {name}`")
