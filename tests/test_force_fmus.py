@@ -4,6 +4,7 @@ closed form, the in-process components and the reference engine, the energy bala
 through the FMU outputs, and bad input through the FMUs."""
 
 import dataclasses
+import importlib.util
 import math
 import re
 
@@ -248,7 +249,7 @@ def test_fmus_follow_the_reference_engine(force_fmu_runs, name):
     fmi, reference = force_fmu_runs(name), simulate_reference(FORCE_SCENARIOS[name])
     assert fmi.columns[:len(reference.columns)] == reference.columns
     # free mode: first order in h; walls: the switches fall on the 1 ms grid
-    tolerance = 1e-3 if name in FREE else 2e-2
+    tolerance = 1e-3 if name in FREE else 1e-2
     assert np.abs(fmi.vector("R") - reference.vector("R")).max() < tolerance
     assert fmi["contact_count"][-1] == reference["contact_count"][-1]
     if name in WALLS:
@@ -376,3 +377,22 @@ def test_committed_force_system_files_match_the_scenarios(name):
     committed = (ROOT / "scenarios" / f"{name}.toml").read_text()
     assert committed == system_toml(FORCE_SCENARIOS[name]), (
         f"scenarios/{name}.toml is stale: run `cobot-fmi export-system {name}`")
+
+
+@pytest.mark.parametrize("engine", ["fmpy-ssp", pytest.param("libcosim", marks=pytest.mark.skipif(
+    importlib.util.find_spec("libcosimpy") is None, reason="libcosimpy is missing"))])
+def test_force_driven_ssp_runs_in_other_masters(models, tmp_path, engine):
+    """unicycle-wall as SSP through its first contact: libcosim and fmpy's SSP simulator
+    (Jacobi) agree with the project's engine in the Jacobi scheme."""
+    from cobotfmi.cosim.scenario_system import recorded
+    from cobotfmi.ssp import export_ssp, run_ssp, run_ssp_fmpy, run_ssp_libcosim, validate_ssp
+    scenario = FORCE_SCENARIOS["unicycle-wall"]
+    path = export_ssp(scenario, tmp_path, models_dir=models)
+    assert validate_ssp(path) == []
+    record = recorded(scenario, 2)
+    runner = {"fmpy-ssp": run_ssp_fmpy, "libcosim": run_ssp_libcosim}[engine]
+    other = runner(path, stop_time=2.0, output_interval=0.01, record=record)
+    ours = run_ssp(path, "jacobi", stop_time=2.0, output_interval=0.01, record=record)
+    assert other.columns == ours.columns
+    assert np.abs(other.data - ours.data).max() < 1e-9
+    assert ours["contact_count"][-1] == 1
