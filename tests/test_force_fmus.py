@@ -396,3 +396,9 @@ def test_force_driven_ssp_runs_in_other_masters(models, tmp_path, engine):
     assert other.columns == ours.columns
     assert np.abs(other.data - ours.data).max() < 1e-9
     assert ours["contact_count"][-1] == 1
+
+
+def test_analyze_refuses_force_driven_scenarios_clearly(tmp_path, capsys):
+    from cobotfmi.cli import main
+    assert main(["analyze", "unicycle-wall", "--out", str(tmp_path)]) == 2
+    assert "unicycle-wall is force-driven" in capsys.readouterr().err
