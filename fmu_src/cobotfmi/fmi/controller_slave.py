@@ -21,6 +21,17 @@ class ControllerSlave(ArchitectureSlave):
     command kappa N, s_p'' (eqs. 34-40) with the outer loop nu = -K [dR; dR'], and the
     steering rates (eqs. 17-19, 22, 26). It integrates s_p and s_p' itself (dynamic
     extension). The steering rates depend directly on all three inputs.
+
+    Modes (parameter mode, issue 11, docs/force.md): 'path' as above; 'free': the
+    cobot moves as the free body M R'' = F - b R' under the operator force
+    operator_force[k], the commanded turn of T being a_perp/v with
+    a = M^-1 (F - b v T) (a_perp/(sigma v0) below the caster_speed v0), mapped to
+    steering rates like the path law's command; 'walls': free, and following a wall
+    (the walls text: lines, circles, splines with their free side) with the path law
+    from the moment its distance falls to the anticipation distance while moving
+    towards it, until the operator pushes back into the free region by more than
+    wall_release_force. The speed input operator_speed is then the Cobot's v.
+    Outputs mode_active (0 path, 1 free, 2 contact), wall_distance, contact_count.
     """
 
     fmu_state_attributes = ()

@@ -22,6 +22,18 @@ class CobotPlantSlave(ArchitectureSlave):
     that would need more than 10000 substeps is refused with fmi2Error, naming the
     largest usable step; so is one whose motion reaches the edge of the domain (the
     jib's boom axis r = 0) between its samples.
+
+    Force drive (parameter drive = 'force', issue 11, docs/force.md): the operator
+    applies the generalised force operator_force[k] (N, N m for an angle coordinate) to
+    a payload of task inertia M = diag(M_k) (mass for a length coordinate,
+    rotational_inertia for an angle) with damping b along the motion. The plant
+    integrates, with R and phi, the energy state w = sqrt(m_T) v, m_T = T.M.T, from
+    w' = (T.F - b v)/sqrt(m_T) (the energy balance d/dt(m_T v^2/2) = v T.F - b v^2), and
+    the work W' = v T.F and damping loss D' = b v^2: outputs v, R_dot = v T,
+    kinetic_energy = w^2/2, work, dissipation, with E - E(0) = W - D. Non-positive mass
+    or inertia, negative damping and a force that is not finite are refused with
+    fmi2Error naming them. In speed drive v is the operator_speed held over the last
+    step and the energies are 0.
     """
 
     fmu_state_attributes = ()
