@@ -402,3 +402,10 @@ def test_analyze_refuses_force_driven_scenarios_clearly(tmp_path, capsys):
     from cobotfmi.cli import main
     assert main(["analyze", "unicycle-wall", "--out", str(tmp_path)]) == 2
     assert "unicycle-wall is force-driven" in capsys.readouterr().err
+
+
+def test_walls_on_a_three_dimensional_cobot_are_refused_clearly():
+    params = {"mode": "walls", "walls": "line point 1 0 direction 0 1 free left"}
+    with pytest.raises(CobotValueError, match="two-dimensional task space; this cobot's has "
+                                              "dimension 3"):
+        mapping.mode_settings(params, 3)

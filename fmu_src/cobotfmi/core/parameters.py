@@ -535,6 +535,9 @@ def mode_settings(parameters, dimension):
     mass, inertia, damping = _check_inertia(values)
     caster_speed = check_positive(values["caster_speed"], "caster_speed", "length unit/s")
     release = check_positive(values["wall_release_force"], "wall_release_force", "N")
+    if values["walls"].strip() and dimension != 2:
+        raise CobotValueError(f"walls: virtual walls need a two-dimensional task space; this "
+                              f"cobot's has dimension {dimension}")
     walls = tuple(parse_walls(values["walls"], dimension))
     if walls and mode != "walls":
         raise CobotValueError(f"walls are given but mode = {mode!r}; walls need mode 'walls'")
