@@ -409,3 +409,51 @@ def test_walls_on_a_three_dimensional_cobot_are_refused_clearly():
     with pytest.raises(CobotValueError, match="two-dimensional task space; this cobot's has "
                                               "dimension 3"):
         mapping.mode_settings(params, 3)
+
+
+# -- the Operator slave in-process -------------------------------------------------------
+
+def _operator(**parameters):
+    """The Operator slave in-process (no FMI), parameters set, initialised at t = 0."""
+    from cobotfmi.native.model_description import slave_class
+    slave = slave_class("operator")(instance_name="operator", resources=None)
+    vr = {v.name: v.value_reference for v in slave.vars.values()}
+    for name, value in parameters.items():
+        if isinstance(value, str):
+            slave.set_string([vr[name]], [value])
+        elif isinstance(value, int):
+            slave.set_integer([vr[name]], [value])
+        else:
+            slave.set_real([vr[name]], [float(value)])
+    slave.setup_experiment(0.0, 1.0, None)
+    slave.enter_initialization_mode()
+    slave.exit_initialization_mode()
+    return slave, vr
+
+
+def _force(slave, vr):
+    return slave.get_real([vr[f"operator_force[{k}]"] for k in range(1, 7)])
+
+
+def test_operator_force_table_interpolates_and_pads_with_zeros():
+    slave, vr = _operator(profile="force_table", dimension=2, table_times="0 1",
+                          table_forces="0 0; 2 -4")
+    assert _force(slave, vr) == [0.0] * 6
+    slave.do_step(0.0, 0.25)
+    assert _force(slave, vr) == [0.5, -1.0, 0.0, 0.0, 0.0, 0.0]
+    assert slave.get_real([vr["operator_speed"]]) == [0.0]
+
+
+def test_operator_hand_reads_the_cobot_motion():
+    slave, vr = _operator(profile="hand", dimension=2, hand_times="0 1",
+                          hand_waypoints="1 0; 1 0", hand_stiffness=300.0, hand_damping=30.0,
+                          hand_force_limit=60.0)
+    slave.set_real([vr["R[1]"], vr["R_dot[2]"]], [0.9, 0.5])
+    # F = K (x_h - R) + B (x_h' - R_dot) = (30, -15) N, |F| < 60 N
+    assert _force(slave, vr)[:3] == pytest.approx([30.0, -15.0, 0.0], abs=1e-12)
+    slave.set_real([vr["R[1]"]], [0.0])  # F = (300, -15): scaled to |F| = 60 N
+    F = np.array(_force(slave, vr)[:2])
+    assert np.hypot(*F) == pytest.approx(60.0, rel=1e-12) and F[1] / F[0] == pytest.approx(-0.05)
+    slave.set_real([vr["R_dot[1]"]], [float("nan")])
+    _force(slave, vr)
+    assert "input R_dot[1] is not finite" in slave.error_message
