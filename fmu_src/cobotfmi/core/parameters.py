@@ -19,10 +19,11 @@ settings -> core objects
 Force-driven cobots (issue 11, ``docs/force.md``) add the plant's drive
 (:class:`DriveSettings`: :func:`drive_parameters`, :func:`drive_settings`), the
 controller's mode and walls (fields of :class:`ControllerSettings`; the text grammar
-of the ``walls`` String parameter: :func:`format_walls`, :func:`parse_walls`) and the
+of the ``walls`` String parameter: :func:`format_walls`, :func:`parse_walls`; read back
+and checked by :func:`mode_settings`; built by :func:`mode_steering`) and the
 operator's force profiles and hand model (:func:`operator_parameters`,
-:func:`operator_spec`). A scenario that leaves them at their defaults gets exactly the
-parameters it got before.
+:func:`operator_spec`, :func:`operator_model`). A scenario that leaves them at their
+defaults gets exactly the parameters it got before.
 
 Numpy only, relative imports only: it travels into every FMU with the rest of core.
 """
