@@ -14,6 +14,7 @@ from .core.components import SteeringComponent, OperatorComponent, CobotComponen
 from .core.errors import CobotValueError
 from .core.geometry import check_unit_tangent
 from .core.parameters import ControllerSettings, operator_model, steering_controller
+from .core.perturbation import plant_perturbation
 
 
 @dataclass
@@ -54,6 +55,11 @@ class Scenario:
     description : str
     figures : tuple of str
         Which paper-style figures to draw ("plane", "error", "task3d", "coupling").
+    plant_perturbation : dict or PlantPerturbation, optional
+        What the plant does differently from the controller's model (issue 12):
+        ``{"parameters": {...}, "sideslip": ..., "sensor_noise": {"R", "phi", "seed"}}``,
+        see :func:`cobotfmi.core.perturbation.plant_perturbation` and
+        ``docs/perturbations.md``. None (default): the nominal plant.
     """
 
     name: str
@@ -75,6 +81,7 @@ class Scenario:
     output_interval: float = 0.01
     description: str = ""
     figures: tuple = ("plane",)
+    plant_perturbation: object = None
 
     def build(self):
         """The run-time objects of this scenario (a :class:`BuiltScenario`)."""
@@ -95,9 +102,16 @@ class Scenario:
         T0 = kinematics.task_tangent(R0, phi0).T
         steering = steering_controller(kinematics, self.controller_settings())
         s_p0, s_p_prime0 = steering.path_following.initial_state(R0, T0, self.s_p0, self.s_p_prime0)
+        perturbation = plant_perturbation(self.plant_perturbation, kinematics)
+        plant_kinematics = kinematics
+        if perturbation.parameters:
+            plant_kinematics = self.architecture.kinematics(
+                {**dict(zip(kinematics.parameter_names, kinematics.parameters)),
+                 **perturbation.parameters})
+            plant_kinematics.check_configuration(R0)
         return BuiltScenario(self, kinematics, steering.path_following.path,
                              operator_model(self.operator), steering, R0, phi0, T0, s_p0,
-                             s_p_prime0)
+                             s_p_prime0, plant_kinematics, perturbation)
 
     def controller_settings(self):
         """What this scenario tells its path-following controller (the settings the
@@ -110,7 +124,12 @@ class Scenario:
 
 @dataclass
 class BuiltScenario:
-    """The run-time objects of a scenario."""
+    """The run-time objects of a scenario.
+
+    ``kinematics`` is the controller's (nominal) model; ``plant_kinematics`` the
+    plant's (other parameter values under a geometry error, else the same object) and
+    ``perturbation`` the checked :class:`~cobotfmi.core.perturbation.PlantPerturbation`.
+    """
 
     scenario: Scenario
     kinematics: object
@@ -122,13 +141,18 @@ class BuiltScenario:
     T0: np.ndarray
     s_p0: float
     s_p_prime0: float
+    plant_kinematics: object = None
+    perturbation: object = None
 
     def components(self):
         """Controller, plant and operator co-simulation components, initialised at t = 0
-        (what the FMUs wrap; for running the loop in-process without FMI)."""
+        (what the FMUs wrap; for running the loop in-process without FMI). Under a
+        plant perturbation, feed the controller the plant's ``R_measured`` and
+        ``phi_measured`` (R and phi themselves without sensor noise)."""
         controller = SteeringComponent(self.steering, self.s_p0, self.s_p_prime0)
-        plant = CobotComponent(self.kinematics, self.R0, self.phi0)
+        plant = CobotComponent(self.plant_kinematics or self.kinematics, self.R0, self.phi0,
+                               disturbance=self.perturbation and self.perturbation.disturbance())
         operator = OperatorComponent(self.operator)
-        controller.set_inputs(plant.R, plant.phi, operator.speed)
+        controller.set_inputs(plant.R_measured, plant.phi_measured, operator.speed)
         controller.initialize()
         return controller, plant, operator

@@ -13,7 +13,9 @@ with the inputs held constant.
     predicted state (see ``docs/core.md``).
 :class:`CobotComponent`
     The cobot's motion: inputs steering rates and s_dot; state R and phi; outputs
-    depend on the state only.
+    depend on the state only. Under a plant perturbation (sideslip, sensor noise;
+    :mod:`cobotfmi.core.perturbation`) also the measured outputs R_measured,
+    phi_measured.
 :class:`OperatorComponent`
     Output s_dot(t) of an operator model at the current communication point.
 """
@@ -191,10 +193,21 @@ class CobotComponent:
     R0, phi0 : array_like
     substeps : int
         Runge-Kutta stages per communication step.
+    disturbance : PlantDisturbance, optional
+        Sideslip and sensor noise (:meth:`PlantPerturbation.disturbance
+        <cobotfmi.core.perturbation.PlantPerturbation.disturbance>`); None: the nominal
+        plant, whose R_measured and phi_measured are R and phi.
     """
 
-    def __init__(self, kinematics, R0, phi0, substeps=1):
+    def __init__(self, kinematics, R0, phi0, substeps=1, disturbance=None):
         self.kinematics = kinematics
+        #: the plant-side perturbation (sideslip, sensor noise), or None
+        self.disturbance = disturbance
+        #: communication steps since the start: the sensor-noise step index
+        self.step_index = 0
+        if disturbance is not None:
+            phi0 = disturbance.realised(as_finite_vector(phi0, "initial steering angles phi",
+                                                         kinematics.cvt_count))
         self.motion = CobotMotion(kinematics, R0, phi0, substeps)
         self.steering_rates = np.zeros(kinematics.cvt_count)
         self.s_dot = 0.0
@@ -209,6 +222,7 @@ class CobotComponent:
 
     def advance(self, h):
         self.motion.step(h, self.steering_rates, self.s_dot)
+        self.step_index += 1
         self._update_outputs(self.s_dot)
 
     def _update_outputs(self, s_dot):
@@ -220,11 +234,23 @@ class CobotComponent:
         #: coupling speeds over the step just completed (coupling units/s)
         self.u = kin.coupling_speeds(motion.R, motion.T, s_dot, motion.phi)
         self.disagreement = motion.disagreement
+        if self.disturbance is None:
+            self.R_measured, self.phi_measured = self.R, self.phi
+        else:
+            self._disturb()
+
+    def _disturb(self):
+        """Outputs under a perturbation: the motion runs on the realised angles phi +
+        delta, the plant reports phi; the measured outputs carry this step's noise
+        (core.perturbation.PlantDisturbance)."""
+        self.phi = self.disturbance.reported(self.motion.phi)
+        self.R_measured, self.phi_measured = self.disturbance.measure(self.R, self.phi,
+                                                                      self.step_index)
 
     def get_state(self):
         return {"R": self.motion.R.copy(), "phi": self.motion.phi.copy(), "T": self.motion.T.copy(),
                 "disagreement": self.motion.disagreement, "rates": self.steering_rates.copy(),
-                "s_dot": self.s_dot, "u": self.u.copy()}
+                "s_dot": self.s_dot, "u": self.u.copy(), "step_index": self.step_index}
 
     def set_state(self, state):
         self.motion.R = np.array(state["R"], dtype=float)
@@ -233,6 +259,7 @@ class CobotComponent:
         self.motion.disagreement = float(state["disagreement"])
         self.steering_rates = np.array(state["rates"], dtype=float)
         self.s_dot = float(state["s_dot"])
+        self.step_index = int(state.get("step_index", 0))
         self._update_outputs(0.0)
         self.u = np.array(state["u"], dtype=float)
 

@@ -10,7 +10,8 @@ settings -> FMU parameters
     :func:`plant_parameters`, :func:`controller_parameters`, :func:`operator_parameters`
     (used by :mod:`cobotfmi.cosim` to write the system description).
 FMU parameters -> settings
-    :func:`plant_start`, :func:`controller_settings`, :func:`controller_start`,
+    :func:`plant_start`, :func:`plant_disturbance`, :func:`plant_perturbation_of`,
+    :func:`controller_settings`, :func:`controller_start`,
     :func:`operator_spec`, :func:`path_spec` (used by the FMU slaves).
 settings -> core objects
     :func:`steering_controller` and :func:`operator_model` (used by
@@ -30,6 +31,7 @@ from .errors import CobotValueError
 from .loop import SteeringLaw
 from .operator import make_operator
 from .paths import make_path
+from .perturbation import PlantDisturbance, PlantPerturbation, SensorNoise
 
 PATH_TYPES = ("line", "circle", "helix", "spline")
 PROFILES = ("constant", "ramp", "table")
@@ -96,19 +98,102 @@ def architecture_parameters(kinematics):
     return dict(zip(kinematics.parameter_names, kinematics.parameters))
 
 
-def plant_parameters(architecture_values, R0, phi0):
-    """The Cobot (plant) FMU's parameters: architecture values, R(0) and phi(0).
+def plant_parameters(architecture_values, R0, phi0, perturbation=None):
+    """The Cobot (plant) FMU's parameters: architecture values, R(0) and phi(0), and the
+    plant perturbation's.
 
     Parameters
     ----------
     architecture_values : dict
-        From :func:`architecture_parameters`.
+        From :func:`architecture_parameters` (the nominal, controller's, values).
     R0 : array_like, shape (n,)
         Initial configuration (task units).
     phi0 : array_like, shape (p,)
         Initial steering angles (rad).
+    perturbation : PlantPerturbation, optional
+        Its ``parameters`` replace the nominal architecture values (geometry error);
+        its sideslip and sensor noise add :func:`perturbation_parameters`. None or a
+        zero perturbation: exactly the nominal plant's parameters.
     """
-    return {**architecture_values, "R_start": _floats(R0), "phi_start": _floats(phi0)}
+    values = dict(architecture_values)
+    if perturbation is not None:
+        values.update(perturbation.parameters)
+    params = {**values, "R_start": _floats(R0), "phi_start": _floats(phi0)}
+    if perturbation is not None:
+        params.update(perturbation_parameters(perturbation))
+    return params
+
+
+#: the Cobot FMU's perturbation parameters (issue 12), besides the architecture's
+PERTURBATION_PARAMETERS = ("sideslip", "noise_R", "noise_phi", "noise_seed")
+
+
+def perturbation_parameters(perturbation):
+    """The Cobot FMU's ``sideslip[i]`` (rad), ``noise_R[k]`` (task units),
+    ``noise_phi[i]`` (rad) and ``noise_seed`` for a
+    :class:`~cobotfmi.core.perturbation.PlantPerturbation`; only those it sets (an
+    unperturbed plant's parameters stay as they were)."""
+    params = {}
+    if perturbation.sideslip is not None:
+        params["sideslip"] = _floats(perturbation.sideslip)
+    noise = perturbation.sensor_noise
+    if noise is not None:
+        params["noise_R"] = _floats(noise.R)
+        params["noise_phi"] = _floats(noise.phi)
+        params["noise_seed"] = int(noise.seed)
+    return params
+
+
+def plant_perturbation_of(parameters, nominal_values):
+    """The :class:`~cobotfmi.core.perturbation.PlantPerturbation` the Cobot FMU's
+    parameters describe against the controller's nominal architecture values (the
+    inverse of :func:`plant_parameters`; parameters left out are unperturbed)."""
+    geometry = {name: float(parameters[name]) for name, value in nominal_values.items()
+                if name in parameters and float(parameters[name]) != float(value)}
+    disturbance = plant_disturbance(parameters)
+    if disturbance is None:
+        return PlantPerturbation(geometry)
+    sideslip = None if disturbance.sideslip is None else tuple(float(x) for x in disturbance.sideslip)
+    return PlantPerturbation(geometry, sideslip, disturbance.sensor_noise)
+
+
+def plant_disturbance(parameters):
+    """The run-time :class:`~cobotfmi.core.perturbation.PlantDisturbance` of the Cobot
+    FMU's perturbation parameters (sideslip, noise_R, noise_phi, noise_seed), or None
+    when they leave the plant's motion and sensors nominal (all zero or absent).
+
+    Raises
+    ------
+    CobotValueError
+        A sideslip that is not finite or not below pi/2 in size, a standard deviation
+        that is negative or not finite, a negative seed.
+    """
+    from .perturbation import SIDESLIP_LIMIT
+    sideslip = parameters.get("sideslip")
+    if sideslip is not None:
+        sideslip = tuple(float(x) for x in sideslip)
+        for i, delta in enumerate(sideslip, start=1):
+            if not abs(delta) < SIDESLIP_LIMIT:
+                raise CobotValueError(f"sideslip[{i}] = {delta} rad; expected a finite angle "
+                                      f"with |sideslip| < pi/2")
+        if not any(sideslip):
+            sideslip = None
+    noise = None
+    sigma_R = tuple(float(x) for x in parameters.get("noise_R", ()))
+    sigma_phi = tuple(float(x) for x in parameters.get("noise_phi", ()))
+    for name, values in (("noise_R", sigma_R), ("noise_phi", sigma_phi)):
+        for k, sigma in enumerate(values, start=1):
+            if not (sigma >= 0.0 and math.isfinite(sigma)):
+                raise CobotValueError(f"{name}[{k}] = {sigma}; expected a finite standard "
+                                      f"deviation >= 0")
+    if any(sigma_R) or any(sigma_phi):
+        seed = int(parameters.get("noise_seed", 0))
+        if seed < 0:
+            raise CobotValueError(f"noise_seed = {seed}; expected an integer >= 0")
+        noise = SensorNoise(sigma_R, sigma_phi, seed)
+    if sideslip is None and noise is None:
+        return None
+    return PlantDisturbance(sideslip, noise)
 
 
 def plant_start(parameters):

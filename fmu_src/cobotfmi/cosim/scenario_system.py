@@ -66,16 +66,16 @@ def scenario_system(scenario, step_size=0.001, output_interval=None, models_dir=
                                output_interval=interval, output_variables=list(RECORDED),
                                fmu_search_dirs=[Path(models_dir)] if models_dir else [])
     system.add_component("operator", "Operator.fmu", operator_parameters(scenario.operator))
-    kin = built.kinematics
-    plant = dict(zip(kin.parameter_names, kin.parameters))
-    plant["R_start"] = [float(x) for x in built.R0]
-    plant["phi_start"] = [float(x) for x in built.phi0]
+    plant = fmu_parameters.plant_parameters(fmu_parameters.architecture_parameters(built.kinematics),
+                                            built.R0, built.phi0, built.perturbation)
     system.add_component("plant", plant_fmu, plant)
     system.add_component("controller", controller_fmu, controller_parameters(scenario, built))
     system.connect("operator.operator_speed", "plant.operator_speed")
     system.connect("operator.operator_speed", "controller.operator_speed")
-    system.connect("plant.R", "controller.R")
-    system.connect("plant.phi", "controller.phi")
+    # with sensor noise the controller sees the measured outputs (docs/perturbations.md)
+    measured = "_measured" if built.perturbation.sensor_noise is not None else ""
+    system.connect(f"plant.R{measured}", "controller.R")
+    system.connect(f"plant.phi{measured}", "controller.phi")
     system.connect("controller.steering_rate", "plant.steering_rate")
     return system
 

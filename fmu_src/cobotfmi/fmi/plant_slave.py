@@ -2,7 +2,8 @@
 
 from ..core.components import CobotComponent
 from ..core.errors import CobotValueError
-from ..core.parameters import plant_start
+from ..core.parameters import PERTURBATION_PARAMETERS, plant_disturbance, plant_start
+from ..core.perturbation import SEED_LIMIT, SIDESLIP_LIMIT
 from .architecture_slave import ArchitectureSlave
 
 
@@ -21,6 +22,14 @@ class CobotPlantSlave(ArchitectureSlave):
     that would need more than 10000 substeps is refused with fmi2Error, naming the
     largest usable step; so is one whose motion reaches the edge of the domain (the
     jib's boom axis r = 0) between its samples.
+
+    Plant perturbations the controller does not know about (docs/perturbations.md):
+    the architecture parameters may differ from the controller's (geometry error);
+    ``sideslip[i]`` (rad) makes the plant move along the allowed direction of CVT i
+    steered by phi_i + sideslip_i while it reports phi_i; ``noise_R[k]``,
+    ``noise_phi[i]`` and ``noise_seed`` add seeded Gaussian noise, one sample per
+    communication step, to the outputs ``R_measured`` and ``phi_measured`` (R and phi
+    when there is none).
     """
 
     fmu_state_attributes = ()
@@ -31,6 +40,7 @@ class CobotPlantSlave(ArchitectureSlave):
         self._register_parameters()
         self._register_inputs()
         self._register_outputs()
+        self._register_perturbation()
         self.component = None
         #: parameter revision the component was built with (None: not built)
         self._built_revision = None
@@ -84,9 +94,40 @@ class CobotPlantSlave(ArchitectureSlave):
         self.add_real("path_length", "output", "continuous", maps.LENGTH_UNIT,
                       "path length travelled, integral of |s_dot| dt")
 
+    def _register_perturbation(self):
+        """The perturbation parameters and the measured outputs (registered last: the
+        value references of every other variable stay as they were)."""
+        maps = self.MAPS
+        n, p = maps.TASK_DIMENSION, len(maps.CVTS)
+        self.add_real_vector("sideslip", "parameter", "fixed", "rad",
+                             [f"sideslip angle delta of {c}: the plant moves along the allowed "
+                              f"direction of phi + delta" for c in self.cvt_names],
+                             start=[0.0] * p, min=-SIDESLIP_LIMIT, max=SIDESLIP_LIMIT)
+        self.add_real_vector("noise_R", "parameter", "fixed", self.task_units,
+                             [f"standard deviation of the noise on R_measured[{k + 1}] ({c})"
+                              for k, (c, _, _) in enumerate(maps.TASK_COORDINATES)],
+                             start=[0.0] * n, min=0.0)
+        self.add_real_vector("noise_phi", "parameter", "fixed", "rad",
+                             [f"standard deviation of the noise on the measured steering angle of "
+                              f"{c}" for c in self.cvt_names], start=[0.0] * p, min=0.0)
+        self.noise_seed = 0
+        self.add_integer("noise_seed", "parameter", "fixed",
+                         "seed of the sensor noise (counter-based: splitmix64 of seed, step, "
+                         "channel; Box-Muller)", start=0, min=0, max=SEED_LIMIT)
+        self.add_real_vector("R_measured", "output", "continuous", self.task_units,
+                             [f"measured configuration: R[{k + 1}] plus sensor noise"
+                              for k in range(n)], size=n)
+        self.add_real_vector("phi_measured", "output", "continuous", "rad",
+                             [f"measured steering angle of {c}: phi plus sensor noise"
+                              for c in self.cvt_names], size=p)
+
+    def _disturbance(self):
+        return plant_disturbance(self.values_of(PERTURBATION_PARAMETERS))
+
     def _build(self):
         R0, phi0 = plant_start(self.values_of(("R_start", "phi_start")))
-        self.component = CobotComponent(self._kinematics(), R0, phi0, int(self.substeps))
+        self.component = CobotComponent(self._kinematics(), R0, phi0, int(self.substeps),
+                                        self._disturbance())
         self._built_revision = self.parameter_revision
         self._publish()
 
@@ -98,6 +139,8 @@ class CobotPlantSlave(ArchitectureSlave):
         self.q[:] = c.q
         self.u[:] = c.u
         self.wheel_disagreement = float(c.disagreement)
+        self.R_measured[:] = c.R_measured
+        self.phi_measured[:] = c.phi_measured
 
     def on_enter_initialization_mode(self):
         self._try(self._build)  # the outputs at the start, readable in initialisation mode
