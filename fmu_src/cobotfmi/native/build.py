@@ -43,7 +43,7 @@ RUNTIME = Path(__file__).resolve().parent / "runtime"
 ROLE_SOURCES = {
     "operator": ["fmi2_functions.c", "model_operator.c", "cobot_operator.c", "cobot_parse.c"],
     "cobot": ["fmi2_functions.c", "model_plant.c", "cobot_plant.c", "cobot_kinematics.c",
-              "cobot_linalg.c", "cobot_parse.c", "arch_maps.c"],
+              "cobot_linalg.c", "cobot_parse.c", "cobot_perturbation.c", "arch_maps.c"],
     "controller": ["fmi2_functions.c", "model_controller.c", "cobot_controller.c", "cobot_plant.c",
                    "cobot_kinematics.c", "cobot_linalg.c", "cobot_paths.c", "cobot_parse.c",
                    "arch_maps.c"],

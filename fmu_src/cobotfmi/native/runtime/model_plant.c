@@ -7,11 +7,17 @@
  * phi_start (rad), substeps. Inputs: steering_rate (rad/s), operator_speed. Outputs: R,
  * phi, T, q, u (over the last step), wheel_disagreement, path_length (integral of
  * |s_dot| dt). No output depends directly on an input.
+ *
+ * Plant perturbations (issue 12, cobot_perturbation.h, docs/perturbations.md): the
+ * component runs on the realised steering angles phi + sideslip and the plant reports
+ * phi; R_measured and phi_measured add the sensor noise of the communication step
+ * (step_index, saved with the FMU state).
  */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
+#include "cobot_perturbation.h"
 #include "cobot_plant.h"
 #include "model.h"
 
@@ -27,6 +33,8 @@ typedef struct PlantModel {
     CobotKinematics kinematics;
     CobotPlantComponent component;   /* component.kinematics points at kinematics above */
     int built;                       /* 0 until initialised (Python: component is None) */
+    CobotPerturbation perturbation;  /* sideslip and sensor noise (PlantDisturbance) */
+    uint64_t step_index;             /* communication steps done: the noise's step index */
 } PlantModel;
 
 /* Serialised state: a tag, then built, substeps and the component's CobotPlantState. */
@@ -34,9 +42,10 @@ typedef struct PlantStateRecord {
     char tag[8];
     int built, substeps;
     CobotPlantState state;
+    uint64_t step_index;
 } PlantStateRecord;
 
-static const char STATE_TAG[8] = "cnplnt1";
+static const char STATE_TAG[8] = "cnplnt2";
 
 /* CobotPlantSlave._kinematics: the architecture parameters as set. */
 static int build_kinematics(ModelInstance *mi, PlantModel *m, CobotMessage *message)
@@ -46,12 +55,42 @@ static int build_kinematics(ModelInstance *mi, PlantModel *m, CobotMessage *mess
     return cobot_kinematics_init(&m->kinematics, parameters, message);
 }
 
+/* CobotPlantSlave._disturbance: the perturbation parameters (core/parameters.py
+ * plant_disturbance). */
+static int build_perturbation(ModelInstance *mi, PlantModel *m, CobotMessage *message)
+{
+    double sideslip[COBOT_CVT_COUNT + 1], noise_R[COBOT_TASK_DIMENSION + 1];
+    double noise_phi[COBOT_CVT_COUNT + 1];
+    model_gather(mi, VI_sideslip, COBOT_CVT_COUNT, sideslip);
+    model_gather(mi, VI_noise_R, COBOT_TASK_DIMENSION, noise_R);
+    model_gather(mi, VI_noise_phi, COBOT_CVT_COUNT, noise_phi);
+    return cobot_perturbation_init(&m->perturbation, COBOT_TASK_DIMENSION, COBOT_CVT_COUNT,
+                                   sideslip, noise_R, noise_phi, mi->integers[VI_noise_seed],
+                                   message);
+}
+
+/* CobotComponent._disturb: the reported phi and the measured outputs. */
+static void publish_perturbed(ModelInstance *mi, const PlantModel *m)
+{
+    const CobotPlantState *s = &m->component.state;
+    double phi[COBOT_CVT_COUNT + 1], R_measured[COBOT_TASK_DIMENSION + 1];
+    double phi_measured[COBOT_CVT_COUNT + 1];
+    cobot_perturbation_report(&m->perturbation, s->phi, phi);
+    cobot_perturbation_measure(&m->perturbation, s->R, phi, m->step_index, R_measured, phi_measured);
+    model_scatter(mi, VI_phi, COBOT_CVT_COUNT, phi);
+    model_scatter(mi, VI_R_measured, COBOT_TASK_DIMENSION, R_measured);
+    model_scatter(mi, VI_phi_measured, COBOT_CVT_COUNT, phi_measured);
+}
+
 /* CobotPlantSlave._publish */
 static void publish(ModelInstance *mi, const PlantModel *m)
 {
     const CobotPlantState *s = &m->component.state;
     model_scatter(mi, VI_R, COBOT_TASK_DIMENSION, s->R);
     model_scatter(mi, VI_phi, COBOT_CVT_COUNT, s->phi);
+    model_scatter(mi, VI_R_measured, COBOT_TASK_DIMENSION, s->R);
+    model_scatter(mi, VI_phi_measured, COBOT_CVT_COUNT, s->phi);
+    if (m->perturbation.has_sideslip || m->perturbation.has_noise) publish_perturbed(mi, m);
     model_scatter(mi, VI_T, COBOT_TASK_DIMENSION, s->T);
     model_scatter(mi, VI_q, COBOT_JOINT_DIMENSION, s->q);
     model_scatter(mi, VI_u, COBOT_CVT_COUNT, s->u);
@@ -69,6 +108,9 @@ static int build(ModelInstance *mi, PlantModel *m, CobotMessage *message)
     if (cobot_check_configuration(&m->kinematics, R0, message)) {
         return cobot_fail_prefix(message, "R_start: ");
     }
+    if (build_perturbation(mi, m, message)) return 1;
+    m->step_index = 0;
+    cobot_perturbation_realise(&m->perturbation, phi0);
     if (cobot_plant_component_init(&m->component, &m->kinematics, R0, phi0,
                                    mi->integers[VI_substeps], message)) {
         return cobot_fail_prefix(message, "R_start, phi_start, substeps: ");
@@ -147,6 +189,7 @@ ModelStatus model_do_step(ModelInstance *mi, double t, double h)
         return MODEL_ERROR;
     }
     mi->reals[VI_path_length] += fabs(s_dot) * h;
+    m->step_index += 1;
     publish(mi, m);
     return MODEL_OK;
 }
@@ -166,6 +209,7 @@ void model_state_write(const ModelInstance *mi, void *buffer)
     record.built = m->built;
     record.substeps = m->component.substeps;
     record.state = m->component.state;
+    record.step_index = m->step_index;
     memcpy(buffer, &record, sizeof record);
 }
 
@@ -186,10 +230,11 @@ ModelStatus model_state_read(ModelInstance *mi, const void *buffer, size_t size)
         return MODEL_OK;
     }
     /* rebuild from the restored parameter values, then restore the dynamic state */
-    if (build_kinematics(mi, m, &message)) {
+    if (build_kinematics(mi, m, &message) || build_perturbation(mi, m, &message)) {
         model_log(mi, MODEL_ERROR, "%s: cannot restore the FMU state: %s", NAME, message.text);
         return MODEL_ERROR;
     }
+    m->step_index = record.step_index;
     m->component.kinematics = &m->kinematics;
     m->component.substeps = record.substeps >= 1 ? record.substeps : 1;
     m->component.state = record.state;
