@@ -359,7 +359,8 @@ def test_fmus_and_reference_engine_agree_under_each_perturbation(fmus, name, kin
 BAD = [
     ({"sidelsip": 0.1}, "unknown key.*sidelsip"),
     ({"parameters": {"radius": 1.0}}, "no parameter.*radius"),
-    ({"parameters": {"rho": -1.0}}, "rho"),
+    ({"parameters": {"rho": -1.0}}, "plant_perturbation parameters: .*rho = -1.0"),
+    ({"parameters": {"rho": float("nan")}}, r"parameter rho\[1\] must be finite"),
     ({"sideslip": [0.1, 0.2]}, "sideslip has 2 entries; expected 1"),
     ({"sideslip": float("nan")}, r"sideslip\[1\] must be finite"),
     ({"sideslip": 2.0}, "sideslip"),

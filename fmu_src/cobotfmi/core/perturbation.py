@@ -263,7 +263,10 @@ def plant_perturbation(spec, kinematics):
         if v != nominal[name]:
             parameters[name] = v
     if parameters:  # the architecture's own checks (ranges, coincident wheels)
-        kinematics.__class__(kinematics.maps, {**nominal, **parameters})
+        try:
+            kinematics.__class__(kinematics.maps, {**nominal, **parameters})
+        except CobotValueError as error:
+            raise CobotValueError(f"plant_perturbation parameters: {error}") from None
     sideslip = None
     if spec.get("sideslip") is not None:
         sideslip = _vector(spec["sideslip"], p, "sideslip", "rad", limit=SIDESLIP_LIMIT)

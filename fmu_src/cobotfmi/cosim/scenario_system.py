@@ -73,7 +73,8 @@ def scenario_system(scenario, step_size=0.001, output_interval=None, models_dir=
     system.connect("operator.operator_speed", "plant.operator_speed")
     system.connect("operator.operator_speed", "controller.operator_speed")
     # with sensor noise the controller sees the measured outputs (docs/perturbations.md)
-    measured = "_measured" if built.perturbation.sensor_noise is not None else ""
+    noisy = built.perturbation is not None and built.perturbation.sensor_noise is not None
+    measured = "_measured" if noisy else ""
     system.connect(f"plant.R{measured}", "controller.R")
     system.connect(f"plant.phi{measured}", "controller.phi")
     system.connect("controller.steering_rate", "plant.steering_rate")
