@@ -21,15 +21,15 @@ from fmpy.fmi2 import FMU2Slave
 
 from cobotfmi.cobots import JIB, UNICYCLE
 from cobotfmi.core import parameters as mapping
-from cobotfmi.core.components import CobotComponent
+from cobotfmi.core.components import CobotComponent, ForceCobotComponent
 from cobotfmi.core.errors import CobotValueError
 from cobotfmi.core.loop import CobotMotion
 from cobotfmi.core.perturbation import (PlantDisturbance, SensorNoise, plant_perturbation,
                                         splitmix64, standard_normal)
 from cobotfmi.cosim import scenario_system, simulate_fmi
 from cobotfmi.cosim.scenario_system import system_toml
-from cobotfmi.scenarios import SCENARIOS
-from cobotfmi.simulate import simulate_reference
+from cobotfmi.scenarios import FORCE_SCENARIOS, SCENARIOS
+from cobotfmi.simulate import simulate_components, simulate_reference
 
 #: a perturbation that is zero in every entry, for each cobot
 ZERO = {"jib-line": {"parameters": {"rho": 1.0}, "sideslip": 0.0,
@@ -157,6 +157,38 @@ def test_sideslip_of_a_tetrahedral_cvt_turns_its_coupling_direction_by_beta_rate
     assert errors[2] / errors[1] == pytest.approx(0.25, abs=0.02)
 
 
+def test_sideslip_on_the_force_driven_plant_is_the_unslipped_motion_from_phi_plus_delta():
+    """Force drive: with slip delta the plant moves as the unslipped one started at
+    phi + delta, pushed by the same force, and reports phi (energy balance intact)."""
+    kin = UNICYCLE.kinematics()
+    phi, delta, F = 0.3, 0.05, [2.0, 1.0]
+    slipping = ForceCobotComponent(kin, [0.0, 0.0], [phi], [1.5, 1.5], 0.4, 0.2,
+                                   disturbance=PlantDisturbance([delta]))
+    shifted = ForceCobotComponent(kin, [0.0, 0.0], [phi + delta], [1.5, 1.5], 0.4, 0.2)
+    for plant in (slipping, shifted):
+        plant.set_inputs([0.3], F)
+        for _ in range(40):
+            plant.advance(0.025)
+    np.testing.assert_allclose(slipping.R, shifted.R, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(slipping.phi + delta, shifted.phi, rtol=0, atol=1e-14)
+    assert slipping.v == pytest.approx(shifted.v, abs=1e-14)
+    assert slipping.kinetic_energy - 0.5 * 1.5 * 0.2**2 == pytest.approx(
+        slipping.work - slipping.dissipation, abs=1e-9)
+
+
+def test_force_driven_components_use_the_perturbation():
+    """unicycle-free through the components: a zero perturbation changes nothing, noise
+    on the measured R and phi changes the run; the reference engine refuses it."""
+    nominal = dataclasses.replace(FORCE_SCENARIOS["unicycle-free"], duration=1.0)
+    zero = dataclasses.replace(nominal, plant_perturbation={"sideslip": 0.0})
+    noisy = dataclasses.replace(nominal, plant_perturbation={"sensor_noise": {"phi": 0.01}})
+    expected = simulate_components(nominal).data
+    assert np.array_equal(simulate_components(zero).data, expected)
+    assert not np.allclose(simulate_components(noisy).data, expected, rtol=0, atol=1e-6)
+    with pytest.raises(CobotValueError, match="does not apply plant perturbations"):
+        simulate_reference(noisy)
+
+
 @pytest.mark.parametrize("name", sorted(PERTURBATIONS))
 def test_sideslip_leaves_an_offset_the_nominal_plant_does_not(name):
     nominal, slipping = (co_simulate(perturbed(name, spec, 2.0)) for spec in
@@ -189,7 +221,7 @@ def test_plant_parameters_map_back_to_the_perturbation(name):
                                 **PERTURBATIONS[name]["noise"]})
     built = scenario.build()
     nominal = mapping.architecture_parameters(built.kinematics)
-    plant = mapping.plant_parameters(nominal, built.R0, built.phi0, built.perturbation)
+    plant = mapping.plant_parameters(nominal, built.R0, built.phi0, perturbation=built.perturbation)
     assert mapping.plant_perturbation_of(plant, nominal) == built.perturbation
     assert plant_perturbation(built.perturbation.as_dict(), built.kinematics) == built.perturbation
 

@@ -4,8 +4,9 @@ Sub-commands
 ------------
 list                 the scenarios and cobots that are built in
 build                build the FMUs (Operator, and a Cobot and a Controller per architecture)
-run SCENARIO ...     run scenarios (names, ``all``, or ``FILE.py:NAME`` for a scenario
-                     declared in a file of your own) through the FMUs (or, with
+run SCENARIO ...     run scenarios (names, ``all``, ``force`` for the force-driven ones, or
+                     ``FILE.py:NAME`` for a scenario declared in a file of your own)
+                     through the FMUs (or, with
                      ``--engine reference``, the reference simulator) and write CSV
                      results and figures
 run-system FILE      run a system described in a TOML file with the project's engine
@@ -28,10 +29,11 @@ from .cobots import ARCHITECTURES
 from .core.errors import CobotValueError
 from .cosim import interrupt
 from .cosim import RECORDED, SimulationError, fmus_present, run_system, simulate_fmi, system_toml
+from .cosim.scenario_system import is_force_driven
 from . import backends, native
 from .fmi import build
 from .plots import scenario_figures
-from .scenarios import SCENARIOS, get_scenario
+from .scenarios import FORCE_SCENARIOS, SCENARIOS, get_scenario
 from .simulate import simulate_reference
 from .ssp import SspError, export_ssp, libcosim_version, run_ssp_fmpy, run_ssp_libcosim, validate_ssp
 
@@ -65,12 +67,15 @@ def output_directory(path, option="--out"):
 
 
 def resolve_scenarios(names):
-    """Scenario objects for names, ``all`` or ``file.py:name``."""
+    """Scenario objects for names, ``all`` (the path-following scenarios), ``force`` (the
+    force-driven ones) or ``file.py:name``."""
 
     chosen = []
     for name in names:
         if name == "all":
             chosen.extend(SCENARIOS.values())
+        elif name == "force":
+            chosen.extend(FORCE_SCENARIOS.values())
         elif ".py:" in name or name.endswith(".py"):
             file, _, key = name.partition(":")
             _, module = load_architecture(file)
@@ -89,6 +94,9 @@ def resolve_scenarios(names):
 def command_list(args):
     print("Scenarios:")
     for name, scenario in SCENARIOS.items():
+        print(f"  {name:18s} {scenario.description}")
+    print("Force-driven scenarios (the operator pushes: free mode, virtual walls; 'force' runs all):")
+    for name, scenario in FORCE_SCENARIOS.items():
         print(f"  {name:18s} {scenario.description}")
     print("Cobots:")
     for name, architecture in ARCHITECTURES.items():
@@ -164,11 +172,25 @@ def command_run(args):
             result = simulate_reference(scenario)
             result.write_csv(csv)
         figures = [] if args.no_figures else scenario_figures(built, result, out)
-        distance = result["path_distance"]
         print(f"{scenario.name}: {result.engine} engine, {result.time[-1]:g} s simulated in "
-              f"{result.wall_time:.2f} s; path distance {distance[0]:.3g} -> {distance[-1]:.3g}; "
+              f"{result.wall_time:.2f} s; {_run_summary(scenario, result)}; "
               f"wrote {csv}" + (f" and {len(figures)} figures" if figures else ""))
     return 0
+
+
+def _run_summary(scenario, result):
+    """What a run's one-line report says about the motion."""
+    if not is_force_driven(scenario):
+        distance = result["path_distance"]
+        return f"path distance {distance[0]:.3g} -> {distance[-1]:.3g}"
+    E, W, D = result["kinetic_energy"], result["work"], result["dissipation"]
+    balance = abs((E[-1] - E[0]) - (W[-1] - D[-1]))
+    text = (f"speed {result['v'][0]:.3g} -> {result['v'][-1]:.3g} m/s, energy balance "
+            f"|dE - (W - D)| = {balance:.2g} J")
+    if getattr(scenario, "walls", None):
+        text += (f", {int(result['contact_count'][-1])} wall contact(s), nearest wall distance "
+                 f"{result['wall_distance'].min():.3g} m")
+    return text
 
 
 def command_export_ssp(args):
@@ -226,7 +248,8 @@ def command_analyze(args):
     return 0
 
 
-_SCENARIOS_HELP = "a scenario name, 'all', or FILE.py:NAME"
+_SCENARIOS_HELP = ("a scenario name, 'all' (the path-following ones), 'force' (the "
+                   "force-driven ones), or FILE.py:NAME")
 _MODELS_HELP = "directory of the FMUs; missing or stale ones are built (default: models)"
 
 

@@ -6,6 +6,18 @@ The system (Fig. 7 of the paper, split at its natural interfaces)::
     Cobot.R, Cobot.phi      ──► Controller.R, Controller.phi
     Controller.steering_rate ──► Cobot.steering_rate
 
+A force-driven scenario (issue 11, ``drive = "force"``)::
+
+    Operator.operator_force[k] ──► Cobot.operator_force[k], Controller.operator_force[k]
+    Cobot.R[k], Cobot.R_dot[k] ──► Operator.R[k], Operator.R_dot[k]   (the hand)
+    Cobot.v                    ──► Controller.operator_speed
+    Cobot.R, Cobot.phi         ──► Controller.R, Controller.phi
+    Controller.steering_rate   ──► Cobot.steering_rate
+
+The Cobot's outputs depend on its state only, the Operator's force directly on R and
+R_dot, the Controller's steering rates directly on all its inputs: the evaluation
+order is Cobot -> Operator -> Controller, without an algebraic loop.
+
 :func:`scenario_system` turns a :class:`~cobotfmi.scenario.Scenario` into a
 :class:`~cobotfmi.cosim.description.SystemDescription` (the data the TOML files
 in ``scenarios/`` hold), :func:`system_toml` writes it as TOML, and
@@ -14,7 +26,9 @@ column names.  :func:`controller_parameters` and :func:`operator_parameters`
 map a scenario to FMU parameter values.
 """
 
+import dataclasses
 import math
+import re
 from pathlib import Path
 
 from ..core import parameters as fmu_parameters
@@ -32,16 +46,69 @@ def fmus_present(models_dir, architecture):
     return all((Path(models_dir) / name).is_file() for name in ("Operator.fmu",) + fmu_names(architecture))
 
 
+def controller_settings(scenario):
+    """The :class:`~cobotfmi.core.parameters.ControllerSettings` of a scenario: its own
+    for a speed-driven one, with the mode, inertia and walls for a force-driven one."""
+    if not is_force_driven(scenario):
+        return scenario.controller_settings()
+    values = {f.name: getattr(scenario, f.name)
+              for f in dataclasses.fields(fmu_parameters.ControllerSettings)}
+    values["path"] = None if scenario.path is None else dict(scenario.path)
+    values["poles"] = tuple(scenario.poles)
+    values["walls"] = tuple(dict(w) for w in scenario.walls)
+    return fmu_parameters.ControllerSettings(**values)
+
+
 def controller_parameters(scenario, built):
     """The Controller FMU's parameter values for a scenario."""
     return fmu_parameters.controller_parameters(
-        fmu_parameters.architecture_parameters(built.kinematics), scenario.controller_settings(),
+        fmu_parameters.architecture_parameters(built.kinematics), controller_settings(scenario),
         (built.s_p0, built.s_p_prime0))
 
 
 def operator_parameters(spec):
     """The Operator FMU's parameter values for an operator specification."""
     return fmu_parameters.operator_parameters(spec)
+
+
+def is_force_driven(scenario):
+    """Whether the operator drives the scenario's cobot by a force (issue 11)."""
+    return getattr(scenario, "drive", "speed") == "force"
+
+
+def drive_settings(scenario):
+    """The plant's :class:`~cobotfmi.core.parameters.DriveSettings` of a scenario."""
+    default = fmu_parameters.DriveSettings()
+    return fmu_parameters.DriveSettings(
+        **{name: getattr(scenario, name, getattr(default, name))
+           for name in fmu_parameters.DRIVE_PARAMETERS})
+
+
+def plant_parameters(scenario, built):
+    """The Cobot FMU's parameter values for a scenario."""
+    return fmu_parameters.plant_parameters(
+        fmu_parameters.architecture_parameters(built.kinematics), built.R0, built.phi0,
+        drive_settings(scenario), getattr(built, "perturbation", None))
+
+
+def recorded(scenario, n):
+    """``component.variable`` names a scenario's system records, in column order."""
+    return recorded_variables(n, force_driven=True) if is_force_driven(scenario) else list(RECORDED)
+
+
+def unused_inputs(scenario, n):
+    """Component -> the constant 0 values of the inputs the scenario's system does not
+    connect (every input of a system is connected or given a constant): in a
+    speed-driven system the force inputs and the hand's R, R_dot; in a force-driven one
+    the plant's operator_speed and the hand's inputs beyond the task dimension n."""
+    size = fmu_parameters.OPERATOR_FORCE_SIZE
+    if not is_force_driven(scenario):
+        return {"operator": {"R": [0.0] * size, "R_dot": [0.0] * size},
+                "plant": {"operator_force": [0.0] * n},
+                "controller": {"operator_force": [0.0] * n}}
+    return {"operator": {f"{base}[{k}]": 0.0 for base in ("R", "R_dot")
+                         for k in range(n + 1, size + 1)},
+            "plant": {"operator_speed": 0.0}, "controller": {}}
 
 
 def scenario_system(scenario, step_size=0.001, output_interval=None, models_dir=None):
@@ -59,19 +126,29 @@ def scenario_system(scenario, step_size=0.001, output_interval=None, models_dir=
     """
     built = scenario.build()
     plant_fmu, controller_fmu = fmu_names(scenario.architecture)
+    n = built.kinematics.task_dimension
     interval = output_interval or scenario.output_interval
     interval = max(1, round(interval / step_size)) * step_size
     steps = round(scenario.duration / step_size)
     system = SystemDescription(name=scenario.name, stop_time=steps * step_size, step_size=step_size,
-                               output_interval=interval, output_variables=list(RECORDED),
+                               output_interval=interval, output_variables=recorded(scenario, n),
                                fmu_search_dirs=[Path(models_dir)] if models_dir else [])
-    system.add_component("operator", "Operator.fmu", operator_parameters(scenario.operator))
-    plant = fmu_parameters.plant_parameters(fmu_parameters.architecture_parameters(built.kinematics),
-                                            built.R0, built.phi0, built.perturbation)
-    system.add_component("plant", plant_fmu, plant)
-    system.add_component("controller", controller_fmu, controller_parameters(scenario, built))
-    system.connect("operator.operator_speed", "plant.operator_speed")
-    system.connect("operator.operator_speed", "controller.operator_speed")
+    unused = unused_inputs(scenario, n)
+    system.add_component("operator", "Operator.fmu", operator_parameters(scenario.operator),
+                         unused["operator"])
+    system.add_component("plant", plant_fmu, plant_parameters(scenario, built), unused["plant"])
+    system.add_component("controller", controller_fmu, controller_parameters(scenario, built),
+                         unused["controller"])
+    if is_force_driven(scenario):
+        for k in range(1, n + 1):
+            system.connect(f"operator.operator_force[{k}]", f"plant.operator_force[{k}]")
+            system.connect(f"operator.operator_force[{k}]", f"controller.operator_force[{k}]")
+            system.connect(f"plant.R[{k}]", f"operator.R[{k}]")
+            system.connect(f"plant.R_dot[{k}]", f"operator.R_dot[{k}]")
+        system.connect("plant.v", "controller.operator_speed")
+    else:
+        system.connect("operator.operator_speed", "plant.operator_speed")
+        system.connect("operator.operator_speed", "controller.operator_speed")
     # with sensor noise the controller sees the measured outputs (docs/perturbations.md)
     noisy = built.perturbation is not None and built.perturbation.sensor_noise is not None
     measured = "_measured" if noisy else ""
@@ -79,6 +156,11 @@ def scenario_system(scenario, step_size=0.001, output_interval=None, models_dir=
     system.connect(f"plant.phi{measured}", "controller.phi")
     system.connect("controller.steering_rate", "plant.steering_rate")
     return system
+
+
+def _toml_key(key):
+    """A TOML key: bare if it can be, else quoted (``"R[3]"``)."""
+    return key if re.fullmatch(r"[A-Za-z0-9_-]+", key) else _toml_value(key)
 
 
 def _toml_value(value):
@@ -105,8 +187,14 @@ def system_toml(scenario, step_size=0.001, output_interval=None):
     for name, component in system.components.items():
         lines += [f"[components.{name}]", f"fmu = {_toml_value(str(component.fmu))}", "",
                   f"[components.{name}.parameters]"]
-        lines += [f"{key} = {_toml_value(value)}" for key, value in component.parameters.items()]
+        lines += [f"{_toml_key(key)} = {_toml_value(value)}"
+                  for key, value in component.parameters.items()]
         lines.append("")
+        if component.inputs:
+            lines.append(f"[components.{name}.inputs]")
+            lines += [f"{_toml_key(key)} = {_toml_value(value)}"
+                      for key, value in component.inputs.items()]
+            lines.append("")
     for connection in system.connections:
         lines += ["[[connections]]", f"from = {_toml_value(connection.source)}",
                   f"to = {_toml_value(connection.target)}", ""]

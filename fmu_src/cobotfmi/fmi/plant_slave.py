@@ -1,8 +1,10 @@
 """The Cobot FMU's slave: the cobot plant in steering space."""
 
-from ..core.components import CobotComponent
+from ..core.components import CobotComponent, ForceCobotComponent
 from ..core.errors import CobotValueError
-from ..core.parameters import PERTURBATION_PARAMETERS, plant_disturbance, plant_start
+from ..core.force import task_inertia
+from ..core.parameters import (DRIVE_PARAMETERS, PERTURBATION_PARAMETERS, drive_settings,
+                               plant_disturbance, plant_start)
 from ..core.perturbation import SEED_LIMIT, SIDESLIP_LIMIT
 from .architecture_slave import ArchitectureSlave
 
@@ -40,8 +42,11 @@ class CobotPlantSlave(ArchitectureSlave):
         self._register_parameters()
         self._register_inputs()
         self._register_outputs()
-        self._register_perturbation()
+        self._register_drive()  # after the speed-driven interface: its value references stay
+        self._register_perturbation()  # after the drive's, for the same reason
         self.component = None
+        #: drive "force" (ForceCobotComponent) rather than "speed" (CobotComponent)
+        self.force_driven = False
         #: parameter revision the component was built with (None: not built)
         self._built_revision = None
 
@@ -94,6 +99,40 @@ class CobotPlantSlave(ArchitectureSlave):
         self.add_real("path_length", "output", "continuous", maps.LENGTH_UNIT,
                       "path length travelled, integral of |s_dot| dt")
 
+    def _register_drive(self):
+        """The force drive (issue 11): parameters, the input operator_force and the
+        outputs v, R_dot, kinetic_energy, work, dissipation (state only)."""
+        n, length = self.MAPS.TASK_DIMENSION, self.MAPS.LENGTH_UNIT
+        self.drive = "speed"
+        self.add_string("drive", "parameter", "fixed",
+                        "'speed': the operator sets s_dot (operator_speed); 'force': the operator "
+                        "applies operator_force and the plant integrates its speed v from "
+                        "d/dt(m_T v^2/2) = v T.F - b v^2, m_T = T.M.T", start="speed")
+        for name, unit, text, value in [
+                ("mass", "kg", "force drive: payload mass m, M_k for each length coordinate", 1.0),
+                ("rotational_inertia", "kg.m2",
+                 "force drive: rotational inertia J, M_k for each angle coordinate", 1.0),
+                ("damping", f"N.s/{length}", "force drive: damping b along the motion "
+                 "(force -b v T)", 0.0),
+                ("v_start", f"{length}/s", "force drive: speed v(0) along T(0)", 0.0)]:
+            setattr(self, name, value)
+            self.add_real(name, "parameter", "fixed", unit, text, start=value)
+        self._register_force_input("force drive")
+        self.v = 0.0
+        self.add_real("v", "output", "continuous", f"{length}/s",
+                      "speed along the allowed direction T (R_dot = v T); speed drive: the "
+                      "operator_speed held over the last step")
+        self.add_real_vector("R_dot", "output", "continuous", [f"{u}/s" for u in self.task_units],
+                             [f"velocity R_dot = v T: d/dt {d} ({c})"
+                              for c, _, d in self.MAPS.TASK_COORDINATES], size=n)
+        for name, text in [("kinetic_energy", "kinetic energy E = m_T v^2/2 (speed drive: 0)"),
+                           ("work", "work W of the operator's force, integral of v T.F dt "
+                            "(speed drive: 0)"),
+                           ("dissipation", "damping loss D, integral of b v^2 dt (speed drive: "
+                            "0); E(t) - E(0) = W(t) - D(t)")]:
+            setattr(self, name, 0.0)
+            self.add_real(name, "output", "continuous", "J", text)
+
     def _register_perturbation(self):
         """The perturbation parameters and the measured outputs (registered last: the
         value references of every other variable stay as they were)."""
@@ -126,8 +165,17 @@ class CobotPlantSlave(ArchitectureSlave):
 
     def _build(self):
         R0, phi0 = plant_start(self.values_of(("R_start", "phi_start")))
-        self.component = CobotComponent(self._kinematics(), R0, phi0, int(self.substeps),
-                                        self._disturbance())
+        drive = drive_settings(self.values_of(DRIVE_PARAMETERS))
+        kinematics = self._kinematics()
+        if drive.drive == "force":
+            M = task_inertia(self.MAPS.TASK_COORDINATES, drive.mass, drive.rotational_inertia)
+            self.component = ForceCobotComponent(kinematics, R0, phi0, M, drive.damping,
+                                                 drive.v_start, int(self.substeps),
+                                                 self._disturbance())
+        else:
+            self.component = CobotComponent(kinematics, R0, phi0, int(self.substeps),
+                                            self._disturbance())
+        self.force_driven = drive.drive == "force"
         self._built_revision = self.parameter_revision
         self._publish()
 
@@ -139,6 +187,13 @@ class CobotPlantSlave(ArchitectureSlave):
         self.q[:] = c.q
         self.u[:] = c.u
         self.wheel_disagreement = float(c.disagreement)
+        if self.force_driven:
+            self.v = float(c.v)
+            self.kinetic_energy, self.work = float(c.kinetic_energy), float(c.work)
+            self.dissipation = float(c.dissipation)
+        else:  # the speed held over the last step; no energy bookkeeping
+            self.v = float(c.s_dot)
+        self.R_dot[:] = self.v * c.T
         self.R_measured[:] = c.R_measured
         self.phi_measured[:] = c.phi_measured
 
@@ -151,12 +206,20 @@ class CobotPlantSlave(ArchitectureSlave):
             self._try(self._build)
 
     def step(self, current_time, step_size):
+        c = self.component
         try:
-            self.component.set_inputs(self.steering_rate, self.operator_speed)
-            self.component.advance(step_size)
+            if self.force_driven:
+                v_before = c.v
+                c.set_inputs(self.steering_rate, self.operator_force)
+                c.advance(step_size)
+                # the trapezoid of |v| (exact while v keeps its sign over the step)
+                self.path_length += 0.5 * (abs(v_before) + abs(c.v)) * step_size
+            else:
+                c.set_inputs(self.steering_rate, self.operator_speed)
+                c.advance(step_size)
+                self.path_length += abs(self.operator_speed) * step_size
         except CobotValueError as error:
             return self.report_error(f"{type(self).__name__} at t = {current_time:.6g} s: {error}")
-        self.path_length += abs(self.operator_speed) * step_size
         self._publish()
         return True
 
