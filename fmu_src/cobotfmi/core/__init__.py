@@ -23,4 +23,6 @@ operator    Models of the human operator: the path speed s_dot(t), and the force
             force-driven cobots (constant, table, the hand model).
 force       Force-driven cobots: task inertia, the energy state, free mode (issue 11).
 walls       Virtual walls: signed distance, anticipation, the free/contact mode machine.
+perturbation Plant perturbations the controller does not know about (issue 12): geometry
+            error, sideslip, counter-based seeded sensor noise.
 """
