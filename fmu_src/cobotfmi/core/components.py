@@ -13,7 +13,9 @@ with the inputs held constant.
     predicted state (see ``docs/core.md``).
 :class:`CobotComponent`
     The cobot's motion: inputs steering rates and s_dot; state R and phi; outputs
-    depend on the state only.
+    depend on the state only. Under a plant perturbation (sideslip, sensor noise;
+    :mod:`cobotfmi.core.perturbation`) also the measured outputs R_measured,
+    phi_measured.
 :class:`OperatorComponent`
     Output s_dot(t) of an operator model at the current communication point.
 :class:`ForceCobotComponent`
@@ -199,11 +201,20 @@ class CobotComponent:
     R0, phi0 : array_like
     substeps : int
         Runge-Kutta stages per communication step.
+    disturbance : PlantDisturbance, optional
+        Sideslip and sensor noise (:meth:`PlantPerturbation.disturbance
+        <cobotfmi.core.perturbation.PlantPerturbation.disturbance>`); None: the nominal
+        plant, whose R_measured and phi_measured are R and phi.
     """
 
-    def __init__(self, kinematics, R0, phi0, substeps=1):
+    def __init__(self, kinematics, R0, phi0, substeps=1, disturbance=None):
         self.kinematics = kinematics
-        self.motion = CobotMotion(kinematics, R0, phi0, substeps)
+        #: the plant-side perturbation (sideslip, sensor noise), or None
+        self.disturbance = disturbance
+        #: communication steps since the start: the sensor-noise step index
+        self.step_index = 0
+        self.motion = CobotMotion(kinematics, R0, _realised_start(kinematics, phi0, disturbance),
+                                  substeps)
         self.steering_rates = np.zeros(kinematics.cvt_count)
         self.s_dot = 0.0
         self._update_outputs(0.0)
@@ -217,6 +228,7 @@ class CobotComponent:
 
     def advance(self, h):
         self.motion.step(h, self.steering_rates, self.s_dot)
+        self.step_index += 1
         self._update_outputs(self.s_dot)
 
     def _update_outputs(self, s_dot):
@@ -228,11 +240,12 @@ class CobotComponent:
         #: coupling speeds over the step just completed (coupling units/s)
         self.u = kin.coupling_speeds(motion.R, motion.T, s_dot, motion.phi)
         self.disagreement = motion.disagreement
+        _measured_outputs(self)
 
     def get_state(self):
         return {"R": self.motion.R.copy(), "phi": self.motion.phi.copy(), "T": self.motion.T.copy(),
                 "disagreement": self.motion.disagreement, "rates": self.steering_rates.copy(),
-                "s_dot": self.s_dot, "u": self.u.copy()}
+                "s_dot": self.s_dot, "u": self.u.copy(), "step_index": self.step_index}
 
     def set_state(self, state):
         self.motion.R = np.array(state["R"], dtype=float)
@@ -241,8 +254,33 @@ class CobotComponent:
         self.motion.disagreement = float(state["disagreement"])
         self.steering_rates = np.array(state["rates"], dtype=float)
         self.s_dot = float(state["s_dot"])
+        self.step_index = int(state.get("step_index", 0))
         self._update_outputs(0.0)
         self.u = np.array(state["u"], dtype=float)
+
+
+def _realised_start(kinematics, phi0, disturbance):
+    """The plant's initial realised steering angles phi(0) + delta (phi(0) itself
+    without a disturbance)."""
+    if disturbance is None:
+        return phi0
+    return disturbance.realised(as_finite_vector(phi0, "initial steering angles phi",
+                                                 kinematics.cvt_count))
+
+
+def _measured_outputs(plant):
+    """A plant component's reported phi and measured outputs: its motion runs on the
+    realised angles phi + delta, it reports phi, and R_measured, phi_measured carry the
+    noise of communication step ``plant.step_index``
+    (:class:`~cobotfmi.core.perturbation.PlantDisturbance`); without a disturbance they
+    are R and phi."""
+    disturbance = plant.disturbance
+    if disturbance is None:
+        plant.R_measured, plant.phi_measured = plant.R, plant.phi
+        return
+    plant.phi = disturbance.reported(plant.motion.phi)
+    plant.R_measured, plant.phi_measured = disturbance.measure(plant.R, plant.phi,
+                                                               plant.step_index)
 
 
 class OperatorComponent:
@@ -283,10 +321,12 @@ class ForceCobotComponent:
         Initial speed along T (length unit/s).
     substeps : int
         The least number of Runge-Kutta steps per communication step.
+    disturbance : PlantDisturbance, optional
+        Sideslip and sensor noise, as for :class:`CobotComponent`.
 
     Attributes
     ----------
-    R, phi, T, q, u, disagreement
+    R, phi, T, q, u, disagreement, R_measured, phi_measured
         As :class:`CobotComponent` (u: coupling speeds at speed v).
     v : float
         Speed along T (length unit/s).
@@ -296,9 +336,13 @@ class ForceCobotComponent:
         E = w^2/2, W, D (J); E - E(0) = W - D.
     """
 
-    def __init__(self, kinematics, R0, phi0, M, damping=0.0, v_start=0.0, substeps=1):
+    def __init__(self, kinematics, R0, phi0, M, damping=0.0, v_start=0.0, substeps=1,
+                 disturbance=None):
         self.kinematics = kinematics
-        self.motion = CobotMotion(kinematics, R0, phi0, substeps)
+        self.disturbance = disturbance
+        self.step_index = 0
+        self.motion = CobotMotion(kinematics, R0, _realised_start(kinematics, phi0, disturbance),
+                                  substeps)
         self.M = as_finite_vector(M, "task inertia M", kinematics.task_dimension)
         if not np.all(self.M > 0.0):
             raise CobotValueError(f"task inertia M must be > 0 (kg, kg m^2), got {self.M.tolist()}")
@@ -326,6 +370,7 @@ class ForceCobotComponent:
             self.M, self.damping, self.w, self.W, self.D, h, substeps)
         motion.T = estimate.T
         motion.disagreement = estimate.disagreement
+        self.step_index += 1
         self._update_outputs()
 
     def _update_outputs(self):
@@ -341,11 +386,13 @@ class ForceCobotComponent:
         self.q = kin.joint_coordinates(motion.R)
         self.u = kin.coupling_speeds(motion.R, motion.T, self.v, motion.phi)
         self.disagreement = motion.disagreement
+        _measured_outputs(self)
 
     def get_state(self):
         return {"R": self.motion.R.copy(), "phi": self.motion.phi.copy(), "T": self.motion.T.copy(),
                 "disagreement": self.motion.disagreement, "rates": self.steering_rates.copy(),
-                "force": self.force.copy(), "w": self.w, "W": self.W, "D": self.D}
+                "force": self.force.copy(), "w": self.w, "W": self.W, "D": self.D,
+                "step_index": self.step_index}
 
     def set_state(self, state):
         self.motion.R = np.array(state["R"], dtype=float)
@@ -355,6 +402,7 @@ class ForceCobotComponent:
         self.steering_rates = np.array(state["rates"], dtype=float)
         self.force = np.array(state["force"], dtype=float)
         self.w, self.W, self.D = float(state["w"]), float(state["W"]), float(state["D"])
+        self.step_index = int(state.get("step_index", 0))
         self._update_outputs()
 
 
