@@ -13,6 +13,8 @@ export-system        write the scenarios' system descriptions (TOML) into a dire
 export-ssp           write the scenarios as SSP 1.0 archives
 run-ssp FILE.ssp     run an SSP archive with libcosim or fmpy's SSP simulator
 analyze SCENARIO ... check the outer-loop design against simulations
+sweep SPEC.toml      run a study (grid and random axes over scenario settings) on a Dask
+                     cluster or serially, write Parquet/CSV results and REPORT.md
 """
 
 import argparse
@@ -303,6 +305,50 @@ def _add_analyze(sub):
     p.set_defaults(func=command_analyze)
 
 
+def command_sweep(args):
+    """``cobot-fmi sweep``: run or resume a study; failed cases are rows, not errors."""
+    from .study import load_spec, run_study
+    spec = load_spec(args.spec)
+    out = output_directory(args.out)
+    if args.workers is not None and args.workers < 1:
+        raise CobotValueError(f"--workers {args.workers}: expected at least 1")
+    outcome = run_study(spec, out, workers=args.workers, scheduler=args.scheduler, models=args.models,
+                        retry_failed=args.retry_failed, progress=not args.quiet, report=not args.no_report)
+    counts = {}
+    for verdict in outcome.table.column("verdict").to_pylist():
+        counts[verdict] = counts.get(verdict, 0) + 1
+    summary = ", ".join(f"{counts.get(v, 0)} {v}" for v in ("converged", "bounded", "diverged", "failed"))
+    print(f"{spec.name}: {outcome.total} cases ({outcome.ran} run now, {outcome.skipped} resumed from "
+          f"{out}) in {outcome.wall_time:.1f} s: {summary}; wrote {outcome.parquet}, {outcome.csv}"
+          + ("" if args.no_report else f" and {out / 'REPORT.md'}"))
+    return 0
+
+
+def _add_sweep(sub):
+    p = sub.add_parser(
+        "sweep", help="run a study: many co-simulations over scenario settings (Dask)",
+        description="Run the cases of a study (a TOML file: base scenarios, grid and random axes "
+                    "over their settings) on a local Dask cluster, an existing one (--scheduler) or "
+                    "serially (--workers 1); stream one row per case to DIR/cases/*.parquet, export "
+                    "DIR/results.parquet and DIR/results.csv, write DIR/REPORT.md. Rerunning the "
+                    "same command resumes: finished cases are not run again.")
+    p.add_argument("spec", metavar="SPEC.toml", help="the study (see studies/ and docs/sweeps.md)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    p.add_argument("--workers", type=int, default=None,
+                   help="worker processes of the local cluster (default: one per core); 1: serially "
+                        "in this process")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="send the cases to the Dask scheduler at ADDRESS (e.g. tcp://host:8786) "
+                        "instead of starting a local cluster")
+    p.add_argument("--models", default=None, metavar="DIR",
+                   help="FMU directory, built there before the cases are sent out if missing or "
+                        "stale (default: OUT/models; native FMUs in its native/)")
+    p.add_argument("--retry-failed", action="store_true", help="run the failed cases again when resuming")
+    p.add_argument("--no-report", action="store_true", help="write the tables only, no REPORT.md")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=command_sweep)
+
+
 def build_parser():
     """The ``cobot-fmi`` argument parser with every sub-command."""
     parser = argparse.ArgumentParser(
@@ -323,6 +369,7 @@ def build_parser():
     _add_systems(sub)
     _add_ssp(sub)
     _add_analyze(sub)
+    _add_sweep(sub)
     return parser
 
 
