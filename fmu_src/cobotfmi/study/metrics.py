@@ -1,6 +1,7 @@
 """What one case of a study measured: one row of the results table.
 
-From a run's distance to the path d(s) (m, the controller's ``path_distance``) against
+From a run's distance to the path d(s) (m, from the plant's true configuration R: under
+sensor noise the controller's own ``path_distance`` is that of its measurement) against
 the travelled path length s (m) and its steering rates (rad/s), with the tolerance
 ``tol`` (m, 1 mm by default):
 
@@ -64,7 +65,7 @@ def case_metrics(s, distance, steering_rates, tolerance, time=None):
     s = np.asarray(s, dtype=float)
     d = np.asarray(distance, dtype=float)
     rates = np.asarray(steering_rates, dtype=float).reshape(len(d), -1)
-    for name, values in (("path_distance", d), ("path length s", s), ("steering_rate", rates)):
+    for name, values in (("distance to the path", d), ("path length s", s), ("steering_rate", rates)):
         bad = ~np.isfinite(values)
         if bad.any():
             row = int(np.nonzero(bad.reshape(len(d), -1).any(axis=1))[0][0])

@@ -132,17 +132,9 @@ def run_case(case, models):
         The row's columns (see :mod:`.storage`), without the setting columns.
     """
     started = time.perf_counter()
-    row = {"case_id": case["case_id"], "index": case["index"], "group": case["group"],
-           "scenario": case["scenario"], "sample": case["sample"], "engine": None, "backend": None,
-           "step_size": math.nan, "path_step": math.nan, "pole_1_real": math.nan, "pole_1_imag": math.nan,
-           "pole_2_real": math.nan, "pole_2_imag": math.nan, "verdict": "failed",
-           "initial_distance": math.nan, "final_distance": math.nan, "max_distance": math.nan,
-           "settle_length": math.nan, "path_length": math.nan, "max_steering_rate": math.nan,
-           "error": None}
+    row = _blank_row(case)
     try:
         run, _ = study_settings.split(case["settings"])
-        row.update(engine=run["engine"], backend=run["backend"] if run["engine"] == "fmi" else None,
-                   step_size=run["step_size"] if run["engine"] == "fmi" else math.nan)
         fault = run.get("fault")
         if fault is not None and not study_settings.faults_enabled():
             raise CobotValueError(f"the setting 'fault' needs {study_settings.FAULTS_VARIABLE}=1 (tests only)")
@@ -184,13 +176,28 @@ def _simulate(scenario, run, models):
             out = built.steering.evaluate(R, phi, float(s_dot), float(s_p), float(v), T)
             T = out.T
             rates.append(out.steering_rates)
-        return result["s"], result["path_distance"], np.array(rates), result.time
+        return result["s"], true_distance(built, result), np.array(rates), result.time
     from ..cosim import simulate_fmi
     if run["backend"] not in models:
         raise CobotValueError(f"no FMUs of backend {run['backend']!r} were prepared for this study")
-    h = run["step_size"]
-    result = simulate_fmi(scenario, models[run["backend"]], step_size=h, output_interval=h)
-    return result["s"], result["path_distance"], result.vector("steering_rate"), result.time
+    result = simulate_fmi(scenario, models[run["backend"]], step_size=run["step_size"])
+    return result["s"], true_distance(scenario.build(), result), result.vector("steering_rate"), result.time
+
+
+def true_distance(built, result):
+    """Distance (m) from the plant's R (the true configuration, not the controller's
+    measurement of it) to the path at every recorded point; as the reference
+    simulator's ``path_distance`` (a helix's closest point continued from the previous one)."""
+    path = built.path
+    continued = path.closed is False and type(path).__name__ == "Helix"
+    s_closest, distances = None, []
+    for R in result.vector("R"):
+        if not np.all(np.isfinite(R)):
+            distances.append(math.nan)
+            continue
+        s_closest, distance = path.closest(R, s_closest if continued else None)
+        distances.append(distance)
+    return np.array(distances)
 
 
 def _message(error):
@@ -198,19 +205,29 @@ def _message(error):
     return text if len(text) <= MAX_ERROR else text[:MAX_ERROR] + " ..."
 
 
-def _killed_row(case, error):
-    """The row of a case whose worker process died."""
+def _blank_row(case):
+    """A failed row of a case, with what its settings say about how it runs."""
     row = {"case_id": case["case_id"], "index": case["index"], "group": case["group"],
-           "scenario": case["scenario"], "sample": case["sample"], "verdict": "failed",
-           "wall_time": math.nan,
-           "error": f"the worker process running this case died (an FMU or the case took its process "
-                    f"down): {type(error).__name__}: {error}"[:MAX_ERROR]}
+           "scenario": case["scenario"], "sample": case["sample"], "engine": None, "backend": None,
+           "step_size": math.nan, "path_step": math.nan, "pole_1_real": math.nan, "pole_1_imag": math.nan,
+           "pole_2_real": math.nan, "pole_2_imag": math.nan, "verdict": "failed",
+           "initial_distance": math.nan, "final_distance": math.nan, "max_distance": math.nan,
+           "settle_length": math.nan, "path_length": math.nan, "max_steering_rate": math.nan,
+           "wall_time": math.nan, "error": None}
     try:
         run, _ = study_settings.split(case["settings"])
         row.update(engine=run["engine"], backend=run["backend"] if run["engine"] == "fmi" else None,
                    step_size=run["step_size"] if run["engine"] == "fmi" else math.nan)
     except CobotValueError:
         pass
+    return row
+
+
+def _killed_row(case, error):
+    """The row of a case whose worker process died."""
+    row = _blank_row(case)
+    row["error"] = (f"the worker process running this case died (an FMU or the case took its process "
+                    f"down): {type(error).__name__}: {error}")[:MAX_ERROR]
     return row
 
 

@@ -26,6 +26,17 @@ Derived settings (mapped onto scenario fields)
     initial direction of motion in the x-y plane: T(0) = (cos, sin) for a 2-D task
     space, every steering angle = heading otherwise (all wheels parallel).
 
+Model error
+    ``plant_offset.NAME`` (NAME an architecture parameter, in its unit): the plant's
+    value of the parameter is the controller's plus this offset, i.e.
+    ``plant_perturbation.parameters.NAME`` = nominal + offset (needs the scenario field
+    ``plant_perturbation``; e.g. ``plant_offset.rho = 0.1`` is a 10 % rho error of the
+    jib with rho = 1, ``plant_offset.l_11 = 0.02`` moves Scooter's first wheel 2 cm in
+    x). Applied after the field settings. The other perturbations are field settings:
+    ``plant_perturbation.sideslip`` (rad, every CVT; or ``[...]`` per CVT),
+    ``plant_perturbation.sensor_noise.R`` (standard deviation, task units),
+    ``plant_perturbation.sensor_noise.phi`` (rad), ``plant_perturbation.sensor_noise.seed``.
+
 Poles are given as two numbers (real poles) or two ``[real, imag]`` pairs or strings
 such as ``"-2+1j"``; a single number ``-a`` means the double pole (-a, -a).
 """
@@ -45,6 +56,8 @@ NOT_SETTINGS = ("name", "architecture", "description", "figures")
 RUN_SETTINGS = {"step_size": None, "backend": ("pythonfmu", "native"), "engine": ("fmi", "reference")}
 #: Settings mapped onto scenario fields.
 DERIVED_SETTINGS = ("damping", "natural_rate", "offset", "heading")
+#: The derived family of plant parameter offsets (model error).
+PLANT_OFFSET = "plant_offset"
 #: Environment variable that enables the fault-injection setting ``fault`` (tests only).
 FAULTS_VARIABLE = "COBOTFMI_SWEEP_FAULTS"
 #: Values of ``fault``: raise in the case, NaN in its result, or kill its process.
@@ -97,6 +110,8 @@ def scenario_fields(scenario):
 def known_names(scenario):
     """Every top-level setting name a study of ``scenario`` accepts (for messages)."""
     names = list(scenario_fields(scenario)) + list(RUN_SETTINGS) + list(DERIVED_SETTINGS)
+    if "plant_perturbation" in names:
+        names.append(PLANT_OFFSET + ".NAME")
     return names + (["fault"] if faults_enabled() else [])
 
 
@@ -113,6 +128,15 @@ def check_name(name, scenario):
             raise SettingError(f"setting {name!r}: {head!r} is a single value; it has no {name[len(head):]!r}")
         return
     fields = scenario_fields(scenario)
+    if head == PLANT_OFFSET:
+        if "plant_perturbation" not in fields:
+            raise SettingError(f"setting {name!r}: a scenario has no field 'plant_perturbation' (plant "
+                               f"perturbations are not available in this version)")
+        names = list(scenario.architecture.kinematics(scenario.parameters).parameter_names)
+        if len(path) != 1 or path[0] not in names:
+            raise SettingError(f"unknown setting {name!r}: expected plant_offset.NAME with NAME a parameter "
+                               f"of {scenario.architecture.name}: {', '.join(names) or 'it has none'}")
+        return
     if head not in fields:
         raise SettingError(f"unknown setting {name!r}: a scenario has no field {head!r}; expected one of "
                            f"{', '.join(known_names(scenario))}")
@@ -202,8 +226,12 @@ def apply(scenario, settings):
         offset = _number(settings["offset"], "offset")
         scenario = near_path_scenario(scenario, offset=offset, speed=_constant_speed(scenario))
         scenario = dataclasses.replace(scenario, name=scenario.name.removesuffix("-near-path"))
+    offsets = {}
     for name, value in settings.items():
         if name in DERIVED_SETTINGS:
+            continue
+        if name.startswith(PLANT_OFFSET + "."):
+            offsets[parse_name(name)[1][0]] = _number(value, name)
             continue
         head, path = parse_name(name)
         if head == "poles" and not path:
@@ -211,6 +239,14 @@ def apply(scenario, settings):
         old = getattr(scenario, head)
         scenario = dataclasses.replace(scenario, **{head: _with(old, path, value, name,
                                                                 scenario_fields(scenario)[head])})
+    if offsets:
+        kinematics = scenario.architecture.kinematics(scenario.parameters)
+        nominal = dict(zip(kinematics.parameter_names, kinematics.parameters))
+        perturbation = dict(scenario.plant_perturbation or {})
+        parameters = dict(perturbation.get("parameters") or {})
+        parameters.update({key: float(nominal[key]) + offset for key, offset in offsets.items()})
+        perturbation["parameters"] = parameters
+        scenario = dataclasses.replace(scenario, plant_perturbation=perturbation)
     if "damping" in settings:
         from ..design import poles_from_damping
         poles = poles_from_damping(_number(settings["damping"], "damping"),

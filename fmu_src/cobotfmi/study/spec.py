@@ -251,10 +251,20 @@ def _group(entry, index, common, where, base_dir):
     if group_names:
         raise SpecError(f"{here}: setting {group_names[0]!r} is given twice (set, grid or random); give "
                         f"each setting once")
-    for section, names in (("[study.set] / [group.set]", fixed), ("grid", grid), ("random", random)):
+    for setting in fixed:
+        try:
+            study_settings.check_name(setting, base)
+        except CobotValueError as error:
+            raise SpecError(f"{here}: [study.set] / [group.set]: {error}") from None
+    try:  # the axes are checked against the base scenario with the fixed settings applied
+        from .cases import case_scenario
+        fixed_base = case_scenario(base, {k: v for k, v in fixed.items() if k not in ("damping", "natural_rate")})
+    except (CobotValueError, ValueError, TypeError, KeyError) as error:
+        raise SpecError(f"{here}: [group.set]: {error}") from None
+    for section, names in (("grid", grid), ("random", random)):
         for setting in names:
             try:
-                study_settings.check_name(setting, base)
+                study_settings.check_name(setting, fixed_base)
             except CobotValueError as error:
                 raise SpecError(f"{here}: {section}: {error}") from None
     try:

@@ -1,0 +1,246 @@
+"""DIR/REPORT.md of a study, with its figures in DIR/figures/.
+
+* Verdicts per group.
+* The measured stability boundary in the (pole, Delta s) plane, for every group whose
+  cases ran at several path steps Delta s = s_dot h: each case a marker by verdict at
+  (max |p|, Delta s), and, per pole set, the sampled-data prediction of ``cobot-fmi
+  analyze`` (:func:`cobotfmi.design.predict_sampled_data`: the largest Delta s at which
+  the zero-order-hold outer loop, and the agreement loop of a redundant cobot, is
+  stable) drawn over them; a table sets each prediction against the largest Delta s
+  that converged and the smallest that diverged or failed.
+* Final distance and settling length against each model-error axis (every numeric
+  axis other than the step and the poles), and the largest |value| up to which every
+  case converged.
+* The worst cases.
+
+Every number is computed from the results table the report is written with.
+"""
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+VERDICT_STYLE = {"converged": ("o", "tab:green"), "bounded": ("s", "tab:orange"),
+                 "diverged": ("x", "tab:red"), "failed": ("+", "black")}
+#: Axes that belong to the stability-boundary figure, not the model-error figures.
+STEP_AXES = ("step_size", "poles", "damping", "natural_rate", "operator.speed")
+WORST_CASES = 12
+
+
+def _columns(table):
+    return {name: table.column(name).to_pylist() for name in table.column_names}
+
+
+def _rows(table):
+    return table.to_pylist()
+
+
+def _g(value):
+    if value is None:
+        return "—"
+    if isinstance(value, float):
+        if math.isnan(value):
+            return "nan"
+        if math.isinf(value):
+            return "inf" if value > 0 else "-inf"
+        return f"{value:.3g}"
+    return str(value)
+
+
+def write_report(spec, table, out):
+    """Write ``out/REPORT.md`` and ``out/figures/*.png``; return the report's path."""
+    import matplotlib
+    matplotlib.use("Agg")
+    out = Path(out)
+    figures = out / "figures"
+    figures.mkdir(parents=True, exist_ok=True)
+    rows = _rows(table)
+    lines = [f"# Study `{spec.name}`", ""]
+    if spec.description:
+        lines += [spec.description, ""]
+    lines += [f"{len(rows)} cases; a case *converged* when its distance to the path stays within "
+              f"{spec.tolerance * 1e3:g} mm over the last quarter of its path length, *diverged* when it "
+              f"ends farther from the path than it started (and than 10 x that), *bounded* otherwise, "
+              f"*failed* when it raised, produced NaN or lost its worker process. Distances in m, path "
+              f"lengths in m, steering rates in rad/s.", ""]
+    lines += _verdict_table(spec, rows)
+    for group in spec.groups:
+        group_rows = [r for r in rows if r["group"] == group.name]
+        if not group_rows:
+            continue
+        steps = {r["path_step"] for r in group_rows if r["path_step"] is not None and math.isfinite(r["path_step"])}
+        if len(steps) >= 2:
+            lines += _stability_section(group, group_rows, figures)
+        for axis in list(group.grid) + list(group.random):
+            if axis in STEP_AXES:
+                continue
+            values = [_number(json.loads(r["settings"]).get(axis)) for r in group_rows]
+            if sum(v is not None for v in values) >= 2 and len({v for v in values if v is not None}) >= 2:
+                lines += _axis_section(group, axis, group_rows, values, figures, spec.tolerance)
+    lines += _worst_cases(spec, rows)
+    path = out / "REPORT.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def _number(value):
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return None
+    return float(value)
+
+
+def _verdict_table(spec, rows):
+    lines = ["## Verdicts", "", "| group | scenario | cases | converged | bounded | diverged | failed | "
+             "median wall time per case (s) |", "|---|---|---|---|---|---|---|---|"]
+    for group in spec.groups:
+        group_rows = [r for r in rows if r["group"] == group.name]
+        counts = {v: sum(1 for r in group_rows if r["verdict"] == v) for v in VERDICT_STYLE}
+        walls = [r["wall_time"] for r in group_rows if r["wall_time"] is not None and math.isfinite(r["wall_time"])]
+        lines.append(f"| {group.name} | {group.scenario} | {len(group_rows)} | " +
+                     " | ".join(str(counts[v]) for v in VERDICT_STYLE) +
+                     f" | {_g(float(np.median(walls))) if walls else '—'} |")
+    return lines + [""]
+
+
+def _pole_set(row):
+    return (row["pole_1_real"], row["pole_1_imag"], row["pole_2_real"], row["pole_2_imag"])
+
+
+def _prediction(group, pole_set):
+    """(outer-loop limit, governing limit, governing loop) of the sampled-data prediction (m)."""
+    from ..design import design_outer_loop, predict_sampled_data
+    from .cases import case_scenario, resolve_scenario
+    base = case_scenario(resolve_scenario(group.scenario), dict(group.fixed))
+    built = base.build()
+    poles = [complex(pole_set[0], pole_set[1]), complex(pole_set[2], pole_set[3])]
+    poles = [p.real if p.imag == 0 else p for p in poles]
+    design = design_outer_loop(poles=poles, n=built.kinematics.task_dimension)
+    agreement = base.agreement_gain if built.kinematics.redundant else 0.0
+    prediction = predict_sampled_data(design, agreement)
+    return prediction.stability_limit, prediction.governing_limit, prediction.governing_loop
+
+
+def _stability_section(group, rows, figures):
+    import matplotlib.pyplot as plt
+    sets = sorted({_pole_set(r) for r in rows if r["pole_1_real"] is not None and math.isfinite(r["pole_1_real"])},
+                  key=lambda p: max(abs(complex(p[0], p[1])), abs(complex(p[2], p[3]))))
+    figure, axis = plt.subplots(figsize=(7, 5))
+    for verdict, (marker, colour) in VERDICT_STYLE.items():
+        chosen = [r for r in rows if r["verdict"] == verdict and r["path_step"] is not None
+                  and math.isfinite(r["path_step"]) and r["pole_1_real"] is not None and math.isfinite(r["pole_1_real"])]
+        if chosen:
+            x = [max(abs(complex(r["pole_1_real"], r["pole_1_imag"])), abs(complex(r["pole_2_real"], r["pole_2_imag"])))
+                 for r in chosen]
+            axis.scatter(x, [r["path_step"] for r in chosen], marker=marker, color=colour, label=verdict,
+                         zorder=3)
+    table = ["| poles (1/m) | predicted limit of Delta s (m) | governing loop | largest Delta s converged (m) | "
+             "smallest Delta s diverged or failed (m) | agrees |", "|---|---|---|---|---|---|"]
+    xs, predicted, outer = [], [], []
+    for pole_set in sets:
+        outer_limit, limit, loop = _prediction(group, pole_set)
+        magnitude = max(abs(complex(pole_set[0], pole_set[1])), abs(complex(pole_set[2], pole_set[3])))
+        xs.append(magnitude)
+        predicted.append(limit)
+        outer.append(outer_limit)
+        mine = [r for r in rows if _pole_set(r) == pole_set]
+        stable = [r["path_step"] for r in mine if r["verdict"] == "converged"]
+        unstable = [r["path_step"] for r in mine if r["verdict"] in ("diverged", "failed")]
+        largest = max(stable) if stable else None
+        smallest = min(unstable) if unstable else None
+        agrees = ((largest is None or largest < limit) and (smallest is None or smallest > limit))
+        table.append(f"| {_poles_text(pole_set)} | {_g(limit)} | {loop} | {_g(largest)} | {_g(smallest)} | "
+                     f"{'yes' if agrees else 'no'} |")
+    axis.plot(xs, predicted, "k--", label="predicted limit (sampled data, governing loop)", zorder=2)
+    if any(abs(a - b) > 1e-12 * max(a, 1e-300) for a, b in zip(outer, predicted)):
+        axis.plot(xs, outer, ":", color="grey", label="predicted limit of the outer loop alone", zorder=2)
+    axis.set_xscale("log")
+    axis.set_yscale("log")
+    axis.set_xlabel("largest pole magnitude |p| (1/m)")
+    axis.set_ylabel("path step Delta s = s_dot h (m)")
+    axis.set_title(f"{group.name}: measured stability against the prediction")
+    axis.grid(True, which="both", alpha=0.3)
+    axis.legend(fontsize=8)
+    name = f"{group.name}-stability.png"
+    figure.tight_layout()
+    figure.savefig(figures / name, dpi=110)
+    plt.close(figure)
+    return [f"## {group.name}: stability boundary in the (pole, Delta s) plane", "",
+            f"![stability boundary](figures/{name})", "",
+            "A prediction *agrees* when every case that converged ran below it and every case that diverged "
+            "or failed ran above it (bounded cases, slow near the limit, decide neither way).", ""] + table + [""]
+
+
+def _poles_text(pole_set):
+    poles = [complex(pole_set[0], pole_set[1]), complex(pole_set[2], pole_set[3])]
+    return ", ".join(f"{p.real:.3g}" if p.imag == 0 else f"{p.real:.3g}{p.imag:+.3g}j" for p in poles)
+
+
+def _axis_section(group, axis, rows, values, figures, tolerance):
+    import matplotlib.pyplot as plt
+    figure, (top, bottom) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    for verdict, (marker, colour) in VERDICT_STYLE.items():
+        chosen = [(v, r) for v, r in zip(values, rows) if v is not None and r["verdict"] == verdict]
+        if not chosen:
+            continue
+        x = [v for v, _ in chosen]
+        final = [r["final_distance"] if r["final_distance"] is not None else math.nan for _, r in chosen]
+        settle = [r["settle_length"] if r["settle_length"] is not None else math.nan for _, r in chosen]
+        top.scatter(x, np.maximum(final, 1e-16), marker=marker, color=colour, label=verdict, s=14)
+        bottom.scatter(x, settle, marker=marker, color=colour, s=14)
+    top.axhline(tolerance, color="grey", lw=0.8, label="tolerance")
+    top.set_yscale("log")
+    top.set_ylabel("final distance to the path (m)")
+    bottom.set_ylabel("path length to settle within tolerance (m)")
+    bottom.set_xlabel(f"{axis} (setting units)")
+    top.set_title(f"{group.name}: against {axis}")
+    top.legend(fontsize=8)
+    for a in (top, bottom):
+        a.grid(True, alpha=0.3)
+    name = f"{group.name}-{axis.replace('.', '_').replace('[', '_').replace(']', '')}.png"
+    figure.tight_layout()
+    figure.savefig(figures / name, dpi=110)
+    plt.close(figure)
+    tolerated, first_bad, count = tolerated_magnitude(values, [r["verdict"] for r in rows])
+    others = [a for a in list(group.grid) + list(group.random) if a != axis]
+    note = (f" (the other axes, {', '.join(others)}, vary at the same time)" if others else "")
+    if first_bad is None:
+        answer = f"every case converged, up to |{axis}| = {_g(tolerated)}"
+    else:
+        answer = (f"every case with |{axis}| <= {_g(tolerated)} converged ({count} cases); the smallest "
+                  f"|{axis}| that did not: {_g(first_bad)}")
+    return [f"## {group.name}: {axis}", "", f"![{axis}](figures/{name})", "", f"Tolerated: {answer}{note}.", ""]
+
+
+def tolerated_magnitude(values, verdicts):
+    """(largest |v| up to which every case converged, smallest |v| that did not or None,
+    cases up to the first)."""
+    pairs = sorted((abs(v), verdict) for v, verdict in zip(values, verdicts) if v is not None)
+    tolerated, count = 0.0, 0
+    for magnitude, verdict in pairs:
+        if verdict != "converged":
+            return tolerated, magnitude, count
+        tolerated, count = magnitude, count + 1
+    return tolerated, None, count
+
+
+def _worst_cases(spec, rows):
+    rank = {"failed": 0, "diverged": 1, "bounded": 2, "converged": 3}
+    ordered = sorted(rows, key=lambda r: (rank.get(r["verdict"], 0),
+                                          -(r["final_distance"] if r["final_distance"] is not None
+                                            and math.isfinite(r["final_distance"]) else math.inf)))
+    axes = spec.axis_names()
+    lines = [f"## Worst cases (of {len(rows)})", "",
+             "| case | group | verdict | final distance (m) | largest distance (m) | settle length (m) | "
+             "largest steering rate (rad/s) | axis values | error |", "|---|---|---|---|---|---|---|---|---|"]
+    for r in ordered[:WORST_CASES]:
+        settings = json.loads(r["settings"])
+        shown = ", ".join(f"{a} = {_g(settings[a]) if isinstance(settings[a], float) else settings[a]}"
+                          for a in axes if a in settings)
+        error = (r["error"] or "").split("\n")[0]
+        error = error[:160] + (" ..." if len(error) > 160 else "")
+        lines.append(f"| `{r['case_id']}` | {r['group']} | {r['verdict']} | {_g(r['final_distance'])} | "
+                     f"{_g(r['max_distance'])} | {_g(r['settle_length'])} | {_g(r['max_steering_rate'])} | "
+                     f"{shown} | {error.replace('|', '/')} |")
+    return lines + [""]
