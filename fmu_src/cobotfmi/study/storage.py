@@ -15,6 +15,7 @@ them (failed cases too, unless asked to retry them). What a message says was kep
 counted from the files (:meth:`CaseStore.count_on_disk`), not from memory.
 """
 
+import csv as csv_module
 import fcntl
 import json
 import math
@@ -23,7 +24,6 @@ import time
 from pathlib import Path
 
 import pyarrow as pa
-import pyarrow.csv as pa_csv
 import pyarrow.parquet as pq
 
 from ..core.errors import CobotValueError
@@ -206,11 +206,22 @@ class CaseStore:
         table = table.take(pa.array(keep, type=pa.int64()))
         parquet = self.directory / "results.parquet"
         csv = self.directory / "results.csv"
-        for path, writer in ((parquet, pq.write_table), (csv, pa_csv.write_csv)):
+        for path, writer in ((parquet, pq.write_table), (csv, write_csv)):
             temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp")
             writer(table, temporary)
             os.replace(temporary, path)
         return parquet, csv, table
+
+
+def write_csv(table, path):
+    """A table as CSV: a header row of column names, numbers in their shortest exact form
+    (``repr``), an empty field for a missing value."""
+    with open(path, "w", newline="") as handle:
+        writer = csv_module.writer(handle)
+        writer.writerow(table.column_names)
+        columns = [table.column(name).to_pylist() for name in table.column_names]
+        for row in zip(*columns):
+            writer.writerow(["" if v is None else repr(v) if isinstance(v, float) else v for v in row])
 
 
 def read_results(directory):

@@ -1,0 +1,278 @@
+"""Studies (``cobot-fmi sweep``), serial in-process: specs refused before anything runs,
+deterministic cases, metrics, settings applied to scenarios, resume, failed cases, the
+report and the command line. The cluster runs are in test_sweep_cluster.py."""
+
+import math
+import textwrap
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from cobotfmi import cli
+from cobotfmi.study import SpecError, expand, load_spec, parse_spec, run_study
+from cobotfmi.study import settings as study_settings
+from cobotfmi.study.cases import case_scenario, resolve_scenario
+from cobotfmi.study.metrics import case_metrics, verdict
+from cobotfmi.study.storage import CaseStore, schema
+
+#: A tiny grid: the jib 1 cm off its line at 1 m/s, 2 s at large steps (20-40 steps per case).
+TINY = """
+[study]
+name = "tiny"
+seed = 7
+[study.set]
+offset = 0.01
+duration = 2.0
+[[group]]
+scenario = "jib-line"
+[group.grid]
+step_size = [0.05, 0.1]
+"operator.speed" = [0.5, 1.0]
+"""
+
+
+def write(tmp_path, text, name="study.toml"):
+    path = tmp_path / name
+    path.write_text(textwrap.dedent(text))
+    return path
+
+
+def columns_without_wall_time(table):
+    return {name: table.column(name).to_pylist() for name in table.column_names if name != "wall_time"}
+
+
+# -- specs refused, naming the entry -------------------------------------------------------
+
+BAD_SPECS = {
+    "unknown setting": ('[[group]]\nscenario = "jib-line"\n[group.grid]\n"operator.sped" = [1.0]\n',
+                        r"grid axis 'operator.sped'"),
+    "unknown field": ('[[group]]\nscenario = "jib-line"\n[group.grid]\npolse = [-1.0]\n',
+                      r"unknown setting 'polse'.*expected one of"),
+    "empty axis": ('[[group]]\nscenario = "jib-line"\n[group.grid]\nstep_size = []\n',
+                   r"grid axis 'step_size' is empty"),
+    "axis not a list": ('[[group]]\nscenario = "jib-line"\n[group.grid]\nstep_size = 0.1\n',
+                        r"grid axis 'step_size' = 0.1: expected a list"),
+    "unknown distribution": ('[[group]]\nscenario = "jib-line"\nsamples = 2\n[group.random]\n'
+                             '"heading" = { distribution = "gauss", mean = 1, std = 1 }\n',
+                             r"random axis 'heading'.*distribution = 'gauss'"),
+    "low above high": ('[[group]]\nscenario = "jib-line"\nsamples = 2\n[group.random]\n'
+                       '"heading" = { distribution = "uniform", low = 2, high = 1 }\n',
+                       r"random axis 'heading' \(uniform\): low = 2.0 must be below high"),
+    "negative std": ('[[group]]\nscenario = "jib-line"\nsamples = 2\n[group.random]\n'
+                     '"heading" = { distribution = "normal", mean = 1, std = -1 }\n',
+                     r"random axis 'heading' \(normal\): std = -1.0 must be > 0"),
+    "loguniform at zero": ('[[group]]\nscenario = "jib-line"\nsamples = 2\n[group.random]\n'
+                           '"duration" = { distribution = "loguniform", low = 0, high = 1 }\n',
+                           r"random axis 'duration' \(loguniform\): low = 0.0 must be > 0"),
+    "extra distribution key": ('[[group]]\nscenario = "jib-line"\nsamples = 2\n[group.random]\n'
+                               '"heading" = { distribution = "uniform", low = 0, high = 1, mean = 3 }\n',
+                               r"random axis 'heading' \(uniform\): unknown entry 'mean'"),
+    "no samples": ('[[group]]\nscenario = "jib-line"\n[group.random]\n'
+                   '"heading" = { distribution = "uniform", low = 0, high = 1 }\n',
+                   r"samples = None: random axes need 'samples'"),
+    "unknown scenario": ('[[group]]\nscenario = "jib-lime"\n', r"scenario 'jib-lime'"),
+    "unknown study key": ('[study]\nseeed = 1\n[[group]]\nscenario = "jib-line"\n',
+                          r"\[study\]: unknown entry 'seeed'"),
+    "bad value": ('[[group]]\nscenario = "jib-line"\n[group.grid]\nbackend = ["native", "fortran"]\n',
+                  r"grid axis 'backend' = 'fortran': backend = 'fortran': expected one of"),
+    "damping alone": ('[[group]]\nscenario = "jib-line"\n[group.grid]\ndamping = [1.0]\n',
+                      r"'natural_rate' is missing"),
+    "index out of range": ('[[group]]\nscenario = "jib-line"\n[group.grid]\n"R0[2]" = [1.0]\n',
+                           r"setting 'R0\[2\]': R0 has 2 elements"),
+    "no group": ('[study]\nname = "x"\n', r"no \[\[group\]\]"),
+    "twice": ('[[group]]\nscenario = "jib-line"\nsamples = 1\n[group.grid]\nheading = [1.0]\n'
+              '[group.random]\nheading = { distribution = "uniform", low = 0, high = 1 }\n',
+              r"setting 'heading' is given twice"),
+}
+
+
+@pytest.mark.parametrize("text, message", BAD_SPECS.values(), ids=BAD_SPECS.keys())
+def test_bad_spec_is_refused_naming_the_entry(tmp_path, text, message):
+    path = write(tmp_path, text)
+    with pytest.raises(SpecError, match=message):
+        load_spec(path)
+
+
+def test_bad_spec_from_the_command_line_is_a_message_and_runs_nothing(tmp_path, capsys):
+    path = write(tmp_path, BAD_SPECS["empty axis"][0])
+    out = tmp_path / "out"
+    assert cli.main(["sweep", str(path), "--out", str(out), "--workers", "1", "--quiet"]) == 2
+    assert "grid axis 'step_size' is empty" in capsys.readouterr().err
+    assert not (out / "cases").exists()
+
+
+def test_fault_setting_needs_the_test_switch(tmp_path, monkeypatch):
+    monkeypatch.delenv(study_settings.FAULTS_VARIABLE, raising=False)
+    path = write(tmp_path, '[[group]]\nscenario = "jib-line"\n[group.grid]\nfault = ["raise"]\n')
+    with pytest.raises(SpecError, match="unknown setting 'fault'"):
+        load_spec(path)
+
+
+# -- cases --------------------------------------------------------------------------------
+
+RANDOM = TINY + """
+[[group]]
+name = "jib-random"
+scenario = "jib-line"
+samples = 3
+[group.grid]
+step_size = [0.1]
+[group.random]
+heading = { distribution = "normal", mean = 0.785, std = 0.05 }
+"parameters.rho" = { distribution = "loguniform", low = 0.5, high = 2.0 }
+"""
+
+
+def test_cases_are_the_grid_times_the_samples_with_stable_ids(tmp_path):
+    spec = load_spec(write(tmp_path, RANDOM))
+    cases = expand(spec)
+    assert [len([c for c in cases if c.group == g]) for g in ("jib-line", "jib-random")] == [4, 3]
+    assert len({c.case_id for c in cases}) == len(cases)
+    again = expand(load_spec(write(tmp_path, RANDOM, "again.toml")))
+    assert [(c.case_id, c.settings) for c in cases] == [(c.case_id, c.settings) for c in again]
+    rho = [c.settings["parameters.rho"] for c in cases if c.group == "jib-random"]
+    assert all(0.5 <= r <= 2.0 for r in rho) and len(set(rho)) == 3
+
+
+def test_more_samples_keep_the_earlier_cases(tmp_path):
+    few = expand(load_spec(write(tmp_path, RANDOM)))
+    more = expand(load_spec(write(tmp_path, RANDOM.replace("samples = 3", "samples = 5"), "more.toml")))
+    assert {c.case_id for c in few} <= {c.case_id for c in more}
+
+
+def test_another_seed_gives_other_draws(tmp_path):
+    one = expand(load_spec(write(tmp_path, RANDOM)))
+    other = expand(load_spec(write(tmp_path, RANDOM.replace("seed = 7", "seed = 8"), "other.toml")))
+    draw = [c.settings["heading"] for c in one if c.group == "jib-random"]
+    assert draw != [c.settings["heading"] for c in other if c.group == "jib-random"]
+
+
+# -- settings on scenarios ----------------------------------------------------------------
+
+def test_settings_reach_the_scenario():
+    base = resolve_scenario("jib-line")
+    scenario = case_scenario(base, {"operator": {"type": "constant", "speed": 1.0}, "operator.speed": 0.5,
+                                    "R0[0]": 1.4, "parameters.rho": 1.2, "step_size": 0.1})
+    assert scenario.operator == {"type": "constant", "speed": 0.5}
+    assert scenario.R0 == [1.4, 0.0] and scenario.parameters == {"rho": 1.2}
+    assert base.R0 == [1.5, 0.0] and base.parameters == {"rho": 1.0}  # the base is not changed
+
+
+def test_damping_and_natural_rate_give_the_poles_of_the_characteristic_polynomial():
+    scenario = case_scenario(resolve_scenario("jib-line"), {"damping": 0.6, "natural_rate": 5.0})
+    p1, p2 = (complex(p) for p in scenario.poles)
+    # lambda^2 + 2 zeta omega lambda + omega^2 = (lambda - p1)(lambda - p2)
+    assert abs(-(p1 + p2) - 2 * 0.6 * 5.0) < 1e-12 and abs(p1 * p2 - 25.0) < 1e-12
+
+
+def test_offset_starts_the_scenario_off_its_path_heading_along_it():
+    scenario = case_scenario(resolve_scenario("jib-line"), {"offset": 0.02, "operator.speed": 2.0})
+    built = scenario.build()
+    reference = built.path.point(built.s_p0)
+    assert abs(np.linalg.norm(built.R0 - reference.R) - 0.02) < 1e-12
+    assert np.allclose(built.T0, reference.T, atol=1e-12)
+    assert scenario.operator == {"type": "constant", "speed": 2.0}
+
+
+def test_heading_sets_the_initial_direction():
+    built = case_scenario(resolve_scenario("jib-line"), {"heading": 0.3}).build()
+    assert np.allclose(built.T0, [math.cos(0.3), math.sin(0.3)], atol=1e-12)
+
+
+def test_poles_are_read_in_every_documented_form():
+    assert study_settings.pole_pair(-2.0) == (-2.0, -2.0)
+    assert study_settings.pole_pair([-1, -3]) == (-1.0, -3.0)
+    assert study_settings.pole_pair([[-1, 1], [-1, -1]]) == (complex(-1, 1), complex(-1, -1))
+    assert study_settings.pole_pair(["-1+2j", "-1-2j"]) == (complex(-1, 2), complex(-1, -2))
+    with pytest.raises(study_settings.SettingError, match="expected two poles"):
+        study_settings.pole_pair([-1, -2, -3])
+
+
+# -- metrics ------------------------------------------------------------------------------
+
+def test_settle_length_and_verdicts_on_made_up_distances():
+    s = np.linspace(0.0, 8.0, 81)
+    decaying = 0.01 * np.exp(-s)
+    rates = np.zeros((81, 1))
+    rates[10, 0] = -0.7
+    m = case_metrics(s, decaying, rates, 1e-3)
+    first_within = s[np.argmax(decaying <= 1e-3)]
+    assert m["settle_length"] == first_within and m["verdict"] == "converged"
+    assert m["max_steering_rate"] == 0.7 and m["final_distance"] == decaying[-1]
+    assert verdict(s, 0.01 * np.exp(0.5 * s), 1e-3) == "diverged"
+    assert verdict(s, np.full(81, 0.005), 1e-3) == "bounded"
+    assert case_metrics(s, np.full(81, 0.005), rates, 1e-3)["settle_length"] == math.inf
+    assert case_metrics(s, np.full(81, 1e-4), rates, 1e-3)["settle_length"] == 0.0
+
+
+# -- running, resuming, failing -----------------------------------------------------------
+
+def test_serial_study_rows_streamed_exported_and_resumed(tmp_path, models):
+    spec = load_spec(write(tmp_path, TINY))
+    out = tmp_path / "out"
+    first = run_study(spec, out, workers=1, models=models, progress=False, report=False)
+    assert (first.ran, first.skipped, first.failed) == (4, 0, 0)
+    table = pq.read_table(out / "results.parquet")
+    assert table.num_rows == 4 and set(table.column("verdict").to_pylist()) <= {"converged", "bounded"}
+    assert table.column("path_step").to_pylist() == [0.025, 0.05, 0.05, 0.1]  # speed x h
+    assert (out / "results.csv").read_text().splitlines()[0].startswith("case_id,index,group")
+    parts = sorted((out / "cases").glob("part-*.parquet"))
+    assert parts and sum(pq.read_table(p).num_rows for p in parts) == 4
+    again = run_study(spec, out, workers=1, models=models, progress=False, report=False)
+    assert (again.ran, again.skipped) == (0, 4)
+    assert sorted((out / "cases").glob("part-*.parquet")) == parts  # nothing run, nothing written
+    assert columns_without_wall_time(again.table) == columns_without_wall_time(first.table)
+
+
+def test_resume_runs_only_the_new_cases(tmp_path, models):
+    out = tmp_path / "out"
+    run_study(load_spec(write(tmp_path, TINY)), out, workers=1, models=models, progress=False, report=False)
+    bigger = load_spec(write(tmp_path, TINY.replace("[0.05, 0.1]", "[0.05, 0.1, 0.2]"), "bigger.toml"))
+    outcome = run_study(bigger, out, workers=1, models=models, progress=False, report=False)
+    assert (outcome.ran, outcome.skipped) == (2, 4)
+    assert outcome.table.num_rows == 6
+
+
+FAULTY = TINY + """
+[[group]]
+name = "faulty"
+scenario = "jib-line"
+[group.grid]
+fault = ["raise", "nan"]
+"""
+
+
+def test_a_case_that_raises_and_one_with_nan_fail_while_the_others_complete(tmp_path, models, monkeypatch):
+    monkeypatch.setenv(study_settings.FAULTS_VARIABLE, "1")
+    spec = load_spec(write(tmp_path, FAULTY))
+    outcome = run_study(spec, tmp_path / "out", workers=1, models=models, progress=False, report=False)
+    rows = {r["settings"]: r for r in outcome.table.to_pylist()}
+    faulty = [r for r in rows.values() if r["group"] == "faulty"]
+    assert [r["verdict"] for r in faulty] == ["failed", "failed"]
+    assert "fault injected" in faulty[0]["error"]
+    assert "non-finite distance to the path" in faulty[1]["error"]
+    assert all(r["verdict"] != "failed" and r["error"] is None for r in rows.values() if r["group"] != "faulty")
+    assert outcome.failed == 2
+
+
+def test_a_second_run_on_the_same_directory_is_refused(tmp_path):
+    spec = load_spec(write(tmp_path, TINY))
+    with CaseStore(tmp_path / "out", schema(spec)):
+        with pytest.raises(Exception, match="being written by another sweep"):
+            with CaseStore(tmp_path / "out", schema(spec)):
+                pass
+
+
+def test_sweep_command_writes_tables_and_report(tmp_path, models, capsys):
+    spec = write(tmp_path, TINY.replace('"operator.speed" = [0.5, 1.0]', "natural_rate = [1.0, 2.0]\n"
+                                        "damping = [1.0]"))
+    out = tmp_path / "out"
+    status = cli.main(["sweep", str(spec), "--out", str(out), "--workers", "1", "--models", str(models),
+                       "--quiet"])
+    assert status == 0
+    printed = capsys.readouterr().out
+    assert "tiny: 4 cases (4 run now, 0 resumed" in printed
+    report = (out / "REPORT.md").read_text()
+    assert "stability boundary" in report and (out / "figures" / "jib-line-stability.png").is_file()
+    assert "| -1, -1 | 1 | outer loop |" in report  # the sampled-data limit of a double pole at -1: 1 m
