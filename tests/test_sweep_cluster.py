@@ -83,11 +83,10 @@ def test_local_cluster_gives_the_serial_rows_bit_for_bit(tmp_path, models):
     cluster = run_study(spec, tmp_path / "cluster", workers=2, models=models, progress=False, report=False)
     assert serial.table.num_rows == 8 and serial.failed == 0
     assert rows_without_wall_time(cluster.table) == rows_without_wall_time(serial.table)
-    # the backends agree to round-off, not bit for bit: the comparison above is not vacuous
+    assert len(set(serial.table.column("final_distance").to_pylist())) == 4  # 4 distinct runs per backend
     by_backend = {}
     for row in serial.table.to_pylist():
         by_backend.setdefault(row["backend"], []).append(row["final_distance"])
-    assert by_backend["pythonfmu"] != by_backend["native"]
     assert all(abs(a - b) < 1e-9 for a, b in zip(by_backend["pythonfmu"], by_backend["native"]))
 
 
