@@ -79,6 +79,16 @@ def write_report(spec, table, out):
             values = [_number(json.loads(r["settings"]).get(axis)) for r in group_rows]
             if sum(v is not None for v in values) >= 2 and len({v for v in values if v is not None}) >= 2:
                 lines += _axis_section(group, axis, group_rows, values, figures, spec.tolerance)
+        random_axes = [a for a in group.random if a not in STEP_AXES]
+        if len(random_axes) >= 2:  # several errors of one kind (wheels, CVTs): the largest of them
+            label = f"max |{', '.join(random_axes)}|"
+            values = []
+            for r in group_rows:
+                settings = json.loads(r["settings"])
+                numbers = [_number(settings.get(a)) for a in random_axes]
+                values.append(max(abs(v) for v in numbers) if all(v is not None for v in numbers) else None)
+            lines += _axis_section(group, label, group_rows, values, figures, spec.tolerance,
+                                   file_label="largest-random-axis")
     lines += _worst_cases(spec, rows)
     path = out / "REPORT.md"
     path.write_text("\n".join(lines) + "\n")
@@ -108,18 +118,47 @@ def _pole_set(row):
     return (row["pole_1_real"], row["pole_1_imag"], row["pole_2_real"], row["pole_2_imag"])
 
 
+def sampled_radius(k_p, k_d, path_step):
+    """Spectral radius (1) of one axis of the zero-order-hold outer loop, Phi - Gamma K
+    with Phi, Gamma of :func:`cobotfmi.design.zoh_transition` (the closed form of
+    ``control.c2d(..., 'zoh')``) and K = [k_p, k_d]."""
+    from ..design import zoh_transition
+    Phi, Gamma = zoh_transition(path_step)
+    return float(np.max(np.abs(np.linalg.eigvals(Phi - Gamma @ np.array([[k_p, k_d]])))))
+
+
+def outer_loop_limit(k_p, k_d):
+    """The largest Delta s (m) below which the sampled outer loop is stable: the first
+    crossing of :func:`sampled_radius` through 1, scanned up from 1e-6 / max |p| and refined
+    with brentq (what :func:`cobotfmi.design.predict_sampled_data` finds with python-control,
+    at a cost of seconds per pole pair)."""
+    from scipy.optimize import brentq
+    scale = 1.0 / max(abs(p) for p in np.roots([1.0, k_d, k_p]))
+    grid = np.geomspace(1e-6, 1e3, 541) * scale
+    previous = grid[0]
+    for x in grid[1:]:
+        if sampled_radius(k_p, k_d, x) >= 1.0:
+            return float(brentq(lambda d: sampled_radius(k_p, k_d, d) - 1.0, previous, x, xtol=1e-14 * x,
+                                rtol=1e-12))
+        previous = x
+    return math.inf
+
+
 def _prediction(group, pole_set):
-    """(outer-loop limit, governing limit, governing loop) of the sampled-data prediction (m)."""
-    from ..design import design_outer_loop, predict_sampled_data
+    """(outer-loop limit, governing limit, governing loop) of the sampled-data prediction (m):
+    the outer loop's limit and, for a redundant cobot, the agreement loop's 2 / g
+    (:class:`cobotfmi.design.SampledDataPrediction`)."""
+    from ..core.controller import gains_from_poles
     from .cases import case_scenario, resolve_scenario
     base = case_scenario(resolve_scenario(group.scenario), dict(group.fixed))
     built = base.build()
     poles = [complex(pole_set[0], pole_set[1]), complex(pole_set[2], pole_set[3])]
-    poles = [p.real if p.imag == 0 else p for p in poles]
-    design = design_outer_loop(poles=poles, n=built.kinematics.task_dimension)
-    agreement = base.agreement_gain if built.kinematics.redundant else 0.0
-    prediction = predict_sampled_data(design, agreement)
-    return prediction.stability_limit, prediction.governing_limit, prediction.governing_loop
+    k_p, k_d = gains_from_poles([p.real if p.imag == 0 else p for p in poles])
+    outer = outer_loop_limit(k_p, k_d)
+    agreement = 2.0 / base.agreement_gain if built.kinematics.redundant and base.agreement_gain > 0 else math.inf
+    if agreement < outer:
+        return outer, agreement, "agreement loop"
+    return outer, outer, "outer loop"
 
 
 def _stability_section(group, rows, figures):
@@ -149,7 +188,8 @@ def _stability_section(group, rows, figures):
         unstable = [r["path_step"] for r in mine if r["verdict"] in ("diverged", "failed")]
         largest = max(stable) if stable else None
         smallest = min(unstable) if unstable else None
-        agrees = ((largest is None or largest < limit) and (smallest is None or smallest > limit))
+        # at the limit itself the sampled loop is marginal (a pole on |z| = 1): not a disagreement
+        agrees = ((largest is None or largest <= limit * (1 + 1e-9)) and (smallest is None or smallest > limit))
         table.append(f"| {_poles_text(pole_set)} | {_g(limit)} | {loop} | {_g(largest)} | {_g(smallest)} | "
                      f"{'yes' if agrees else 'no'} |")
     axis.plot(xs, predicted, "k--", label="predicted limit (sampled data, governing loop)", zorder=2)
@@ -168,8 +208,9 @@ def _stability_section(group, rows, figures):
     plt.close(figure)
     return [f"## {group.name}: stability boundary in the (pole, Delta s) plane", "",
             f"![stability boundary](figures/{name})", "",
-            "A prediction *agrees* when every case that converged ran below it and every case that diverged "
-            "or failed ran above it (bounded cases, slow near the limit, decide neither way).", ""] + table + [""]
+            "A prediction *agrees* when every case that converged ran below it (or at it: a pole on the unit "
+            "circle, marginal) and every case that diverged or failed ran above it (bounded cases, slow near "
+            "the limit, decide neither way).", ""] + table + [""]
 
 
 def _poles_text(pole_set):
@@ -177,7 +218,7 @@ def _poles_text(pole_set):
     return ", ".join(f"{p.real:.3g}" if p.imag == 0 else f"{p.real:.3g}{p.imag:+.3g}j" for p in poles)
 
 
-def _axis_section(group, axis, rows, values, figures, tolerance):
+def _axis_section(group, axis, rows, values, figures, tolerance, file_label=None):
     import matplotlib.pyplot as plt
     figure, (top, bottom) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
     for verdict, (marker, colour) in VERDICT_STYLE.items():
@@ -198,12 +239,13 @@ def _axis_section(group, axis, rows, values, figures, tolerance):
     top.legend(fontsize=8)
     for a in (top, bottom):
         a.grid(True, alpha=0.3)
-    name = f"{group.name}-{axis.replace('.', '_').replace('[', '_').replace(']', '')}.png"
+    label = file_label or axis.replace('.', '_').replace('[', '_').replace(']', '')
+    name = f"{group.name}-{label}.png"
     figure.tight_layout()
     figure.savefig(figures / name, dpi=110)
     plt.close(figure)
     tolerated, first_bad, count = tolerated_magnitude(values, [r["verdict"] for r in rows])
-    others = [a for a in list(group.grid) + list(group.random) if a != axis]
+    others = [a for a in list(group.grid) + list(group.random) if a != axis and file_label is None]
     note = (f" (the other axes, {', '.join(others)}, vary at the same time)" if others else "")
     if first_bad is None:
         answer = f"every case converged, up to |{axis}| = {_g(tolerated)}"
