@@ -276,3 +276,34 @@ def test_sweep_command_writes_tables_and_report(tmp_path, models, capsys):
     report = (out / "REPORT.md").read_text()
     assert "stability boundary" in report and (out / "figures" / "jib-line-stability.png").is_file()
     assert "| -1, -1 | 1 | outer loop |" in report  # the sampled-data limit of a double pole at -1: 1 m
+
+
+# -- the report's prediction and the model-error settings ---------------------------------
+
+@pytest.mark.parametrize("poles", [(-1.0, -1.0), (-0.5, -3.0), (complex(-1, 1), complex(-1, -1))],
+                         ids=["double", "real", "complex"])
+def test_report_limit_is_where_python_controls_sampled_loop_reaches_the_unit_circle(poles):
+    from cobotfmi.core.controller import gains_from_poles
+    from cobotfmi.design import design_outer_loop, spectral_radius
+    from cobotfmi.study.report import outer_loop_limit
+    limit = outer_loop_limit(*gains_from_poles(list(poles)))
+    design = design_outer_loop(poles=list(poles), n=1)  # control.c2d, not the closed form
+    assert spectral_radius(design, limit * (1 - 1e-6)) < 1.0 < spectral_radius(design, limit * (1 + 1e-6))
+
+
+def test_double_pole_limit_is_one_over_the_pole():
+    from cobotfmi.study.report import outer_loop_limit
+    # a double pole at -2 (k_p = 4, k_d = 4): the held loop reaches z = -1 at Delta s = 1/2 m
+    assert abs(outer_loop_limit(4.0, 4.0) - 0.5) < 1e-12
+
+
+@pytest.mark.skipif("plant_perturbation" not in {f.name for f in __import__("dataclasses").fields(
+    __import__("cobotfmi.scenario", fromlist=["Scenario"]).Scenario)}, reason="no plant perturbations")
+def test_plant_offset_changes_the_plant_only():
+    base = resolve_scenario("scooter-helix")
+    scenario = case_scenario(base, {"plant_offset.l_11": 0.02, "plant_perturbation.sideslip": 0.01})
+    assert scenario.parameters == base.parameters  # the controller keeps its nominal model
+    nominal = dict(zip(*(lambda k: (k.parameter_names, k.parameters))(base.architecture.kinematics({}))))
+    assert scenario.plant_perturbation == {"sideslip": 0.01, "parameters": {"l_11": nominal["l_11"] + 0.02}}
+    with pytest.raises(study_settings.SettingError, match="plant_offset.NAME with NAME a parameter of Scooter"):
+        study_settings.check_name("plant_offset.rho", base)

@@ -192,16 +192,19 @@ def _stability_section(group, rows, figures):
         agrees = ((largest is None or largest <= limit * (1 + 1e-9)) and (smallest is None or smallest > limit))
         table.append(f"| {_poles_text(pole_set)} | {_g(limit)} | {loop} | {_g(largest)} | {_g(smallest)} | "
                      f"{'yes' if agrees else 'no'} |")
-    axis.plot(xs, predicted, "k--", label="predicted limit (sampled data, governing loop)", zorder=2)
+    # one bar per pole set (pole sets of different shape can share max |p|)
+    axis.scatter(xs, predicted, marker="_", s=700, linewidths=2, color="black", zorder=4,
+                 label="predicted limit (sampled data, governing loop)")
     if any(abs(a - b) > 1e-12 * max(a, 1e-300) for a, b in zip(outer, predicted)):
-        axis.plot(xs, outer, ":", color="grey", label="predicted limit of the outer loop alone", zorder=2)
+        axis.scatter(xs, outer, marker="_", s=700, linewidths=1.5, color="grey", zorder=4,
+                     label="predicted limit of the outer loop alone")
     axis.set_xscale("log")
     axis.set_yscale("log")
     axis.set_xlabel("largest pole magnitude |p| (1/m)")
     axis.set_ylabel("path step Delta s = s_dot h (m)")
     axis.set_title(f"{group.name}: measured stability against the prediction")
     axis.grid(True, which="both", alpha=0.3)
-    axis.legend(fontsize=8)
+    axis.legend(fontsize=8, loc="lower left", framealpha=0.9)
     name = f"{group.name}-stability.png"
     figure.tight_layout()
     figure.savefig(figures / name, dpi=110)
