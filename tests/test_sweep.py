@@ -307,3 +307,27 @@ def test_plant_offset_changes_the_plant_only():
     assert scenario.plant_perturbation == {"sideslip": 0.01, "parameters": {"l_11": nominal["l_11"] + 0.02}}
     with pytest.raises(study_settings.SettingError, match="plant_offset.NAME with NAME a parameter of Scooter"):
         study_settings.check_name("plant_offset.rho", base)
+
+
+def test_an_interrupted_study_says_what_is_on_disk_and_resumes(tmp_path, models, monkeypatch, capsys):
+    from cobotfmi.study import runner
+    real = runner.run_case
+    calls = []
+
+    def interrupted_at_the_third(case, models_dirs):
+        calls.append(case["case_id"])
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return real(case, models_dirs)
+
+    monkeypatch.setattr(runner, "run_case", interrupted_at_the_third)
+    spec = load_spec(write(tmp_path, TINY))
+    out = tmp_path / "out"
+    with pytest.raises(KeyboardInterrupt):
+        run_study(spec, out, workers=1, models=models, progress=False, report=False)
+    message = capsys.readouterr().err
+    on_disk = sum(pq.read_table(p).num_rows for p in (out / "cases").glob("part-*.parquet"))
+    assert on_disk == 2 and "stopped; 2 of 4 cases (0 failed) are kept" in message
+    monkeypatch.setattr(runner, "run_case", real)
+    outcome = run_study(spec, out, workers=1, models=models, progress=False, report=False)
+    assert (outcome.ran, outcome.skipped) == (2, 2) and outcome.table.num_rows == 4
