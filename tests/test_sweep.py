@@ -121,6 +121,7 @@ step_size = [0.1]
 [group.random]
 heading = { distribution = "normal", mean = 0.785, std = 0.05 }
 "parameters.rho" = { distribution = "loguniform", low = 0.5, high = 2.0 }
+"R0[0]" = { distribution = "signed_loguniform", low = 1.4, high = 1.6 }
 """
 
 
@@ -133,6 +134,8 @@ def test_cases_are_the_grid_times_the_samples_with_stable_ids(tmp_path):
     assert [(c.case_id, c.settings) for c in cases] == [(c.case_id, c.settings) for c in again]
     rho = [c.settings["parameters.rho"] for c in cases if c.group == "jib-random"]
     assert all(0.5 <= r <= 2.0 for r in rho) and len(set(rho)) == 3
+    x = [c.settings["R0[0]"] for c in cases if c.group == "jib-random"]
+    assert all(1.4 <= abs(v) <= 1.6 for v in x)
 
 
 def test_more_samples_keep_the_earlier_cases(tmp_path):

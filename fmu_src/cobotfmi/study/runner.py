@@ -262,12 +262,20 @@ def dask_client(workers=None, scheduler=None, progress=None):
     if scheduler is not None:
         client = Client(scheduler, timeout="20s")
         try:
-            old = client.run_on_scheduler(_no_retries)
+            try:
+                old = client.run_on_scheduler(_no_retries)
+            except Exception as error:  # e.g. a scheduler that cannot import cobotfmi
+                old = None
+                if progress is not None:
+                    progress(f"could not set allowed-failures = 0 on the scheduler ({type(error).__name__}: "
+                             f"{error}); a case that kills its worker may be retried on other workers "
+                             f"before it is recorded as failed")
             try:
                 yield client
             finally:
-                with contextlib.suppress(Exception):
-                    client.run_on_scheduler(_no_retries, restore=old)
+                if old is not None:
+                    with contextlib.suppress(Exception):
+                        client.run_on_scheduler(_no_retries, restore=old)
         finally:
             client.close()
         return
@@ -366,7 +374,7 @@ def run_study(spec, out, workers=None, scheduler=None, models=None, retry_failed
                 rows = None
             with contextlib.ExitStack() as stack:
                 if rows is None:
-                    client = stack.enter_context(dask_client(workers, scheduler))
+                    client = stack.enter_context(dask_client(workers, scheduler, progress=bar.message))
                     link = _dashboard(client)
                     bar.message(f"{spec.name}: {len(todo)} cases on {len(client.scheduler_info()['workers'])} "
                                 f"Dask workers ({scheduler or 'local cluster'}); dashboard: {link}")

@@ -27,6 +27,7 @@ Schema (``studies/*.toml``)::
     "parameters.rho" = { distribution = "uniform", low = 0.9, high = 1.1 }
     "plant_perturbation.sensor_noise_R" = { distribution = "loguniform", low = 1e-5, high = 1e-2 }
     "heading" = { distribution = "normal", mean = 1.57, std = 0.1 }
+    "plant_perturbation.sideslip" = { distribution = "signed_loguniform", low = 1e-5, high = 0.035 }
 
 Setting names are those of :mod:`cobotfmi.study.settings`. A group's cases are the grid's
 points times ``samples`` random draws (one case per grid point without random axes).
@@ -50,7 +51,8 @@ from ..core.errors import CobotValueError
 from . import settings as study_settings
 
 #: Distributions of random axes and their parameters.
-DISTRIBUTIONS = {"uniform": ("low", "high"), "normal": ("mean", "std"), "loguniform": ("low", "high")}
+DISTRIBUTIONS = {"uniform": ("low", "high"), "normal": ("mean", "std"), "loguniform": ("low", "high"),
+                 "signed_loguniform": ("low", "high")}
 STUDY_KEYS = ("name", "description", "seed", "tolerance", "set")
 GROUP_KEYS = ("name", "scenario", "samples", "set", "grid", "random")
 #: Default tolerance of "converged" (m): the issue's 1 mm.
@@ -75,7 +77,10 @@ class Distribution:
             return float(rng.uniform(a, b))
         if self.kind == "normal":
             return float(rng.normal(a, b))
-        return float(math.exp(rng.uniform(math.log(a), math.log(b))))
+        magnitude = float(math.exp(rng.uniform(math.log(a), math.log(b))))
+        if self.kind == "signed_loguniform":
+            return magnitude if rng.uniform() < 0.5 else -magnitude
+        return magnitude
 
     def typical(self):
         """A value inside the distribution (for checking it before the study runs)."""
@@ -293,10 +298,10 @@ def _distribution(spec, where):
             raise SpecError(f"{where} ({kind}): {key} = {value!r}: expected a finite number")
         values.append(float(value))
     a, b = values
-    if kind in ("uniform", "loguniform") and not a < b:
+    if kind in ("uniform", "loguniform", "signed_loguniform") and not a < b:
         raise SpecError(f"{where} ({kind}): low = {a!r} must be below high = {b!r}")
-    if kind == "loguniform" and not a > 0:
-        raise SpecError(f"{where} (loguniform): low = {a!r} must be > 0")
+    if kind in ("loguniform", "signed_loguniform") and not a > 0:
+        raise SpecError(f"{where} ({kind}): low = {a!r} must be > 0")
     if kind == "normal" and not b > 0:
         raise SpecError(f"{where} (normal): std = {b!r} must be > 0")
     return Distribution(kind, (a, b))

@@ -6,8 +6,10 @@ Layout of the output directory ``DIR``::
                                        FLUSH_SECONDS or FLUSH_ROWS rows); each part is
                                        written beside its name and renamed into place,
                                        so a part on disk is always complete
-    DIR/results.parquet, results.csv   every case once (the newest row of a case wins),
-                                       in study order; rewritten at the end of each run
+    DIR/results.parquet, results.csv   every case of the spec once (the newest row of a
+                                       case wins), in study order; rewritten at the end of
+                                       each run (rows of cases a changed spec no longer
+                                       has stay in the parts only)
     DIR/.sweep.lock                    held while a run writes DIR (a second run is refused)
 
 Resuming: :meth:`CaseStore.finished` reads the case ids from the parts; the runner skips
@@ -187,8 +189,9 @@ class CaseStore:
         return target
 
     def export(self, order=None):
-        """Write DIR/results.parquet and DIR/results.csv: every case once (newest row), in
-        ``order`` (case ids) where given, then the rest in the order they finished.
+        """Write DIR/results.parquet and DIR/results.csv: every case once (newest row): the
+        cases ``order`` lists (case ids, the current spec's), in that order, or without it
+        every case on disk in the order they finished.
 
         Returns
         -------
@@ -197,10 +200,8 @@ class CaseStore:
         table = self.read_parts()
         ids = table.column("case_id").to_pylist()
         newest = {case: k for k, case in enumerate(ids)}
-        if order is not None:
+        if order is not None:  # rows of cases the spec no longer has stay in the parts only
             keep = [newest[c] for c in order if c in newest]
-            known = set(order)
-            keep += [k for c, k in newest.items() if c not in known]
         else:
             keep = sorted(newest.values())
         table = table.take(pa.array(keep, type=pa.int64()))
