@@ -135,12 +135,12 @@ def dask_cluster(tmp_path):
                 time.sleep(0.2)
         yield address
     finally:
-        for process in reversed(processes):
+        for process in reversed(processes):  # the workers (and their nannies) first
             process.terminate()
         for process in reversed(processes):
             try:
-                process.wait(timeout=20)
-            except subprocess.TimeoutExpired:
+                process.wait(timeout=5)
+            except subprocess.TimeoutExpired:  # a nanny waiting for its worker: not worth waiting for
                 process.kill()
                 process.wait()
         for log in logs:
