@@ -3,7 +3,9 @@ a case that raises, one with NaN and one that kills its worker process are recor
 failed while the others complete; and a scheduler with two workers started here with the
 ``dask`` command line runs a study sent with ``cobot-fmi sweep --scheduler``."""
 
+import contextlib
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -119,7 +121,7 @@ def dask_cluster(tmp_path):
         log = open(tmp_path / f"{name}.log", "w")
         logs.append(log)
         processes.append(subprocess.Popen([sys.executable, "-m", *arguments], env=env, stdout=log,
-                                          stderr=subprocess.STDOUT, cwd=tmp_path))
+                                          stderr=subprocess.STDOUT, cwd=tmp_path, start_new_session=True))
 
     start(["distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", str(port),
            "--dashboard-address", ":0"], "scheduler")
@@ -143,6 +145,8 @@ def dask_cluster(tmp_path):
             except subprocess.TimeoutExpired:  # a nanny waiting for its worker: not worth waiting for
                 process.kill()
                 process.wait()
+            with contextlib.suppress(ProcessLookupError):  # a worker its nanny left behind
+                os.killpg(process.pid, signal.SIGKILL)
         for log in logs:
             log.close()
 
