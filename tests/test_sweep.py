@@ -334,3 +334,22 @@ def test_an_interrupted_study_says_what_is_on_disk_and_resumes(tmp_path, models,
     monkeypatch.setattr(runner, "run_case", real)
     outcome = run_study(spec, out, workers=1, models=models, progress=False, report=False)
     assert (outcome.ran, outcome.skipped) == (2, 2) and outcome.table.num_rows == 4
+
+
+def test_tolerated_magnitude_is_where_convergence_first_stops():
+    from cobotfmi.study.report import tolerated_magnitude
+    values = [0.1, -0.2, 0.3, 0.05, None]
+    verdicts = ["converged", "converged", "bounded", "converged", "failed"]
+    assert tolerated_magnitude(values, verdicts) == (0.2, 0.3, 3)
+    assert tolerated_magnitude([0.1, -0.2], ["converged"] * 2) == (0.2, None, 2)
+
+
+def test_report_plots_each_model_error_axis_with_its_unit(tmp_path, models):
+    text = TINY.replace('"operator.speed" = [0.5, 1.0]', "").replace("[0.05, 0.1]", "[0.1]") + (
+        '[[group]]\nname = "off"\nscenario = "jib-line"\n[group.set]\noffset = 0.01\nduration = 2.0\n'
+        'step_size = 0.1\n[group.grid]\n"R0[0]" = [0.0, 0.01]\n')
+    spec = load_spec(write(tmp_path, text.replace('offset = 0.01\nduration = 2.0\nstep_size', 'step_size')))
+    run_study(spec, tmp_path / "out", workers=1, models=models, progress=False)
+    report = (tmp_path / "out" / "REPORT.md").read_text()
+    assert "## off: R0[0]" in report and (tmp_path / "out" / "figures" / "off-R0_0.png").is_file()
+    assert "Tolerated:" in report and "## Worst cases (of 3)" in report

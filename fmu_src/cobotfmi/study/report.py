@@ -81,7 +81,7 @@ def write_report(spec, table, out):
                 lines += _axis_section(group, axis, group_rows, values, figures, spec.tolerance)
         random_axes = [a for a in group.random if a not in STEP_AXES]
         if len(random_axes) >= 2:  # several errors of one kind (wheels, CVTs): the largest of them
-            label = f"max |{', '.join(random_axes)}|"
+            label = "largest random-axis magnitude"
             values = []
             for r in group_rows:
                 settings = json.loads(r["settings"])
@@ -237,7 +237,13 @@ def _axis_section(group, axis, rows, values, figures, tolerance, file_label=None
     top.set_yscale("log")
     top.set_ylabel("final distance to the path (m)")
     bottom.set_ylabel("path length to settle within tolerance (m)")
-    bottom.set_xlabel(f"{axis} (setting units)")
+    from .cases import resolve_scenario
+    from .settings import setting_unit
+    unit = setting_unit(axis, resolve_scenario(group.scenario)) if file_label is None else ""
+    if file_label is not None:  # the largest of several axes: their common unit, if they share one
+        units = {setting_unit(a, resolve_scenario(group.scenario)) for a in group.random}
+        unit = units.pop() if len(units) == 1 else ""
+    bottom.set_xlabel(f"{axis} ({unit})" if unit else axis)
     top.set_title(f"{group.name}: against {axis}")
     top.legend(fontsize=8)
     for a in (top, bottom):
@@ -250,12 +256,14 @@ def _axis_section(group, axis, rows, values, figures, tolerance, file_label=None
     tolerated, first_bad, count = tolerated_magnitude(values, [r["verdict"] for r in rows])
     others = [a for a in list(group.grid) + list(group.random) if a != axis and file_label is None]
     note = (f" (the other axes, {', '.join(others)}, vary at the same time)" if others else "")
+    shown = axis if file_label is not None else f"|{axis}|"
     if first_bad is None:
-        answer = f"every case converged, up to |{axis}| = {_g(tolerated)}"
+        answer = f"every case converged, up to {shown} = {_g(tolerated)}"
     else:
-        answer = (f"every case with |{axis}| <= {_g(tolerated)} converged ({count} cases); the smallest "
-                  f"|{axis}| that did not: {_g(first_bad)}")
-    return [f"## {group.name}: {axis}", "", f"![{axis}](figures/{name})", "", f"Tolerated: {answer}{note}.", ""]
+        answer = (f"every case with {shown} <= {_g(tolerated)} converged ({count} cases); the smallest "
+                  f"{shown} that did not: {_g(first_bad)}")
+    heading = axis if file_label is None else f"{axis} (the largest of {', '.join(group.random)})"
+    return [f"## {group.name}: {heading}", "", f"![{axis}](figures/{name})", "", f"Tolerated: {answer}{note}.", ""]
 
 
 def tolerated_magnitude(values, verdicts):

@@ -292,3 +292,35 @@ def _with(old, path, value, name, field=None):
         items[key] = _with(items.get(key), rest, value, name)
         return items
     raise SettingError(f"setting {name!r}: cannot set {key!r} in {old!r}")
+
+
+#: Units of settings that have one unit whatever the scenario.
+_UNITS = {"step_size": "s", "duration": "s", "output_interval": "s", "offset": "m", "heading": "rad",
+          "damping": "1", "natural_rate": "1/m", "poles": "1/m", "operator.speed": "m/s",
+          "agreement_gain": "1/m", "steering_rate_limit": "rad/s", "singularity_threshold": "1",
+          "s_p0": "m", "s_p_prime0": "1", "plant_perturbation.sideslip": "rad",
+          "plant_perturbation.sensor_noise.phi": "rad", "phi0": "rad"}
+
+
+def setting_unit(name, scenario):
+    """The unit of a setting's value (for axis labels), or "" when it has none or is unknown."""
+    try:
+        head, path = parse_name(name)
+    except SettingError:
+        return ""
+    plain = head + "".join(f".{k}" for k in path if isinstance(k, str))
+    if plain in _UNITS:
+        return _UNITS[plain]
+    if head in ("plant_offset", "parameters") or plain.startswith("plant_perturbation.parameters."):
+        key = path[-1] if path else None
+        units = {str(p.symbol): p.unit for p in scenario.architecture.parameters}
+        return units.get(key, "")
+    if head in ("R0", "T0") or plain == "plant_perturbation.sensor_noise.R":
+        coordinates = scenario.architecture.kinematics(scenario.parameters).maps.TASK_COORDINATES
+        units = [unit for _, unit, _ in coordinates]
+        if path and isinstance(path[-1], int) and path[-1] < len(units):
+            unit = units[path[-1]]
+        else:
+            unit = "/".join(dict.fromkeys(units))
+        return unit if head != "T0" else "1"
+    return ""
