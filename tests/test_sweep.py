@@ -353,3 +353,14 @@ def test_report_plots_each_model_error_axis_with_its_unit(tmp_path, models):
     report = (tmp_path / "out" / "REPORT.md").read_text()
     assert "## off: R0[0]" in report and (tmp_path / "out" / "figures" / "off-R0_0.png").is_file()
     assert "Tolerated:" in report and "## Worst cases (of 3)" in report
+
+
+def test_reference_engine_cases_agree_with_the_fmus_to_first_order_in_h(tmp_path, models):
+    spec = load_spec(write(tmp_path, TINY.replace('"operator.speed" = [0.5, 1.0]', 'engine = ["fmi", "reference"]')
+                           .replace("[0.05, 0.1]", "[0.01]")))
+    rows = run_study(spec, tmp_path / "out", workers=1, models=models, progress=False, report=False).table.to_pylist()
+    fmi, reference = (next(r for r in rows if r["engine"] == e) for e in ("fmi", "reference"))
+    assert reference["backend"] is None and math.isnan(reference["step_size"]) and reference["error"] is None
+    # the held steering rates of the co-simulation: a difference of order h x (decay rate) x d
+    assert abs(fmi["final_distance"] - reference["final_distance"]) < 0.02 * reference["final_distance"]
+    assert abs(fmi["max_steering_rate"] - reference["max_steering_rate"]) < 1e-3 * reference["max_steering_rate"]
