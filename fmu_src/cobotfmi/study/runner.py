@@ -23,10 +23,11 @@ A crashing case
     saturation to 1.0 (one case per single-threaded worker at a time), on the
     LocalCluster through the Dask config and on a given scheduler for the duration of
     the study (restored afterwards). The case is then recorded as failed ("the worker
-    process running this case died") and the study goes on. Measured: replacing the
-    killed worker costs its start-up, about 2 s on this machine; running every case in
-    a subprocess of its own instead would cost the same start-up (Python, numpy,
-    fmpy, the FMU libraries) for every case, 20 times the 0.1 s a native case takes.
+    process running this case died") and the study goes on. Measured on this machine: a
+    fresh Python process that imports cobotfmi, loads the native FMUs and runs one
+    jib-line case (10 s at 1 ms) takes 1.3-1.6 s; the same case in a warm worker
+    0.06-0.09 s. A subprocess per case would pay that start-up for every case (about
+    20 times the case); the worker the nanny starts after a crash pays it once per crash.
 """
 
 import contextlib
