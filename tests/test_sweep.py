@@ -81,6 +81,11 @@ BAD_SPECS = {
     "index out of range": ('[[group]]\nscenario = "jib-line"\n[group.grid]\n"R0[2]" = [1.0]\n',
                            r"setting 'R0\[2\]': R0 has 2 elements"),
     "no group": ('[study]\nname = "x"\n', r"no \[\[group\]\]"),
+    "unknown perturbation key": ('[[group]]\nscenario = "jib-line"\n[group.grid]\n'
+                                 '"plant_perturbation.sidesl1p" = [0.01]\n',
+                                 r"grid axis 'plant_perturbation.sidesl1p' = 0.01: plant_perturbation: unknown"),
+    "unknown plant parameter": ('[[group]]\nscenario = "jib-line"\n[group.grid]\n"plant_offset.l_11" = [0.01]\n',
+                                r"plant_offset.NAME with NAME a parameter of Jib: rho"),
     "twice": ('[[group]]\nscenario = "jib-line"\nsamples = 1\n[group.grid]\nheading = [1.0]\n'
               '[group.random]\nheading = { distribution = "uniform", low = 0, high = 1 }\n',
               r"setting 'heading' is given twice"),
