@@ -10,7 +10,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from cobotfmi import cli
-from cobotfmi.study import SpecError, expand, load_spec, parse_spec, run_study
+from cobotfmi.study import SpecError, expand, load_spec, run_study
 from cobotfmi.study import settings as study_settings
 from cobotfmi.study.cases import case_scenario, resolve_scenario
 from cobotfmi.study.metrics import case_metrics, verdict

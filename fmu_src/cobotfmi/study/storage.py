@@ -19,8 +19,6 @@ counted from the files (:meth:`CaseStore.count_on_disk`), not from memory.
 
 import csv as csv_module
 import fcntl
-import json
-import math
 import os
 import time
 from pathlib import Path
@@ -228,12 +226,3 @@ def write_csv(table, path):
 def read_results(directory):
     """DIR/results.parquet as an Arrow table."""
     return pq.read_table(Path(directory) / "results.parquet")
-
-
-def settings_of(row):
-    """A row's settings dict (from its JSON column)."""
-    return json.loads(row["settings"])
-
-
-def is_finite(value):
-    return value is not None and isinstance(value, float) and math.isfinite(value)
