@@ -108,6 +108,12 @@ def _circular_gap(a, b, period):
     return min(gap, abs(gap - period)) if math.isfinite(period) else gap
 
 
+def _point_gap(path, s_a, s_b):
+    """Distance between the path's points at s_a and s_b (length unit): 0 for the same
+    point, also where s is not unique (a closed path, a helix without rise)."""
+    return float(np.linalg.norm(path.point(s_a).R - path.point(s_b).R))
+
+
 @pytest.mark.parametrize("name", sorted(PATHS))
 def test_closest_agrees_with_python(lib, name):
     python, native = _pair(lib, name)
@@ -123,7 +129,8 @@ def test_closest_agrees_with_python(lib, name):
         R += rng.normal(scale=0.05, size=n)
         s_py, d_py = python.closest(R)
         s_c, d_c = native.closest(R)
-        assert _circular_gap(s_c, s_py, python.length) <= CLOSEST_TOLERANCE, (R.tolist(), s_py, s_c)
+        # the same closest point (a flat helix is a circle whose s is one of many, 2 pi r apart)
+        assert _point_gap(python, s_c, s_py) <= CLOSEST_TOLERANCE, (R.tolist(), s_py, s_c)
         assert abs(d_c - d_py) <= CLOSEST_TOLERANCE
         guess = s_py + float(rng.uniform(-0.1, 0.1))
         s_py, d_py = python.closest(R, guess)
