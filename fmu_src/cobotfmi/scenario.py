@@ -14,12 +14,12 @@ import numpy as np
 from .core.components import (CobotComponent, ForceCobotComponent, ForceOperatorComponent,
                               ModeSteeringComponent, OperatorComponent, SteeringComponent)
 from .core.errors import CobotValueError
-from .core.force import FreeModeLaw, check_nonnegative, check_positive, task_inertia
+from .core.force import check_nonnegative, check_positive, task_inertia
 from .core.geometry import check_unit_tangent
 from .core.operator import make_force_profile
-from .core.parameters import ControllerSettings, operator_model, steering_controller
+from .core.parameters import (ControllerSettings, free_mode_laws, operator_model,
+                              steering_controller)
 from .core.perturbation import plant_perturbation
-from .core.walls import WallModes, make_walls
 
 DRIVES = ("speed", "force")
 MODES = ("path", "free", "walls")
@@ -176,10 +176,10 @@ class Scenario:
         """The run-time objects of a force-driven scenario (issue 11)."""
         name, n = self.name, kinematics.task_dimension
         try:
-            M = task_inertia(kinematics.maps.TASK_COORDINATES, self.mass, self.rotational_inertia)
+            task_inertia(kinematics.maps.TASK_COORDINATES, self.mass, self.rotational_inertia)
             damping = check_nonnegative(self.damping, "damping", "N s/m")
-            caster_speed = check_positive(self.caster_speed, "caster_speed", "m/s")
-            release = check_positive(self.wall_release_force, "wall_release_force", "N")
+            check_positive(self.caster_speed, "caster_speed", "m/s")
+            check_positive(self.wall_release_force, "wall_release_force", "N")
             if not math.isfinite(self.v_start):
                 raise CobotValueError(f"v_start must be finite (m/s), got {self.v_start}")
             profile = make_force_profile(self.operator, n)
@@ -197,31 +197,33 @@ class Scenario:
         if self.walls and self.mode != "walls":
             raise CobotValueError(f"{name}: walls are given but mode = {self.mode!r}; expected "
                                   f"mode 'walls' (or no walls)")
-        free_law = FreeModeLaw(kinematics, M, damping, caster_speed, self.agreement_gain,
-                               self.steering_rate_limit)
-        wall_modes = None
-        if self.mode == "walls":
-            if not self.walls:
-                raise CobotValueError(f"{name}: mode 'walls' needs at least one wall")
-            try:
-                walls = make_walls(self.walls, n)
-                wall_modes = WallModes(kinematics, walls, self.poles, self.singularity_threshold,
-                                       self.agreement_gain, self.steering_rate_limit, release)
+        if self.mode == "walls" and not self.walls:
+            raise CobotValueError(f"{name}: mode 'walls' needs at least one wall")
+        try:
+            M, free_law, wall_modes = free_mode_laws(kinematics, self.controller_settings())
+            if wall_modes is not None:
                 wall_modes.check_start(R0)
-            except CobotValueError as error:
-                raise type(error)(f"{name}: {error}") from None
+        except CobotValueError as error:
+            raise type(error)(f"{name}: {error}") from None
         return BuiltScenario(self, kinematics, path, profile, steering, R0, phi0, T0, s_p0,
                              s_p_prime0, drive="force", M=M, damping=damping, free_law=free_law,
                              wall_modes=wall_modes)
 
     def controller_settings(self):
-        # (force drive: only used in mode "path")
-        """What this scenario tells its path-following controller (the settings the
-        Controller FMU's parameters carry, see :mod:`cobotfmi.core.parameters`)."""
-        return ControllerSettings(path=dict(self.path), poles=tuple(self.poles), s_p0=self.s_p0,
-                                  s_p_prime0=self.s_p_prime0, agreement_gain=self.agreement_gain,
-                                  steering_rate_limit=self.steering_rate_limit,
-                                  singularity_threshold=self.singularity_threshold)
+        """What this scenario tells its controller (the settings the Controller FMU's
+        parameters carry, see :mod:`cobotfmi.core.parameters`): the path-following law's,
+        and for a force-driven scenario also its mode, inertia and walls."""
+        if self.drive != "force":
+            return ControllerSettings(path=dict(self.path), poles=tuple(self.poles),
+                                      s_p0=self.s_p0, s_p_prime0=self.s_p_prime0,
+                                      agreement_gain=self.agreement_gain,
+                                      steering_rate_limit=self.steering_rate_limit,
+                                      singularity_threshold=self.singularity_threshold)
+        values = {f.name: getattr(self, f.name) for f in dataclasses.fields(ControllerSettings)}
+        values["path"] = None if self.path is None else dict(self.path)
+        values["poles"] = tuple(self.poles)
+        values["walls"] = tuple(dict(w) for w in self.walls)
+        return ControllerSettings(**values)
 
 
 @dataclass

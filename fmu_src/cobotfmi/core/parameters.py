@@ -655,6 +655,33 @@ def steering_controller(kinematics, settings):
                               settings.steering_rate_limit)
 
 
+def free_mode_laws(kinematics, settings):
+    """The free-mode law and, in mode "walls", the wall mode machine of a controller
+    (issue 11; the one place both are built from :class:`ControllerSettings`).
+
+    Returns
+    -------
+    M : ndarray, shape (n,)
+        The task inertia diag(M_k) of ``mass`` and ``rotational_inertia``
+        (:func:`~cobotfmi.core.force.task_inertia`).
+    free_law : cobotfmi.core.force.FreeModeLaw
+        With ``damping`` and ``caster_speed``.
+    wall_modes : cobotfmi.core.walls.WallModes or None
+        The walls' law uses the controller's poles, singularity threshold, agreement
+        gain and steering-rate limit; None unless the mode is "walls".
+    """
+    M = task_inertia(kinematics.maps.TASK_COORDINATES, settings.mass, settings.rotational_inertia)
+    free_law = FreeModeLaw(kinematics, M, settings.damping, settings.caster_speed,
+                           settings.agreement_gain, settings.steering_rate_limit)
+    wall_modes = None
+    if settings.mode == "walls":
+        walls = make_walls(settings.walls, kinematics.task_dimension)
+        wall_modes = WallModes(kinematics, walls, settings.poles, settings.singularity_threshold,
+                               settings.agreement_gain, settings.steering_rate_limit,
+                               settings.wall_release_force)
+    return M, free_law, wall_modes
+
+
 def mode_steering(kinematics, settings):
     """The mode-aware steering component of a free or walls controller (issue 11).
 
@@ -667,23 +694,12 @@ def mode_steering(kinematics, settings):
     Returns
     -------
     cobotfmi.core.components.ModeSteeringComponent
-        Its free-mode law has the task inertia of ``mass`` and ``rotational_inertia``
-        (:func:`~cobotfmi.core.force.task_inertia`), ``damping`` and ``caster_speed``; in
-        walls mode its wall law uses the controller's poles, singularity threshold,
-        agreement gain and steering-rate limit.
+        With the laws of :func:`free_mode_laws`.
     """
     if settings.mode not in ("free", "walls"):
         raise CobotValueError(f"mode = {settings.mode!r}; the mode-aware steering is for "
                               f"'free' or 'walls'")
-    M = task_inertia(kinematics.maps.TASK_COORDINATES, settings.mass, settings.rotational_inertia)
-    free_law = FreeModeLaw(kinematics, M, settings.damping, settings.caster_speed,
-                           settings.agreement_gain, settings.steering_rate_limit)
-    wall_modes = None
-    if settings.mode == "walls":
-        walls = make_walls(settings.walls, kinematics.task_dimension)
-        wall_modes = WallModes(kinematics, walls, settings.poles, settings.singularity_threshold,
-                               settings.agreement_gain, settings.steering_rate_limit,
-                               settings.wall_release_force)
+    _, free_law, wall_modes = free_mode_laws(kinematics, settings)
     return ModeSteeringComponent(kinematics, settings.mode, free_law, wall_modes)
 
 

@@ -26,7 +26,6 @@ column names.  :func:`controller_parameters` and :func:`operator_parameters`
 map a scenario to FMU parameter values.
 """
 
-import dataclasses
 import math
 import re
 from pathlib import Path
@@ -47,16 +46,9 @@ def fmus_present(models_dir, architecture):
 
 
 def controller_settings(scenario):
-    """The :class:`~cobotfmi.core.parameters.ControllerSettings` of a scenario: its own
-    for a speed-driven one, with the mode, inertia and walls for a force-driven one."""
-    if not is_force_driven(scenario):
-        return scenario.controller_settings()
-    values = {f.name: getattr(scenario, f.name)
-              for f in dataclasses.fields(fmu_parameters.ControllerSettings)}
-    values["path"] = None if scenario.path is None else dict(scenario.path)
-    values["poles"] = tuple(scenario.poles)
-    values["walls"] = tuple(dict(w) for w in scenario.walls)
-    return fmu_parameters.ControllerSettings(**values)
+    """The :class:`~cobotfmi.core.parameters.ControllerSettings` of a scenario (see
+    :meth:`cobotfmi.scenario.Scenario.controller_settings`)."""
+    return scenario.controller_settings()
 
 
 def controller_parameters(scenario, built):
