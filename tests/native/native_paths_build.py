@@ -19,6 +19,11 @@ CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-O2", "-ffp-contract=off",
 #: Operator variables, in the order of tests/data/value_references.json.
 OPERATOR_REALS = ["speed", "ramp_low", "ramp_high", "ramp_peak_time", "ramp_end_time", "operator_speed"]
 OPERATOR_STRINGS = ["profile", "table_times", "table_speeds"]
+#: The force profiles' variables (issue 11; native-force), after the speed profiles' ones.
+OPERATOR_FORCE_REALS = ([f"force_{k}" for k in range(1, 7)]
+                        + ["hand_stiffness", "hand_damping", "hand_force_limit"]
+                        + [f"{v}_{k}" for v in ("R", "R_dot", "operator_force") for k in range(1, 7)])
+OPERATOR_FORCE_STRINGS = ["table_forces", "hand_times", "hand_waypoints"]
 
 
 def compiler():
@@ -33,10 +38,15 @@ def operator_config(directory):
     """A config.h for the Operator role, as native-fmi's build generates one."""
     lines = ["#define MODEL_IDENTIFIER Operator", '#define INSTANTIATION_TOKEN "{test}"',
              "#define COBOT_ROLE_OPERATOR 1",
-             f"#define NUMBER_OF_REALS {len(OPERATOR_REALS)}", "#define NUMBER_OF_INTEGERS 0",
-             "#define NUMBER_OF_BOOLEANS 0", f"#define NUMBER_OF_STRINGS {len(OPERATOR_STRINGS)}"]
-    lines += [f"#define VI_{name} {k}" for k, name in enumerate(OPERATOR_REALS)]
-    lines += [f"#define VI_{name} {k}" for k, name in enumerate(OPERATOR_STRINGS)]
+             f"#define NUMBER_OF_REALS {len(OPERATOR_REALS) + len(OPERATOR_FORCE_REALS)}",
+             "#define NUMBER_OF_INTEGERS 1", "#define NUMBER_OF_BOOLEANS 0",
+             f"#define NUMBER_OF_STRINGS {len(OPERATOR_STRINGS) + len(OPERATOR_FORCE_STRINGS)}"]
+    lines += [f"#define VI_{name} {k}" for k, name in enumerate(OPERATOR_REALS + OPERATOR_FORCE_REALS)]
+    lines += [f"#define VI_{name} {k}" for k, name in enumerate(OPERATOR_STRINGS + OPERATOR_FORCE_STRINGS)]
+    lines += ["#define VI_dimension 0"]
+    for vector in ("force", "R", "R_dot", "operator_force"):
+        items = ", ".join(f"VI_{vector}_{k}" for k in range(1, 7))
+        lines.append(f"static const int VI_{vector}[6 + 1] = {{{items}, -1}};")
     path = Path(directory) / "config.h"
     path.write_text("\n".join(lines) + "\n")
     return path
@@ -44,7 +54,7 @@ def operator_config(directory):
 
 def sources():
     return [RUNTIME / name for name in ("cobot_paths.c", "cobot_parse.c", "cobot_operator.c",
-                                        "model_operator.c")] + [HARNESS]
+                                        "cobot_force.c", "model_operator.c")] + [HARNESS]
 
 
 def compile_library(directory):

@@ -41,7 +41,8 @@ RUNTIME = Path(__file__).resolve().parent / "runtime"
 
 #: The C files compiled per role (NATIVE_CONTRACT.md), arch_maps.c generated.
 ROLE_SOURCES = {
-    "operator": ["fmi2_functions.c", "model_operator.c", "cobot_operator.c", "cobot_parse.c"],
+    "operator": ["fmi2_functions.c", "model_operator.c", "cobot_operator.c", "cobot_force.c",
+                 "cobot_parse.c"],
     "cobot": ["fmi2_functions.c", "model_plant.c", "cobot_plant.c", "cobot_kinematics.c",
               "cobot_linalg.c", "cobot_parse.c", "arch_maps.c"],
     "controller": ["fmi2_functions.c", "model_controller.c", "cobot_controller.c", "cobot_plant.c",
