@@ -61,6 +61,13 @@ static CobotForceStatus check_increasing(const double *times, size_t count, cons
     return COBOT_FORCE_OK;
 }
 
+/* numpy's shape of a list of `count` points of `dimension` coordinates: "(0,)" when empty. */
+static void points_shape(char *text, size_t size, size_t count, int dimension)
+{
+    if (count == 0) snprintf(text, size, "(0,)");
+    else snprintf(text, size, "(%lu, %d)", (unsigned long)count, dimension);
+}
+
 static int all_finite(const double *values, size_t count)
 {
     size_t k;
@@ -100,9 +107,13 @@ CobotForceStatus cobot_force_table(CobotForceProfile *profile, int dimension,
     cobot_force_clear(profile);
     if (check_dimension(dimension, message, message_size)) return COBOT_FORCE_INVALID;
     if (time_count < 1 || force_count != time_count)
+    {
+        char shape[48];
+        points_shape(shape, sizeof shape, force_count, dimension);
         return fail(message, message_size, "force table needs k times and k force vectors, got times "
-                    "of shape (%lu,) and forces of shape (%lu, %d); expected shapes (k,) and (k, n)",
-                    (unsigned long)time_count, (unsigned long)force_count, dimension);
+                    "of shape (%lu,) and forces of shape %s; expected shapes (k,) and (k, n)",
+                    (unsigned long)time_count, shape);
+    }
     if (!all_finite(times, time_count) || !all_finite(forces, force_count * (size_t)dimension))
         return fail(message, message_size, "force table times (s) and forces (N or N m) must be finite");
     if (check_increasing(times, time_count, "force table", message, message_size)) return COBOT_FORCE_INVALID;
@@ -123,9 +134,12 @@ CobotForceStatus cobot_force_hand(CobotForceProfile *profile, int dimension,
     cobot_force_clear(profile);
     if (check_dimension(dimension, message, message_size)) return COBOT_FORCE_INVALID;
     if (waypoint_count < 2)
+    {
+        char shape[48];
+        points_shape(shape, sizeof shape, waypoint_count, dimension);
         return fail(message, message_size, "hand model needs at least 2 waypoints (task units) with "
-                    "their times, got waypoints of shape (%lu, %d); expected shape (k, n) with k >= 2",
-                    (unsigned long)waypoint_count, dimension);
+                    "their times, got waypoints of shape %s; expected shape (k, n) with k >= 2", shape);
+    }
     if (time_count != waypoint_count)
         return fail(message, message_size, "hand model needs one time per waypoint: %lu waypoints but "
                     "times of shape (%lu,)", (unsigned long)waypoint_count, (unsigned long)time_count);

@@ -43,7 +43,7 @@ static double parabola_minimum(double a, double m, double b)
 /* core/loop.py _check_chord: 1 (and *m) if the chord from a to b reaches the domain's edge. */
 static int chord_reaches_edge(const CobotKinematics *k, const double *a, const double *b, CobotMessage *m)
 {
-    double at_a[64], at_b[64], mid[64], point[COBOT_MAX_TASK], ma[64], mb[64];
+    double at_a[64], at_b[64], mid[64], point[COBOT_MAX_TASK] = {0.0}, ma[64], mb[64];
     const int n = k->n, count = cobot_arch_domain_count;
     int i, j, iteration;
     if (count > 64) return 0;
@@ -206,4 +206,16 @@ int cobot_plant_component_advance(CobotPlantComponent *c, double h, CobotMessage
     s->disagreement = estimate.disagreement;
     cobot_plant_component_update_outputs(c, s->s_dot);
     return 0;
+}
+
+/* For the force-driven plant (cobot_force_plant.c): the same substep choice and chord
+ * check as the speed-driven one (declared in cobot_plant.h). */
+int cobot_substeps_for(double h, const double *rates, int p, double speed, int least, CobotMessage *m)
+{
+    return substeps_for(h, rates, p, speed, least, m);
+}
+
+int cobot_chord_reaches_edge(const CobotKinematics *k, const double *a, const double *b, CobotMessage *m)
+{
+    return chord_reaches_edge(k, a, b, m);
 }

@@ -17,6 +17,13 @@ int cobot_integrate_motion(const CobotKinematics *k, const double *R, const doub
                            int substeps, double *R_out, double *phi_out, CobotTangent *estimate,
                            CobotMessage *m);
 
+/* core/loop.py substeps_for: the Runge-Kutta substeps for a step of h s with these
+ * steering rates (p of them) and a speed bound; 0 with the message when refused. */
+int cobot_substeps_for(double h, const double *rates, int p, double speed, int least, CobotMessage *m);
+
+/* core/loop.py _check_chord: 1 (and *m) if the chord from a to b reaches the domain's edge. */
+int cobot_chord_reaches_edge(const CobotKinematics *k, const double *a, const double *b, CobotMessage *m);
+
 /* The whole dynamic state and outputs of PlantComponent, as plain values. */
 typedef struct CobotPlantState {
     double R[COBOT_MAX_TASK], phi[COBOT_MAX_CVTS], T[COBOT_MAX_TASK];

@@ -126,7 +126,10 @@ static CobotForceStatus timed_force(const ModelInstance *mi, CobotForceProfile *
     if (parsed == COBOT_PARSE_OK && hand)
         status = cobot_force_hand(force, dimension, times, time_count, values, value_count,
                                   mi->reals[VI_hand_stiffness], mi->reals[VI_hand_damping],
-                                  mi->reals[VI_hand_force_limit], message, MESSAGE_SIZE);
+                                  /* hand_force_limit 0 stands for no limit */
+                                  mi->reals[VI_hand_force_limit] == 0.0 ? INFINITY
+                                                                        : mi->reals[VI_hand_force_limit],
+                                  message, MESSAGE_SIZE);
     else if (parsed == COBOT_PARSE_OK)
         status = cobot_force_table(force, dimension, times, time_count, values, value_count,
                                    message, MESSAGE_SIZE);
@@ -146,13 +149,23 @@ static int force_profile(const ModelInstance *mi, CobotForceProfile *force, char
     int forced = strcmp(kind, "force") == 0 ? 1 : strcmp(kind, "force_table") == 0 ? 2
                : strcmp(kind, "hand") == 0 ? 3 : 0;
     if (!forced) return 0;
-    if (dimension < 1 || dimension > COBOT_FORCE_MAX) {
-        cobot_write_message(message, MESSAGE_SIZE, "dimension must be an integer in 1..%d, got %d",
-                            COBOT_FORCE_MAX, dimension);
+    if (dimension < 1 || dimension > COBOT_FORCE_MAX) {   /* parameters._force_operator_spec */
+        cobot_write_message(message, MESSAGE_SIZE, "dimension = %d; expected an integer from 1 to %d "
+                            "(the task-space dimension n)", dimension, COBOT_FORCE_MAX);
         return -1;
     }
     if (forced == 1) {
-        model_gather(mi, VI_force, dimension, F);
+        int k;
+        model_gather(mi, VI_force, COBOT_FORCE_MAX, F);
+        for (k = dimension; k < COBOT_FORCE_MAX; k++) {
+            if (F[k] != 0.0) {
+                char list[512];
+                cobot_format_double_list(list, sizeof list, F + dimension, (size_t)(COBOT_FORCE_MAX - dimension));
+                cobot_write_message(message, MESSAGE_SIZE, "force: entries beyond dimension = %d must be "
+                                    "0, got %s", dimension, list);
+                return -1;
+            }
+        }
         return cobot_force_constant(force, dimension, F, message, MESSAGE_SIZE) == COBOT_FORCE_OK ? 1 : -1;
     }
     return timed_force(mi, force, forced == 3, dimension, message) == COBOT_FORCE_OK ? 1 : -1;
@@ -179,7 +192,7 @@ static int parameter_profile(const ModelInstance *mi, OperatorProfile *profile, 
         cobot_repr_string(quoted, sizeof quoted, kind);
         strcpy(message, "profile = ");
         strncat(message, quoted, MESSAGE_SIZE - 128);
-        strcat(message, "; expected one of ['constant', 'ramp', 'table']");
+        strcat(message, "; expected one of ['constant', 'ramp', 'table', 'force', 'force_table', 'hand']");
     }
     return 1;
 }
