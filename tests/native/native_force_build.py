@@ -14,7 +14,7 @@ from native_core_build import HARNESS, RUNTIME, Native, NativeError, array, comp
 
 FORCE_HARNESS = Path(__file__).resolve().parent / "native_force_harness.c"
 #: the runtime files of issue 11 (beyond native-core's RUNTIME_SOURCES)
-FORCE_SOURCES = ["cobot_force.c", "cobot_force_plant.c"]
+FORCE_SOURCES = ["cobot_force.c", "cobot_force_plant.c", "cobot_walls.c"]
 
 _LIBRARIES = {}
 D = ctypes.c_double
@@ -71,6 +71,11 @@ class NativeForce(Native):
                                                                      D, D, D, ctypes.c_char_p, ctypes.c_int]
         lib.h_force_free.argtypes = [P]
         lib.h_force_plant_new.restype = P
+        lib.h_walls_new.restype = P
+        lib.h_walls_free.argtypes = [P]
+        for name in ("h_approach_sine", "h_largest_curvature", "h_trigger_distance"):
+            getattr(lib, name).restype = D
+        lib.h_trigger_distance.argtypes = [D, D, D, D, D]
 
     def force_profile(self, kind, dimension, force=None, times=(), values=(), stiffness=0.0,
                       damping=0.0, force_limit=np.inf):
@@ -117,3 +122,95 @@ class NativeForce(Native):
         if count == 0:
             raise self.error()
         return count
+
+    # -- free mode and walls -----------------------------------------------------------------
+
+    def turning_rates(self, kin, R, T, T_dot, s_dot, phi):
+        rates = np.zeros(self.p)
+        self.lib.h_turning_rates(P(kin.handle), pointer(array(R, self.n)), pointer(array(T, self.n)),
+                                 pointer(array(T_dot, self.n)), D(s_dot), pointer(array(phi, self.p)),
+                                 pointer(rates))
+        return rates
+
+    def free_body_turn_rate(self, T, v, F, M, b, v0):
+        T_dot, a = np.zeros(self.n), np.zeros(self.n)
+        self.lib.h_free_body(self.n, pointer(array(T, self.n)), D(v), pointer(array(F, self.n)),
+                             pointer(array(M, self.n)), D(b), D(v0), pointer(T_dot), pointer(a))
+        return T_dot, a
+
+    def parse_walls(self, text, dimension=2):
+        """The walls of a text as parameters.parse_walls' dictionaries; NativeError on failure."""
+        message = ctypes.create_string_buffer(2048)
+        out = np.zeros(20000)
+        used = self.lib.h_parse_walls(text.encode(), dimension, pointer(out), out.size, message, 2048)
+        if used < 0:
+            raise NativeError(message.value.decode())
+        walls, k = [], 0
+        while k < used:
+            head = out[k:k + 17]
+            count = int(head[16])
+            kind = ("line", "circle", "spline")[int(head[0])]
+            wall = {"type": kind, "free_side": "left" if head[15] > 0 else "right"}
+            if kind == "line":
+                wall.update(point=head[1:3].tolist(), direction=head[3:5].tolist())
+            elif kind == "circle":
+                wall.update(center=head[5:7].tolist(), radius=float(head[7]))
+                if head[8]:
+                    wall["axis1"] = head[9:11].tolist()
+                if head[11]:
+                    wall["axis2"] = head[12:14].tolist()
+            else:
+                wall.update(waypoints=out[k + 17:k + 17 + 2 * count].reshape(count, 2).tolist(),
+                            closed=bool(head[14]))
+            walls.append(wall)
+            k += 17 + 2 * count
+        return walls
+
+    def walls(self, text):
+        """Built walls (Walls handle with locate(j, R)); NativeError on failure."""
+        message = ctypes.create_string_buffer(2048)
+        count = ctypes.c_int(0)
+        handle = self.lib.h_walls_new(text.encode(), ctypes.byref(count), message, 2048)
+        if not handle:
+            raise NativeError(message.value.decode())
+        return Walls(self.lib, handle, count.value)
+
+    def approach_sine(self, T, v, n_in):
+        return self.lib.h_approach_sine(pointer(array(T, 2)), D(v), pointer(array(n_in, 2)))
+
+    def turn_direction(self, T, n_in):
+        N = np.zeros(2)
+        self.lib.h_turn_direction(pointer(array(T, 2)), pointer(array(n_in, 2)), pointer(N))
+        return N
+
+    def largest_curvature(self, kin, R, T, phi, v, n_in, limit):
+        return self.lib.h_largest_curvature(P(kin.handle), pointer(array(R, self.n)),
+                                            pointer(array(T, self.n)), pointer(array(phi, self.p)), D(v),
+                                            pointer(array(n_in, 2)), D(limit))
+
+    def trigger_distance(self, a_s, kappa_max, p_fast, v, h_last):
+        return self.lib.h_trigger_distance(a_s, kappa_max, p_fast, v, h_last)
+
+    def fastest_real_pole(self, poles):
+        poles = [complex(z) for z in poles]
+        re, im = array([z.real for z in poles]), array([z.imag for z in poles])
+        out = np.zeros(1)
+        self.check(self.lib.h_fastest_real_pole(pointer(re), pointer(im), pointer(out), self.message))
+        return out[0]
+
+
+class Walls:
+    """C walls built from a walls text (cobot_walls.h)."""
+
+    def __init__(self, lib, handle, count):
+        self.lib, self.handle, self.count = lib, handle, count
+
+    def locate(self, j, R):
+        out = np.zeros(6)
+        self.lib.h_wall_locate(P(self.handle), int(j), pointer(array(R, 2)), pointer(out))
+        return {"distance": out[0], "s": out[1], "n_in": out[2:4], "point": out[4:6]}
+
+    def __del__(self):
+        if self.handle:
+            self.lib.h_walls_free(P(self.handle))
+            self.handle = None

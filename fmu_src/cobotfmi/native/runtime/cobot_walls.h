@@ -1,0 +1,97 @@
+/* cobot_walls.h - free mode and virtual walls of the force-driven cobots (issue 11), the
+ * C mirror of core/kinematics.py (turning_rates), core/force.py (free_body_turn_rate),
+ * core/walls.py (Wall, largest_curvature, trigger_distance, WallModes) and the walls
+ * text grammar of core/parameters.py (parse_walls), operation for operation.
+ *
+ * Free mode: a = M^-1 (F - b v T), a_perp = a - (T.a) T; the commanded turn of T is
+ * T'_cmd = a_perp / v for |v| >= v0, a_perp / (sigma v0) below (sigma = +1 for v >= 0,
+ * -1 otherwise), mapped to steering rates by the turning-rate map
+ *     phi_dot_i = [X x (s_dot h_i + J_i T_dot)] / (|X|^2 d beta_i/d phi_i),  X = J_i T.
+ *
+ * Walls (2-D task spaces): a path plus its free side; at the closest point s*,
+ * d = sigma_w n_left(s*).(R - R_w(s*)) (> 0 free), n_in = sigma_w n_left(s*). Contact
+ * begins at d <= d_trig = max(a_s/|p_fast|, (1 - c)/kappa_max) + |v| h_last a_s with
+ * a_s = m.n_out (m = sigma T), c = sqrt(1 - a_s^2), kappa_max the largest curvature to
+ * the free side under the steering-rate limit; it ends when n_in.F > F_release.
+ *
+ * C99, libc and libm only, no global state. Functions that can fail return 0 on success,
+ * 1 with a message in *m otherwise.
+ */
+#ifndef COBOT_WALLS_H
+#define COBOT_WALLS_H
+
+#include <stddef.h>
+
+#include "cobot_kinematics.h"
+#include "cobot_paths.h"
+
+/* mode_active values (walls.MODE_PATH, MODE_FREE, MODE_CONTACT) */
+enum { COBOT_MODE_PATH = 0, COBOT_MODE_FREE = 1, COBOT_MODE_CONTACT = 2 };
+
+#define COBOT_MAX_WALLS 32
+
+/* -- free mode ----------------------------------------------------------------------- */
+
+/* CobotKinematics.turning_rates: steering rates (rad/s) that turn T at T_dot (1/s). */
+void cobot_turning_rates(const CobotKinematics *k, const double *R, const double *T,
+                         const double *T_dot, double s_dot, const double *phi, double *rates);
+
+/* force.free_body_turn_rate: T_dot[n] (1/s) and a[n] = M^-1 (F - b v T). */
+void cobot_free_body_turn_rate(int n, const double *T, double v, const double *F, const double *M,
+                               double b, double v0, double *T_dot, double *a);
+
+/* -- walls ------------------------------------------------------------------------------ */
+
+/* One wall as its text gives it (parameters.parse_walls), before its path is built. */
+typedef struct CobotWallSpec {
+    char    type[8];                 /* "line", "circle", "spline" */
+    double  point[2], direction[2];  /* line */
+    double  center[2], radius;       /* circle */
+    int     has_axis1, has_axis2;
+    double  axis1[2], axis2[2];      /* circle (optional) */
+    double *waypoints;               /* spline: waypoint_count x 2, row-major (owned) */
+    size_t  waypoint_count;
+    int     closed;                  /* spline */
+    double  sigma;                   /* +1: free on the left, -1: on the right */
+} CobotWallSpec;
+
+/* parameters.parse_walls: the walls of a text (empty or blank: none) of `dimension`-
+ * dimensional coordinates (2 for walls; the grammar takes any). On success *walls is a
+ * malloc'ed array of *count specs (free with cobot_wall_specs_free). On failure the
+ * message names the wall (1-based) and the field, and gives the grammar. */
+int cobot_parse_walls(const char *text, int dimension, CobotWallSpec **walls, size_t *count,
+                      char *message, size_t message_size);
+void cobot_wall_specs_free(CobotWallSpec *walls, size_t count);
+
+typedef struct CobotWall {
+    CobotPath *path;     /* owned */
+    double sigma;        /* +1 left, -1 right */
+    int free_left;
+    char type[8];
+} CobotWall;
+
+/* walls.Wall(spec, 2): the wall's path (make_path checks); free with cobot_wall_clear. */
+int cobot_wall_init(CobotWall *wall, const CobotWallSpec *spec, char *message, size_t message_size);
+void cobot_wall_clear(CobotWall *wall);
+
+typedef struct CobotWallPoint {
+    double distance;     /* d (m), > 0 in the free region */
+    double s;            /* closest wall length s* (m) */
+    double n_in[2];      /* inward normal */
+    double point[2];     /* R_w(s*) */
+} CobotWallPoint;
+
+/* Wall.locate */
+void cobot_wall_locate(const CobotWall *wall, const double *R, CobotWallPoint *out);
+
+/* walls.approach_sine, turn_direction, largest_curvature, trigger_distance */
+double cobot_approach_sine(const double *T, double v, const double *n_in);
+void   cobot_turn_direction(const double *T, const double *n_in, double *N);
+double cobot_largest_curvature(const CobotKinematics *k, const double *R, const double *T,
+                               const double *phi, double v, const double *n_in, double limit);
+double cobot_trigger_distance(double a_s, double kappa_max, double p_fast, double v, double h_last);
+
+/* walls.fastest_real_pole: p_fast of two real poles; complex ones are refused. */
+int cobot_fastest_real_pole(const double re[2], const double im[2], double *p_fast, CobotMessage *m);
+
+#endif
