@@ -35,9 +35,12 @@ import numpy as np
 
 from .controller import PathFollowingLaw
 from .errors import CobotValueError
+from .components import ModeSteeringComponent
+from .force import FreeModeLaw, check_nonnegative, check_positive, task_inertia
 from .loop import SteeringLaw
-from .operator import make_operator
+from .operator import make_force_profile, make_operator
 from .paths import make_path
+from .walls import WallModes, make_walls
 
 PATH_TYPES = ("line", "circle", "helix", "spline")
 PROFILES = ("constant", "ramp", "table")
@@ -179,22 +182,6 @@ class DriveSettings:
     v_start: float = 0.0
 
 
-def _check_number(parameters, name, what, unit, low=None, strict=True):
-    """``parameters[name]`` as a float; CobotValueError naming it unless finite and
-    above ``low`` (strictly unless not ``strict``)."""
-    value = parameters[name]
-    try:
-        value = float(value)
-    except (TypeError, ValueError):
-        raise CobotValueError(f"{name} = {value!r}: expected {what} in {unit}") from None
-    bad = not math.isfinite(value) or (
-        low is not None and (value <= low if strict else value < low))
-    if bad:
-        bound = "" if low is None else f" {'>' if strict else '>='} {low:g} {unit}"
-        raise CobotValueError(f"{name} = {value!r} {unit}: expected {what}, finite{bound}")
-    return value
-
-
 def _check_choice(parameters, name, choices):
     value = parameters[name]
     if value not in choices:
@@ -204,11 +191,9 @@ def _check_choice(parameters, name, choices):
 
 def _check_inertia(parameters):
     """(mass, rotational_inertia, damping) from parameters, checked."""
-    return (_check_number(parameters, "mass", "a positive mass", "kg", 0.0),
-            _check_number(parameters, "rotational_inertia", "a positive rotational inertia",
-                          "kg m^2", 0.0),
-            _check_number(parameters, "damping", "a non-negative damping", "N s/m", 0.0,
-                          strict=False))
+    return (check_positive(parameters["mass"], "mass", "kg"),
+            check_positive(parameters["rotational_inertia"], "rotational_inertia", "kg m^2"),
+            check_nonnegative(parameters["damping"], "damping", "N s/m"))
 
 
 def drive_parameters(settings):
@@ -228,7 +213,9 @@ def drive_settings(parameters):
                                                       if k in parameters}}
     drive = _check_choice(values, "drive", DRIVES)
     mass, inertia, damping = _check_inertia(values)
-    v_start = _check_number(values, "v_start", "a speed", "length unit/s")
+    v_start = float(values["v_start"])
+    if not math.isfinite(v_start):
+        raise CobotValueError(f"v_start must be finite (length unit/s), got {v_start}")
     return DriveSettings(drive, mass, inertia, damping, v_start)
 
 
@@ -487,7 +474,7 @@ def controller_parameters(architecture_values, settings, start):
     start : (float, float)
         The initial controller state (s_p(0), s_p'(0)) the scenario resolves to; written
         to ``s_p_start`` and ``s_p_prime_start`` (the FMU derives them again itself
-        where ``settings`` leave them to it).
+        where ``settings`` leave them to it). Not used without a path (free mode, walls).
     """
     params = dict(architecture_values)
     if settings.path is not None:
@@ -495,10 +482,11 @@ def controller_parameters(architecture_values, settings, start):
     for i, pole in enumerate((complex(p) for p in settings.poles), start=1):
         params[f"pole_{i}_real"] = pole.real
         params[f"pole_{i}_imag"] = pole.imag
-    params["s_p_start_closest"] = settings.s_p0 is None
-    params["s_p_start"] = float(start[0])
-    params["s_p_prime_start_from_tangent"] = settings.s_p_prime0 is None
-    params["s_p_prime_start"] = float(start[1])
+    if settings.path is not None:  # the path law's start (free mode and walls have none)
+        params["s_p_start_closest"] = settings.s_p0 is None
+        params["s_p_start"] = float(start[0])
+        params["s_p_prime_start_from_tangent"] = settings.s_p_prime0 is None
+        params["s_p_prime_start"] = float(start[1])
     params["agreement_gain"] = float(settings.agreement_gain)
     limit = settings.steering_rate_limit
     params["steering_rate_limit"] = 0.0 if math.isinf(limit) else float(limit)
@@ -528,8 +516,8 @@ def controller_settings(parameters, dimension):
     return ControllerSettings(
         path=path_spec(parameters, dimension) if mode["mode"] == "path" else None,
         poles=tuple(z.real if z.imag == 0.0 else z for z in poles),
-        s_p0=None if parameters["s_p_start_closest"] else parameters["s_p_start"],
-        s_p_prime0=(None if parameters["s_p_prime_start_from_tangent"]
+        s_p0=None if parameters.get("s_p_start_closest", True) else parameters["s_p_start"],
+        s_p_prime0=(None if parameters.get("s_p_prime_start_from_tangent", True)
                     else parameters["s_p_prime_start"]),
         agreement_gain=parameters["agreement_gain"],
         steering_rate_limit=limit if limit > 0.0 else math.inf,
@@ -545,8 +533,8 @@ def mode_settings(parameters, dimension):
                                              if k in parameters}}
     mode = _check_choice(values, "mode", MODES)
     mass, inertia, damping = _check_inertia(values)
-    caster_speed = _check_number(values, "caster_speed", "a positive speed", "length unit/s", 0.0)
-    release = _check_number(values, "wall_release_force", "a positive force", "N", 0.0)
+    caster_speed = check_positive(values["caster_speed"], "caster_speed", "length unit/s")
+    release = check_positive(values["wall_release_force"], "wall_release_force", "N")
     walls = tuple(parse_walls(values["walls"], dimension))
     if walls and mode != "walls":
         raise CobotValueError(f"walls are given but mode = {mode!r}; walls need mode 'walls'")
@@ -578,6 +566,38 @@ def steering_controller(kinematics, settings):
                                          singularity_threshold=settings.singularity_threshold)
     return SteeringLaw(kinematics, controller, settings.agreement_gain,
                               settings.steering_rate_limit)
+
+
+def mode_steering(kinematics, settings):
+    """The mode-aware steering component of a free or walls controller (issue 11).
+
+    Parameters
+    ----------
+    kinematics : cobotfmi.core.kinematics.CobotKinematics
+    settings : ControllerSettings
+        With mode "free" or "walls" (mode "path" is :func:`steering_controller`'s).
+
+    Returns
+    -------
+    cobotfmi.core.components.ModeSteeringComponent
+        Its free-mode law has the task inertia of ``mass`` and ``rotational_inertia``
+        (:func:`~cobotfmi.core.force.task_inertia`), ``damping`` and ``caster_speed``; in
+        walls mode its wall law uses the controller's poles, singularity threshold,
+        agreement gain and steering-rate limit.
+    """
+    if settings.mode not in ("free", "walls"):
+        raise CobotValueError(f"mode = {settings.mode!r}; the mode-aware steering is for "
+                              f"'free' or 'walls'")
+    M = task_inertia(kinematics.maps.TASK_COORDINATES, settings.mass, settings.rotational_inertia)
+    free_law = FreeModeLaw(kinematics, M, settings.damping, settings.caster_speed,
+                           settings.agreement_gain, settings.steering_rate_limit)
+    wall_modes = None
+    if settings.mode == "walls":
+        walls = make_walls(settings.walls, kinematics.task_dimension)
+        wall_modes = WallModes(kinematics, walls, settings.poles, settings.singularity_threshold,
+                               settings.agreement_gain, settings.steering_rate_limit,
+                               settings.wall_release_force)
+    return ModeSteeringComponent(kinematics, settings.mode, free_law, wall_modes)
 
 
 # -- operator --------------------------------------------------------------------------
@@ -690,6 +710,10 @@ def _force_operator_spec(profile, parameters):
     return spec
 
 
-def operator_model(spec):
-    """The operator model s_dot(t) of an operator specification."""
+def operator_model(spec, dimension=None):
+    """The operator model of an operator specification: s_dot(t) for a speed profile,
+    the force profile F(t, R, R_dot) (:func:`~cobotfmi.core.operator.make_force_profile`,
+    ``dimension`` force components if given) for a force profile."""
+    if spec.get("type") in FORCE_PROFILES:
+        return make_force_profile(spec, dimension)
     return make_operator(spec)
