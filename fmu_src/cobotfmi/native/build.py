@@ -43,11 +43,11 @@ RUNTIME = Path(__file__).resolve().parent / "runtime"
 ROLE_SOURCES = {
     "operator": ["fmi2_functions.c", "model_operator.c", "cobot_operator.c", "cobot_force.c",
                  "cobot_parse.c"],
-    "cobot": ["fmi2_functions.c", "model_plant.c", "cobot_plant.c", "cobot_kinematics.c",
-              "cobot_linalg.c", "cobot_parse.c", "arch_maps.c"],
-    "controller": ["fmi2_functions.c", "model_controller.c", "cobot_controller.c", "cobot_plant.c",
-                   "cobot_kinematics.c", "cobot_linalg.c", "cobot_paths.c", "cobot_parse.c",
-                   "arch_maps.c"],
+    "cobot": ["fmi2_functions.c", "model_plant.c", "cobot_plant.c", "cobot_force_plant.c",
+              "cobot_kinematics.c", "cobot_linalg.c", "cobot_parse.c", "arch_maps.c"],
+    "controller": ["fmi2_functions.c", "model_controller.c", "cobot_controller.c", "cobot_walls.c",
+                   "cobot_plant.c", "cobot_force_plant.c", "cobot_kinematics.c", "cobot_linalg.c",
+                   "cobot_paths.c", "cobot_parse.c", "arch_maps.c"],
 }
 FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
 GENERATED = ("config.h", "model_variables.h", "arch_maps.c")

@@ -7,6 +7,7 @@
 #include <string.h>
 
 #include "cobot_controller.h"
+#include "cobot_force_plant.h"
 #include "cobot_parse.h"
 
 /* -- free mode ----------------------------------------------------------------------- */
@@ -494,4 +495,317 @@ int cobot_fastest_real_pole(const double re[2], const double im[2], double *p_fa
     }
     *p_fast = fmin(r[0], r[1]);
     return 0;
+}
+
+/* -- the mode-aware steering component -------------------------------------------------- */
+
+int cobot_mode_component_init(CobotModeComponent *c, const CobotKinematics *k, int walls_mode,
+                              const double *M, double damping, double caster_speed,
+                              double agreement_gain, double steering_rate_limit,
+                              CobotWall *walls, int wall_count, const double re[2],
+                              const double im[2], double singularity_threshold,
+                              double release_force, CobotMessage *m)
+{
+    int j;
+    memset(c, 0, sizeof *c);
+    c->kinematics = k;
+    c->walls_mode = walls_mode;
+    for (j = 0; j < k->n; j++) {   /* FreeModeLaw */
+        if (!(M[j] > 0.0 && isfinite(M[j]))) {
+            char text[COBOT_MESSAGE_SIZE / 2];
+            cobot_format_vector(text, sizeof text, M, k->n);
+            return cobot_fail(m, "task inertia M must be > 0, got %s", text);
+        }
+    }
+    if (!(isfinite(damping) && damping >= 0.0))
+        return cobot_fail(m, "damping must be finite and >= 0 N s/m, got %.17g", damping);
+    if (!(isfinite(caster_speed) && caster_speed > 0.0))
+        return cobot_fail(m, "caster_speed must be finite and > 0 m/s, got %.17g", caster_speed);
+    if (!(isfinite(agreement_gain) && agreement_gain >= 0.0))
+        return cobot_fail(m, "agreement_gain must be finite and >= 0 1/m, got %.17g", agreement_gain);
+    if (!(steering_rate_limit > 0.0))
+        return cobot_fail(m, "steering_rate_limit must be > 0 rad/s, got %.17g", steering_rate_limit);
+    memcpy(c->M, M, sizeof(double) * k->n);
+    c->damping = damping;
+    c->caster_speed = caster_speed;
+    c->finish.kinematics = k;
+    c->finish.agreement_gain = agreement_gain;
+    c->finish.steering_rate_limit = steering_rate_limit;
+    c->state.walls.mode = COBOT_MODE_FREE;
+    c->state.walls.wall = -1;
+    if (!walls_mode) return 0;
+    if (k->n != 2) {   /* WallModes */
+        return cobot_fail(m, "virtual walls need a two-dimensional task space; the %s task space has "
+                          "dimension %d", cobot_arch_name, k->n);
+    }
+    if (wall_count > COBOT_MAX_WALLS) return cobot_fail(m, "at most %d walls, got %d", COBOT_MAX_WALLS, wall_count);
+    if (cobot_fastest_real_pole(re, im, &c->p_fast, m)) return 1;
+    if (!(isfinite(release_force) && release_force > 0.0))
+        return cobot_fail(m, "wall_release_force must be finite and > 0 N, got %.17g", release_force);
+    c->release_force = release_force;
+    c->steering_rate_limit = steering_rate_limit;
+    c->walls = walls;
+    c->wall_count = wall_count;
+    for (j = 0; j < wall_count; j++) {
+        CobotPathController law;
+        double k_p, k_d;
+        if (cobot_gains_from_poles(re, im, &k_p, &k_d, m)
+            || cobot_path_controller_init(&law, walls[j].path, k_p, k_d, singularity_threshold, m)
+            || cobot_steering_init(&c->laws[j], k, &law, agreement_gain, steering_rate_limit, m)) {
+            return 1;
+        }
+    }
+    return 0;
+}
+
+int cobot_mode_component_set_inputs(CobotModeComponent *c, const double *R, const double *phi,
+                                    double s_dot, const double *force, CobotMessage *m)
+{
+    const CobotKinematics *k = c->kinematics;
+    char text[COBOT_MESSAGE_SIZE / 2];
+    int j;
+    for (j = 0; j < k->n; j++) {
+        if (!isfinite(R[j])) {
+            cobot_format_vector(text, sizeof text, R, k->n);
+            return cobot_fail(m, "controller input R must be finite, got %s", text);
+        }
+    }
+    for (j = 0; j < k->p; j++) {
+        if (!isfinite(phi[j])) {
+            cobot_format_vector(text, sizeof text, phi, k->p);
+            return cobot_fail(m, "controller input phi must be finite, got %s", text);
+        }
+    }
+    if (!isfinite(s_dot)) return cobot_fail(m, "controller input operator_speed must be finite, got %g", s_dot);
+    for (j = 0; j < k->n; j++) {
+        if (!isfinite(force[j])) {
+            cobot_format_vector(text, sizeof text, force, k->n);
+            return cobot_fail(m, "controller input operator_force (N, or N m per angle coordinate) must be "
+                              "finite, got %s", text);
+        }
+    }
+    memmove(c->state.R, R, sizeof(double) * k->n);
+    memmove(c->state.phi, phi, sizeof(double) * k->p);
+    c->state.s_dot = s_dot;
+    memmove(c->state.force, force, sizeof(double) * k->n);
+    c->state.has_output = 0;
+    c->state.has_prediction = 0;
+    return 0;
+}
+
+/* WallModes.check_start: R strictly on the free side of every wall. */
+static int check_start(const CobotModeComponent *c, const double *R, CobotMessage *m)
+{
+    int j;
+    for (j = 0; j < c->wall_count; j++) {
+        CobotWallPoint where;
+        cobot_wall_locate(c->walls + j, R, &where);
+        if (!(where.distance > 0.0)) {
+            char text[COBOT_MESSAGE_SIZE / 4];
+            cobot_format_vector(text, sizeof text, R, 2);
+            return cobot_fail(m, "the start configuration R = %s is on the wrong side of wall %d (%s wall, "
+                              "free on its %s): signed distance %.6g m; expected > 0 (in the free "
+                              "region)", text, j + 1, c->walls[j].type, c->walls[j].free_left ? "left" : "right",
+                              where.distance);
+        }
+    }
+    return 0;
+}
+
+int cobot_mode_component_initialize(CobotModeComponent *c, CobotMessage *m)
+{
+    const CobotKinematics *k = c->kinematics;
+    CobotModeState *s = &c->state;
+    CobotTangent estimate;
+    if (cobot_check_configuration(k, s->R, m)) return 1;
+    if (c->walls_mode && check_start(c, s->R, m)) return 1;
+    if (cobot_task_tangent(k, s->R, s->phi, NULL, &estimate, m)) return 1;
+    memcpy(s->T_reference, estimate.T, sizeof(double) * k->n);
+    s->has_T_reference = 1;
+    s->has_output = 0;
+    return 0;
+}
+
+/* FreeModeLaw.evaluate into out (rates, T, rate_limited, disagreement). */
+static int free_evaluate(const CobotModeComponent *c, const double *R, const double *phi, double v,
+                         const double *F, const double *T_reference, CobotModeOutput *out, CobotMessage *m)
+{
+    const CobotKinematics *k = c->kinematics;
+    CobotTangent estimate;
+    double T_dot[COBOT_MAX_TASK], a[COBOT_MAX_TASK];
+    if (cobot_task_tangent(k, R, phi, T_reference, &estimate, m)) return 1;
+    memcpy(out->T, estimate.T, sizeof(double) * k->n);
+    cobot_free_body_turn_rate(k->n, out->T, v, F, c->M, c->damping, c->caster_speed, T_dot, a);
+    cobot_turning_rates(k, R, out->T, T_dot, v, phi, out->steering_rates);
+    if (cobot_finish_steering_rates(&c->finish, R, out->T, phi, v, out->steering_rates,
+                                    &out->rate_limited, m)) {
+        return 1;
+    }
+    out->disagreement = estimate.disagreement;
+    out->has_command = 0;
+    return 0;
+}
+
+/* ModeSteeringComponent._evaluate for "free" and "walls" (WallModes.decide). */
+static int mode_evaluate(CobotModeComponent *c, CobotModeOutput *out, CobotMessage *m)
+{
+    const CobotKinematics *k = c->kinematics;
+    CobotModeState *s = &c->state;
+    const double *R = s->R, *phi = s->phi, *F = s->force, v = s->s_dot;
+    const double *T_reference = s->has_T_reference ? s->T_reference : NULL;
+    const CobotWallModesState *committed = &s->walls;
+    CobotTangent estimate;
+    double distance[COBOT_MAX_WALLS], trigger[COBOT_MAX_WALLS], inward[COBOT_MAX_WALLS];
+    double approach[COBOT_MAX_WALLS];
+    int j, chosen = -1;
+    memset(out, 0, sizeof *out);
+    out->wall = -1;
+    out->wall_distance = INFINITY;
+    out->mode_active = COBOT_MODE_FREE;
+    out->contact_count = committed->contact_count;
+    if (!c->walls_mode) return free_evaluate(c, R, phi, v, F, T_reference, out, m);
+    if (cobot_task_tangent(k, R, phi, T_reference, &estimate, m)) return 1;
+    for (j = 0; j < c->wall_count; j++) {   /* WallModes.check */
+        CobotWallPoint where;
+        double kappa;
+        cobot_wall_locate(c->walls + j, R, &where);
+        approach[j] = cobot_approach_sine(estimate.T, v, where.n_in);
+        kappa = cobot_largest_curvature(k, R, estimate.T, phi, v, where.n_in, c->steering_rate_limit);
+        trigger[j] = cobot_trigger_distance(approach[j], kappa, c->p_fast, v, committed->h_last);
+        inward[j] = cobot_dot(where.n_in, F, 2);
+        distance[j] = where.distance;
+        if (distance[j] < out->wall_distance) out->wall_distance = distance[j];   /* min(...) */
+    }
+    out->has_decision = 1;
+    if (committed->mode == COBOT_MODE_CONTACT) {
+        if (inward[committed->wall] > c->release_force) {
+            out->released = 1;
+        } else {
+            out->mode_active = COBOT_MODE_CONTACT;
+            out->wall = committed->wall;
+            out->s_p = committed->s_p;
+            out->progress_ratio = committed->progress_ratio;
+        }
+    } else {
+        for (j = 0; j < c->wall_count; j++) {   /* the nearest wall that triggers */
+            if (distance[j] <= trigger[j] && approach[j] > 0.0 && inward[j] < 0.5 * c->release_force
+                && (chosen < 0 || distance[j] < distance[chosen])) {
+                chosen = j;
+            }
+        }
+        if (chosen >= 0) {
+            out->mode_active = COBOT_MODE_CONTACT;
+            out->wall = chosen;
+            out->entered = 1;
+            out->contact_count = committed->contact_count + 1;
+            cobot_controller_initial_state(&c->laws[chosen].controller, k->n, R, estimate.T, NULL, NULL,
+                                           &out->s_p, &out->progress_ratio);
+        }
+    }
+    if (out->mode_active == COBOT_MODE_CONTACT) {
+        CobotSteeringOutput steering;
+        out->contact_distance = distance[out->wall];
+        out->contact_trigger = trigger[out->wall];
+        if (cobot_steering_evaluate(&c->laws[out->wall], R, phi, v, out->s_p, out->progress_ratio,
+                                    T_reference, &steering, m)) {
+            return 1;
+        }
+        memcpy(out->steering_rates, steering.steering_rates, sizeof(double) * k->p);
+        memcpy(out->T, steering.T, sizeof(double) * k->n);
+        out->rate_limited = steering.rate_limited;
+        out->disagreement = steering.disagreement;
+        out->has_command = 1;
+        out->command = steering.command;
+        out->s_p_rate = steering.s_p_rate;
+        out->s_p_prime_rate = steering.s_p_prime_rate;
+        return 0;
+    }
+    {
+        const int has_decision = out->has_decision, released = out->released, count = out->contact_count;
+        const double nearest = out->wall_distance;
+        if (free_evaluate(c, R, phi, v, F, T_reference, out, m)) return 1;
+        out->has_decision = has_decision;
+        out->released = released;
+        out->contact_count = count;
+        out->wall_distance = nearest;
+    }
+    return 0;
+}
+
+int cobot_mode_component_output(CobotModeComponent *c, const CobotModeOutput **out, CobotMessage *m)
+{
+    CobotModeState *s = &c->state;
+    if (!s->has_output) {
+        if (!s->has_T_reference) return cobot_fail(m, "the controller is not initialised");
+        if (cobot_check_configuration(c->kinematics, s->R, m)) return 1;
+        if (mode_evaluate(c, &s->output, m)) return 1;
+        s->has_output = 1;
+    }
+    *out = &s->output;
+    return 0;
+}
+
+int cobot_mode_component_advance(CobotModeComponent *c, double h, const double *applied_rates,
+                                 CobotMessage *m)
+{
+    const CobotKinematics *k = c->kinematics;
+    CobotModeState *s = &c->state;
+    const CobotModeOutput *out;
+    if (cobot_mode_component_output(c, &out, m)) return 1;
+    if (c->walls_mode) {
+        CobotWallModesState *w = &s->walls;
+        double s_p = out->s_p, progress_ratio = out->progress_ratio;
+        if (out->mode_active == COBOT_MODE_CONTACT) {
+            const double ds = s->s_dot * h, s_p_ddot = out->command.s_p_ddot;
+            s_p += progress_ratio * ds + 0.5 * s_p_ddot * ds * ds;
+            progress_ratio += s_p_ddot * ds;
+        }
+        w->mode = out->mode_active;   /* WallModes.commit */
+        w->wall = out->wall;
+        w->contact_count = out->contact_count;
+        w->s_p = s_p;
+        w->progress_ratio = progress_ratio;
+        w->h_last = h;
+    }
+    memcpy(s->T_reference, out->T, sizeof(double) * k->n);
+    s->has_T_reference = 1;
+    memcpy(s->prediction_R, s->R, sizeof(double) * k->n);
+    memcpy(s->prediction_phi, s->phi, sizeof(double) * k->p);
+    memcpy(s->prediction_T, out->T, sizeof(double) * k->n);
+    memmove(s->prediction_rates, applied_rates ? applied_rates : out->steering_rates, sizeof(double) * k->p);
+    s->prediction_s_dot = s->s_dot;
+    memcpy(s->prediction_force, s->force, sizeof(double) * k->n);
+    s->prediction_h = h;
+    s->has_prediction = 1;
+    s->has_output = 0;
+    return 0;
+}
+
+int cobot_mode_component_predict_inputs(CobotModeComponent *c, CobotMessage *m)
+{
+    const CobotKinematics *k = c->kinematics;
+    CobotModeState *s = &c->state;
+    CobotTangent estimate;
+    double R[COBOT_MAX_TASK], phi[COBOT_MAX_CVTS], MT[COBOT_MAX_TASK], w, W = 0.0, D = 0.0;
+    int substeps, j;
+    if (!s->has_prediction) return 0;
+    for (j = 0; j < k->n; j++) MT[j] = c->M[j] * s->prediction_T[j];
+    w = sqrt(cobot_dot(s->prediction_T, MT, k->n)) * s->prediction_s_dot;   /* energy_state */
+    substeps = cobot_force_substeps_for(s->prediction_h, s->prediction_rates, k->p, s->prediction_s_dot,
+                                        s->prediction_force, c->M, k->n, 1, m);
+    if (substeps == 0) return -1;
+    if (cobot_integrate_force_motion(k, s->prediction_R, s->prediction_phi, s->prediction_T,
+                                     s->prediction_rates, s->prediction_force, c->M, c->damping, &w, &W,
+                                     &D, s->prediction_h, substeps, R, phi, &estimate, m)) {
+        return -1;
+    }
+    memcpy(s->R, R, sizeof(double) * k->n);
+    memcpy(s->phi, phi, sizeof(double) * k->p);
+    memcpy(s->T_reference, estimate.T, sizeof(double) * k->n);
+    s->has_T_reference = 1;
+    for (j = 0; j < k->n; j++) MT[j] = c->M[j] * estimate.T[j];
+    s->s_dot = w / sqrt(cobot_dot(estimate.T, MT, k->n));   /* speed_from_energy_state */
+    s->has_prediction = 0;
+    s->has_output = 0;
+    return 1;
 }

@@ -22,6 +22,7 @@
 
 #include <stddef.h>
 
+#include "cobot_controller.h"
 #include "cobot_kinematics.h"
 #include "cobot_paths.h"
 
@@ -93,5 +94,86 @@ double cobot_trigger_distance(double a_s, double kappa_max, double p_fast, doubl
 
 /* walls.fastest_real_pole: p_fast of two real poles; complex ones are refused. */
 int cobot_fastest_real_pole(const double re[2], const double im[2], double *p_fast, CobotMessage *m);
+
+/* -- the mode-aware steering component (components.ModeSteeringComponent, modes "free"
+ *    and "walls"; mode "path" is the CobotControllerComponent) ----------------------- */
+
+/* The committed state of the mode machine (walls.WallModes). */
+typedef struct CobotWallModesState {
+    int mode;                /* COBOT_MODE_FREE or COBOT_MODE_CONTACT */
+    int wall;                /* the wall in contact, -1 in free mode */
+    int contact_count;
+    double s_p, progress_ratio;   /* the wall law's state in contact */
+    double h_last;           /* the last communication step (s), 0 before the first */
+} CobotWallModesState;
+
+/* What ModeSteeringComponent.output gives (ModeOutput with its ModeDecision). */
+typedef struct CobotModeOutput {
+    double steering_rates[COBOT_MAX_CVTS];
+    double T[COBOT_MAX_TASK];
+    int mode_active;         /* COBOT_MODE_FREE or COBOT_MODE_CONTACT */
+    int wall;                /* -1 in free mode */
+    double wall_distance;    /* d of the nearest wall (m); INFINITY without walls */
+    int contact_count;
+    int rate_limited;
+    double disagreement;
+    int has_command;         /* in contact: the wall law's command */
+    CobotCommand command;
+    double s_p_rate, s_p_prime_rate;
+    /* the decision (walls mode) */
+    int has_decision, entered, released;
+    double s_p, progress_ratio;        /* the wall law's state the decision carries */
+    double contact_distance;           /* d of the wall in contact (m) */
+    double contact_trigger;            /* its trigger distance (m) */
+} CobotModeOutput;
+
+/* Everything that changes over time, as plain values (copied as bytes for FMU states). */
+typedef struct CobotModeState {
+    double R[COBOT_MAX_TASK], phi[COBOT_MAX_CVTS], s_dot, force[COBOT_MAX_TASK];
+    int has_T_reference;
+    double T_reference[COBOT_MAX_TASK];
+    CobotWallModesState walls;
+    int has_prediction;
+    double prediction_R[COBOT_MAX_TASK], prediction_phi[COBOT_MAX_CVTS], prediction_T[COBOT_MAX_TASK];
+    double prediction_rates[COBOT_MAX_CVTS], prediction_s_dot, prediction_force[COBOT_MAX_TASK];
+    double prediction_h;
+    int has_output;
+    CobotModeOutput output;
+} CobotModeState;
+
+typedef struct CobotModeComponent {
+    const CobotKinematics *kinematics;   /* not owned */
+    int walls_mode;                      /* 0: "free", 1: "walls" */
+    /* FreeModeLaw */
+    double M[COBOT_MAX_TASK], damping, caster_speed;
+    CobotSteering finish;                /* kinematics, agreement gain and rate limit */
+    /* WallModes */
+    int wall_count;
+    CobotWall *walls;                    /* not owned (wall_count of them) */
+    CobotSteering laws[COBOT_MAX_WALLS]; /* the path-following law on each wall */
+    double p_fast, release_force, steering_rate_limit;
+    CobotModeState state;
+} CobotModeComponent;
+
+/* mode_steering: walls_mode 0 ("free") or 1 ("walls", walls[wall_count]); M the task
+ * inertia diagonal; poles re/im, the singularity threshold, agreement gain and rate limit
+ * (INFINITY: none) as for the path law. The messages are those of FreeModeLaw and
+ * WallModes. */
+int cobot_mode_component_init(CobotModeComponent *c, const CobotKinematics *k, int walls_mode,
+                              const double *M, double damping, double caster_speed,
+                              double agreement_gain, double steering_rate_limit,
+                              CobotWall *walls, int wall_count, const double re[2],
+                              const double im[2], double singularity_threshold,
+                              double release_force, CobotMessage *m);
+int cobot_mode_component_set_inputs(CobotModeComponent *c, const double *R, const double *phi,
+                                    double s_dot, const double *force, CobotMessage *m);
+/* initialize: R in the domain, strictly on the free side of every wall; T_reference. */
+int cobot_mode_component_initialize(CobotModeComponent *c, CobotMessage *m);
+int cobot_mode_component_output(CobotModeComponent *c, const CobotModeOutput **out, CobotMessage *m);
+int cobot_mode_component_advance(CobotModeComponent *c, double h, const double *applied_rates,
+                                 CobotMessage *m);
+/* 1 if the inputs were replaced by the predicted state, 0 if nothing to predict from,
+ * -1 on an error. */
+int cobot_mode_component_predict_inputs(CobotModeComponent *c, CobotMessage *m);
 
 #endif

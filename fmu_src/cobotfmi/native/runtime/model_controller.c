@@ -19,14 +19,27 @@
  * before it reads, never pays for it. The prediction is kept aside ("pending") and
  * becomes the component's state only if the next step comes without new inputs; new
  * inputs discard it, exactly as the Python slave's lazy prediction does.
+ *
+ * Modes (issue 11; cobot_walls.h): parameter mode "path" (the above), "free" (the
+ * cobot moves as the free body M R'' = F - b R' under the input operator_force, with
+ * operator_speed the plant's speed v) or "walls" (free, following a wall of the
+ * parameter walls from contact until the operator pushes back into the free region);
+ * parameters mass, rotational_inertia, damping, caster_speed, walls, wall_release_force;
+ * outputs mode_active (0 path, 1 free, 2 contact), wall_distance (m), contact_count. In
+ * the modes "free" and "walls" the path outputs are the wall law's in contact (s_p, s_p',
+ * R_p, dR, path_distance = |d|, singularity_margin), else R_p = R, dR = 0, s_p = s_p' = 0,
+ * path_distance 0, singularity_margin 1. The Jacobi prediction integrates the
+ * force-driven cobot (cobot_force_plant.h) from the held rates and force.
  */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "cobot_controller.h"
+#include "cobot_force_plant.h"
 #include "cobot_parse.h"
 #include "cobot_paths.h"
+#include "cobot_walls.h"
 #include "model.h"
 
 #ifndef COBOT_ROLE_CONTROLLER
@@ -51,22 +64,108 @@ typedef struct ControllerModel {
     double delivered[COBOT_MAX_CVTS];    /* the ones the cobot holds over the next step */
     int pending;                         /* outputs written for the predicted state ... */
     CobotControllerState pending_state;  /* ... which is this */
+    int mode_driven;                     /* mode "free" or "walls": `mode` is the component */
+    int wall_count;
+    CobotWall walls[COBOT_MAX_WALLS];    /* owned paths */
+    CobotModeComponent mode;             /* points at kinematics and walls */
+    CobotModeState pending_mode_state;   /* the prediction's state (mode_driven) */
 } ControllerModel;
 
 /* Serialised state: a tag, then everything of ControllerModel but the pointers. */
 typedef struct ControllerStateRecord {
     char tag[8];
-    int built, was_limited, has_delivered, pending;
+    int built, was_limited, has_delivered, pending, mode_driven;
     double delivered[COBOT_MAX_CVTS];
     CobotControllerState state, pending_state;
+    CobotModeState mode_state, pending_mode_state;
 } ControllerStateRecord;
 
-static const char STATE_TAG[8] = "cnctrl1";
+static const char STATE_TAG[8] = "cnctrl2";
 
 static void release_path(ControllerModel *m)
 {
+    int j;
     cobot_path_free(m->path);
     m->path = NULL;
+    for (j = 0; j < m->wall_count; j++) cobot_wall_clear(m->walls + j);
+    m->wall_count = 0;
+}
+
+/* parameters._check_number: a finite value above 0 (>= 0 when not strict). */
+static int check_number(double value, const char *name, const char *what, const char *unit, int strict,
+                        CobotMessage *message)
+{
+    char text[40];
+    if (isfinite(value) && (strict ? value > 0.0 : value >= 0.0)) return 0;
+    cobot_format_double(text, sizeof text, value);
+    return cobot_fail(message, "%s = %s %s: expected %s, finite %s 0 %s", name, text, unit, what,
+                      strict ? ">" : ">=", unit);
+}
+
+/* parameters.mode_settings: the mode (0 path, 1 free, 2 walls) and its checked parameters;
+ * the walls parsed into *specs (*count of them). */
+static int mode_settings(ModelInstance *mi, int *mode, CobotWallSpec **specs, size_t *count,
+                         CobotMessage *message)
+{
+    const char *name = mi->strings[VI_mode];
+    const double *r = mi->reals;
+    *specs = NULL;
+    *count = 0;
+    *mode = strcmp(name, "path") == 0 ? 0 : strcmp(name, "free") == 0 ? 1 : strcmp(name, "walls") == 0 ? 2 : -1;
+    if (*mode < 0) {
+        char quoted[COBOT_MESSAGE_SIZE / 2];
+        cobot_repr_string(quoted, sizeof quoted, name);
+        return cobot_fail(message, "mode = %s; expected one of ['path', 'free', 'walls']", quoted);
+    }
+    if (check_number(r[VI_mass], "mass", "a positive mass", "kg", 1, message)
+        || check_number(r[VI_rotational_inertia], "rotational_inertia", "a positive rotational inertia",
+                        "kg m^2", 1, message)
+        || check_number(r[VI_damping], "damping", "a non-negative damping", "N s/m", 0, message)
+        || check_number(r[VI_caster_speed], "caster_speed", "a positive speed", "length unit/s", 1, message)
+        || check_number(r[VI_wall_release_force], "wall_release_force", "a positive force", "N", 1, message)) {
+        return 1;
+    }
+    if (cobot_parse_walls(mi->strings[VI_walls], COBOT_TASK_DIMENSION, specs, count, message->text,
+                          sizeof message->text)) {
+        return 1;
+    }
+    if (*count > 0 && *mode != 2) {
+        cobot_wall_specs_free(*specs, *count);
+        *specs = NULL;
+        *count = 0;
+        return cobot_fail(message, "walls are given but mode = '%s'; walls need mode 'walls'", name);
+    }
+    return 0;
+}
+
+/* parameters.mode_steering: the walls (make_walls) and the mode-aware component. */
+static int build_mode(ModelInstance *mi, ControllerModel *m, int mode, const CobotWallSpec *specs,
+                      size_t count, CobotMessage *message)
+{
+    double M[COBOT_TASK_DIMENSION + 1], re[2], im[2];
+    const double *r = mi->reals;
+    const double limit = r[VI_steering_rate_limit];
+    size_t j;
+    cobot_task_inertia(COBOT_TASK_DIMENSION, COBOT_TASK_IS_ANGLE, r[VI_mass], r[VI_rotational_inertia], M);
+    for (j = 0; j < count; j++) {   /* make_walls */
+        char text[COBOT_MESSAGE_SIZE];
+        if (COBOT_TASK_DIMENSION != 2) {
+            return cobot_fail(message, "wall %lu: virtual walls need a two-dimensional task space; this "
+                              "cobot's has dimension %d", (unsigned long)j + 1, COBOT_TASK_DIMENSION);
+        }
+        if (cobot_wall_init(m->walls + j, specs + j, text, sizeof text)) {
+            return cobot_fail(message, "wall %lu: %s", (unsigned long)j + 1, text);
+        }
+        m->wall_count = (int)j + 1;
+    }
+    re[0] = r[VI_pole_1_real];
+    im[0] = r[VI_pole_1_imag];
+    re[1] = r[VI_pole_2_real];
+    im[1] = r[VI_pole_2_imag];
+    return cobot_mode_component_init(&m->mode, &m->kinematics, mode == 2, M, r[VI_damping],
+                                     r[VI_caster_speed], r[VI_agreement_gain],
+                                     limit > 0.0 ? limit : INFINITY, m->walls, m->wall_count, re, im,
+                                     r[VI_singularity_threshold], r[VI_wall_release_force], message);
 }
 
 /* ControllerSlave._path_spec + make_path: the path from its parameters. */
@@ -125,10 +224,34 @@ static int build(ModelInstance *mi, ControllerModel *m, CobotMessage *message)
     const double limit = mi->reals[VI_steering_rate_limit];
     CobotPathController controller;
     CobotSteering steering;
+    CobotWallSpec *specs = NULL;
+    size_t count = 0;
+    int mode;
     m->built = 0;
     release_path(m);
+    if (mode_settings(mi, &mode, &specs, &count, message)) return 1;
     model_gather(mi, VI_ARCH_PARAMETERS, COBOT_PARAMETER_COUNT, parameters);
-    if (cobot_kinematics_init(&m->kinematics, parameters, message)) return 1;
+    if (cobot_kinematics_init(&m->kinematics, parameters, message)) {
+        cobot_wall_specs_free(specs, count);
+        return 1;
+    }
+    m->mode_driven = mode != 0;
+    if (m->mode_driven) {
+        double F[COBOT_TASK_DIMENSION + 1];
+        const int failed = build_mode(mi, m, mode, specs, count, message);
+        cobot_wall_specs_free(specs, count);
+        if (failed) return 1;
+        model_gather(mi, VI_R, COBOT_TASK_DIMENSION, R);
+        model_gather(mi, VI_phi, COBOT_CVT_COUNT, phi);
+        model_gather(mi, VI_operator_force, COBOT_TASK_DIMENSION, F);
+        if (cobot_mode_component_set_inputs(&m->mode, R, phi, mi->reals[VI_operator_speed], F, message)
+            || cobot_mode_component_initialize(&m->mode, message)) {
+            return 1;
+        }
+        m->built = 1;
+        return 0;
+    }
+    cobot_wall_specs_free(specs, count);
     if (build_path(mi, m, message)) {
         return cobot_fail_prefix(message, "path parameters: ");
     }
@@ -174,6 +297,38 @@ static void write_outputs(ModelInstance *mi, ControllerModel *m, CobotController
     mi->reals[VI_path_distance] = cobot_controller_component_path_distance(c);
     mi->reals[VI_singularity_margin] = out->command.margin;
     mi->booleans[VI_command_limited] = out->command.limited || out->rate_limited;
+    mi->integers[VI_mode_active] = COBOT_MODE_PATH;
+    mi->reals[VI_wall_distance] = INFINITY;
+    mi->integers[VI_contact_count] = 0;
+}
+
+/* The outputs of the modes "free" and "walls" (the slave's getters with mode_driven). */
+static void write_mode_outputs(ModelInstance *mi, const CobotModeComponent *c, const CobotModeOutput *out)
+{
+    double zero[COBOT_TASK_DIMENSION + 1];
+    const CobotWallModesState *committed = &c->state.walls;
+    const int contact = committed->mode == COBOT_MODE_CONTACT;
+    int j;
+    for (j = 0; j < COBOT_TASK_DIMENSION; j++) zero[j] = 0.0;
+    model_scatter(mi, VI_steering_rate, COBOT_CVT_COUNT, out->steering_rates);
+    if (out->has_command) {
+        model_scatter(mi, VI_R_p, COBOT_TASK_DIMENSION, out->command.R_p);
+        model_scatter(mi, VI_dR, COBOT_TASK_DIMENSION, out->command.dR);
+    } else {   /* the slave's stand-in: R_p = R (the input), dR = 0 */
+        double R[COBOT_TASK_DIMENSION + 1];
+        model_gather(mi, VI_R, COBOT_TASK_DIMENSION, R);
+        model_scatter(mi, VI_R_p, COBOT_TASK_DIMENSION, R);
+        model_scatter(mi, VI_dR, COBOT_TASK_DIMENSION, zero);
+    }
+    model_scatter(mi, VI_T, COBOT_TASK_DIMENSION, out->T);
+    mi->reals[VI_s_p] = contact ? committed->s_p : 0.0;
+    mi->reals[VI_s_p_prime] = contact ? committed->progress_ratio : 0.0;
+    mi->reals[VI_path_distance] = out->mode_active == COBOT_MODE_CONTACT ? fabs(out->contact_distance) : 0.0;
+    mi->reals[VI_singularity_margin] = out->has_command ? out->command.margin : 1.0;
+    mi->booleans[VI_command_limited] = (out->has_command && out->command.limited) || out->rate_limited;
+    mi->integers[VI_mode_active] = out->mode_active;
+    mi->reals[VI_wall_distance] = out->wall_distance;
+    mi->integers[VI_contact_count] = out->contact_count;
 }
 
 /* ControllerSlave._rate: a read of any steering_rate[i] hands the cobot the whole vector
@@ -199,6 +354,17 @@ static int outputs_for_inputs(ModelInstance *mi, ControllerModel *m, CobotMessag
     m->pending = 0;
     model_gather(mi, VI_R, COBOT_TASK_DIMENSION, R);
     model_gather(mi, VI_phi, COBOT_CVT_COUNT, phi);
+    if (m->mode_driven) {
+        double F[COBOT_TASK_DIMENSION + 1];
+        const CobotModeOutput *mode_out;
+        model_gather(mi, VI_operator_force, COBOT_TASK_DIMENSION, F);
+        if (cobot_mode_component_set_inputs(&m->mode, R, phi, mi->reals[VI_operator_speed], F, message)
+            || cobot_mode_component_output(&m->mode, &mode_out, message)) {
+            return 1;
+        }
+        write_mode_outputs(mi, &m->mode, mode_out);
+        return 0;
+    }
     if (cobot_controller_component_set_inputs(&m->component, R, phi, mi->reals[VI_operator_speed],
                                               message)
         || cobot_controller_component_output(&m->component, &out, message)) {
@@ -255,6 +421,18 @@ static int predicted_outputs(ModelInstance *mi, ControllerModel *m, CobotMessage
 {
     CobotControllerComponent predicted = m->component;
     const CobotSteeringOutput *out;
+    if (m->mode_driven) {
+        CobotModeComponent mode_predicted = m->mode;
+        const CobotModeOutput *mode_out;
+        if (cobot_mode_component_predict_inputs(&mode_predicted, message) < 0
+            || cobot_mode_component_output(&mode_predicted, &mode_out, message)) {
+            return 1;
+        }
+        write_mode_outputs(mi, &mode_predicted, mode_out);
+        m->pending_mode_state = mode_predicted.state;
+        m->pending = 1;
+        return 0;
+    }
     if (cobot_controller_component_predict_inputs(&predicted, message) < 0
         || cobot_controller_component_output(&predicted, &out, message)) {
         return 1;
@@ -269,14 +447,67 @@ ModelStatus model_calculate_outputs(ModelInstance *mi)
 {
     ControllerModel *m = (ControllerModel *)mi->model;
     CobotMessage message;
-    if (!m->built) {
-        return MODEL_OK;   /* before initialisation: the start values (Python: zeros) */
+    if (!m->built) {   /* before initialisation: the start values (Python: zeros, no wall) */
+        mi->reals[VI_wall_distance] = INFINITY;
+        return MODEL_OK;
     }
     if (mi->outputs_dirty == OUTPUTS_AFTER_STEP ? predicted_outputs(mi, m, &message)
                                                 : outputs_for_inputs(mi, m, &message)) {
         model_log(mi, MODEL_ERROR, "%s: %s", NAME, message.text);
         return MODEL_ERROR;
     }
+    return MODEL_OK;
+}
+
+/* model_do_step of the modes "free" and "walls" (after the prediction, if one was owed). */
+static ModelStatus mode_step(ModelInstance *mi, ControllerModel *m, double t, double h)
+{
+    const CobotModeOutput *out;
+    CobotMessage message;
+    if (mi->outputs_dirty == 1) {     /* inputs set since the outputs were written */
+        double R[COBOT_TASK_DIMENSION + 1], phi[COBOT_CVT_COUNT + 1], F[COBOT_TASK_DIMENSION + 1];
+        m->pending = 0;
+        model_gather(mi, VI_R, COBOT_TASK_DIMENSION, R);
+        model_gather(mi, VI_phi, COBOT_CVT_COUNT, phi);
+        model_gather(mi, VI_operator_force, COBOT_TASK_DIMENSION, F);
+        if (cobot_mode_component_set_inputs(&m->mode, R, phi, mi->reals[VI_operator_speed], F, &message)) {
+            model_log(mi, MODEL_ERROR, "%s at t = %.6g s: %s", NAME, t, message.text);
+            return MODEL_ERROR;
+        }
+    } else if (m->pending) {          /* the outputs read were the prediction's */
+        m->mode.state = m->pending_mode_state;
+        m->pending = 0;
+    }
+    if (cobot_mode_component_output(&m->mode, &out, &message)) {
+        model_log(mi, MODEL_ERROR, "%s at t = %.6g s: %s", NAME, t, message.text);
+        return MODEL_ERROR;
+    }
+    if (out->has_command && out->command.limited != m->was_limited) {
+        m->was_limited = out->command.limited;
+        if (out->command.limited) {
+            model_log(mi, MODEL_WARNING, "t = %.6g s: T . T_p = %.3g is below the singularity "
+                      "threshold %g; the command is bounded", t, out->command.margin,
+                      mi->reals[VI_singularity_threshold]);
+        } else {
+            model_log(mi, MODEL_OK, "t = %.6g s: the singularity margin has recovered", t);
+        }
+    } else if (!out->has_command && m->was_limited) {
+        m->was_limited = 0;
+        model_log(mi, MODEL_OK, "t = %.6g s: the singularity margin has recovered", t);
+    }
+    if (out->entered) {
+        model_log(mi, MODEL_OK, "t = %.6g s: contact %d with wall %d at d = %.4g %s (trigger distance %.4g)",
+                  t, out->contact_count, out->wall + 1, out->contact_distance, cobot_arch_length_unit,
+                  out->contact_trigger);
+    } else if (out->released) {
+        model_log(mi, MODEL_OK, "t = %.6g s: released from the wall (n_in.F above wall_release_force = "
+                  "%g N)", t, mi->reals[VI_wall_release_force]);
+    }
+    if (cobot_mode_component_advance(&m->mode, h, m->has_delivered ? m->delivered : NULL, &message)) {
+        model_log(mi, MODEL_ERROR, "%s at t = %.6g s: %s", NAME, t + h, message.text);
+        return MODEL_ERROR;
+    }
+    mi->outputs_dirty = OUTPUTS_AFTER_STEP;   /* the prediction, when a get needs it */
     return MODEL_OK;
 }
 
@@ -293,6 +524,7 @@ ModelStatus model_do_step(ModelInstance *mi, double t, double h)
         model_log(mi, MODEL_ERROR, "%s at t = %.6g s: %s", NAME, t, message.text);
         return MODEL_ERROR;           /* stepped again, nothing set or read: predict now */
     }
+    if (m->mode_driven) return mode_step(mi, m, t, h);
     if (mi->outputs_dirty == 1) {     /* inputs set since the outputs were written */
         double R[COBOT_TASK_DIMENSION + 1], phi[COBOT_CVT_COUNT + 1];
         m->pending = 0;
@@ -349,6 +581,9 @@ void model_state_write(const ModelInstance *mi, void *buffer)
     memcpy(record.delivered, m->delivered, sizeof record.delivered);
     record.state = m->component.state;
     record.pending_state = m->pending_state;
+    record.mode_driven = m->mode_driven;
+    record.mode_state = m->mode.state;
+    record.pending_mode_state = m->pending_mode_state;
     memcpy(buffer, &record, sizeof record);
 }
 
@@ -373,7 +608,13 @@ ModelStatus model_state_read(ModelInstance *mi, const void *buffer, size_t size)
         model_log(mi, MODEL_ERROR, "%s: cannot restore the FMU state: %s", NAME, message.text);
         return MODEL_ERROR;
     }
+    if (m->mode_driven != record.mode_driven) {
+        model_log(mi, MODEL_ERROR, "%s: cannot restore the FMU state: it was saved in another mode", NAME);
+        return MODEL_ERROR;
+    }
     m->component.state = record.state;
+    m->mode.state = record.mode_state;
+    m->pending_mode_state = record.pending_mode_state;
     m->was_limited = record.was_limited;
     m->has_delivered = record.has_delivered;
     m->pending = record.pending;

@@ -7,11 +7,20 @@
  * phi_start (rad), substeps. Inputs: steering_rate (rad/s), operator_speed. Outputs: R,
  * phi, T, q, u (over the last step), wheel_disagreement, path_length (integral of
  * |s_dot| dt). No output depends directly on an input.
+ *
+ * Force drive (issue 11, drive = "force"; cobot_force_plant.h): parameters mass (kg),
+ * rotational_inertia (kg m^2), damping (N s/m), v_start (m/s); input operator_force[n]
+ * (N, N m per angle coordinate) instead of operator_speed; the speed v along T is
+ * integrated from the energy balance. Outputs v, R_dot = v T, kinetic_energy, work,
+ * dissipation (J); path_length by the trapezoid of |v|. In speed drive v is the
+ * operator_speed held over the last step, R_dot = v T and the energies are 0.
  */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
+#include "cobot_force_plant.h"
+#include "cobot_parse.h"
 #include "cobot_plant.h"
 #include "model.h"
 
@@ -27,16 +36,57 @@ typedef struct PlantModel {
     CobotKinematics kinematics;
     CobotPlantComponent component;   /* component.kinematics points at kinematics above */
     int built;                       /* 0 until initialised (Python: component is None) */
+    int force_driven;                /* drive "force": `force` is the component */
+    CobotForcePlant force;           /* force.base.kinematics points at kinematics above */
 } PlantModel;
 
-/* Serialised state: a tag, then built, substeps and the component's CobotPlantState. */
+/* Serialised state: a tag, then built, substeps and the component's CobotPlantState;
+ * the force-driven component's state after them. */
 typedef struct PlantStateRecord {
     char tag[8];
-    int built, substeps;
+    int built, substeps, force_driven;
     CobotPlantState state;
+    CobotForcePlantState force_state;
 } PlantStateRecord;
 
-static const char STATE_TAG[8] = "cnplnt1";
+static const char STATE_TAG[8] = "cnplnt2";
+
+/* parameters._check_number: a finite value above `low` (>= when not strict). */
+static int check_number(double value, const char *name, const char *what, const char *unit,
+                        int has_low, int strict, CobotMessage *message)
+{
+    char text[40];
+    if (isfinite(value) && (!has_low || (strict ? value > 0.0 : value >= 0.0))) return 0;
+    cobot_format_double(text, sizeof text, value);
+    if (!has_low) return cobot_fail(message, "%s = %s %s: expected %s, finite", name, text, unit, what);
+    return cobot_fail(message, "%s = %s %s: expected %s, finite %s 0 %s", name, text, unit, what,
+                      strict ? ">" : ">=", unit);
+}
+
+/* parameters.drive_settings: *force_driven from drive, and the checked M, damping, v_start. */
+static int drive_settings(ModelInstance *mi, int *force_driven, double *M, double *damping,
+                          double *v_start, CobotMessage *message)
+{
+    const char *drive = mi->strings[VI_drive];
+    const double *r = mi->reals;
+    if (strcmp(drive, "speed") != 0 && strcmp(drive, "force") != 0) {
+        char quoted[COBOT_MESSAGE_SIZE / 2];
+        cobot_repr_string(quoted, sizeof quoted, drive);
+        return cobot_fail(message, "drive = %s; expected one of ['speed', 'force']", quoted);
+    }
+    *force_driven = strcmp(drive, "force") == 0;
+    if (check_number(r[VI_mass], "mass", "a positive mass", "kg", 1, 1, message)
+        || check_number(r[VI_rotational_inertia], "rotational_inertia", "a positive rotational inertia",
+                        "kg m^2", 1, 1, message)
+        || check_number(r[VI_damping], "damping", "a non-negative damping", "N s/m", 1, 0, message)
+        || check_number(r[VI_v_start], "v_start", "a speed", "length unit/s", 0, 0, message)) {
+        return 1;
+    }
+    cobot_task_inertia(COBOT_TASK_DIMENSION, COBOT_TASK_IS_ANGLE, r[VI_mass], r[VI_rotational_inertia], M);
+    *damping = r[VI_damping];
+    *v_start = r[VI_v_start];
+    return 0;
+}
 
 /* CobotPlantSlave._kinematics: the architecture parameters as set. */
 static int build_kinematics(ModelInstance *mi, PlantModel *m, CobotMessage *message)
@@ -49,30 +99,49 @@ static int build_kinematics(ModelInstance *mi, PlantModel *m, CobotMessage *mess
 /* CobotPlantSlave._publish */
 static void publish(ModelInstance *mi, const PlantModel *m)
 {
-    const CobotPlantState *s = &m->component.state;
+    const CobotPlantState *s = m->force_driven ? &m->force.state.base : &m->component.state;
+    double R_dot[COBOT_TASK_DIMENSION + 1];
+    int j;
     model_scatter(mi, VI_R, COBOT_TASK_DIMENSION, s->R);
     model_scatter(mi, VI_phi, COBOT_CVT_COUNT, s->phi);
     model_scatter(mi, VI_T, COBOT_TASK_DIMENSION, s->T);
     model_scatter(mi, VI_q, COBOT_JOINT_DIMENSION, s->q);
     model_scatter(mi, VI_u, COBOT_CVT_COUNT, s->u);
     mi->reals[VI_wheel_disagreement] = s->disagreement;
+    if (m->force_driven) {
+        const CobotForcePlantState *f = &m->force.state;
+        mi->reals[VI_v] = f->v;
+        mi->reals[VI_kinetic_energy] = f->kinetic_energy;
+        mi->reals[VI_work] = f->W;
+        mi->reals[VI_dissipation] = f->D;
+    } else {   /* the speed held over the last step; no energy bookkeeping */
+        mi->reals[VI_v] = s->s_dot;
+    }
+    for (j = 0; j < COBOT_TASK_DIMENSION; j++) R_dot[j] = mi->reals[VI_v] * s->T[j];
+    model_scatter(mi, VI_R_dot, COBOT_TASK_DIMENSION, R_dot);
 }
 
 /* CobotPlantSlave._build: a PlantComponent from the parameters; publishes its outputs. */
 static int build(ModelInstance *mi, PlantModel *m, CobotMessage *message)
 {
     double R0[COBOT_TASK_DIMENSION + 1], phi0[COBOT_CVT_COUNT + 1];
+    double M[COBOT_TASK_DIMENSION + 1], damping, v_start;
+    int force_driven;
     m->built = 0;
+    if (drive_settings(mi, &force_driven, M, &damping, &v_start, message)) return 1;
     if (build_kinematics(mi, m, message)) return 1;
     model_gather(mi, VI_R_start, COBOT_TASK_DIMENSION, R0);
     model_gather(mi, VI_phi_start, COBOT_CVT_COUNT, phi0);
     if (cobot_check_configuration(&m->kinematics, R0, message)) {
         return cobot_fail_prefix(message, "R_start: ");
     }
-    if (cobot_plant_component_init(&m->component, &m->kinematics, R0, phi0,
-                                   mi->integers[VI_substeps], message)) {
+    if (force_driven ? cobot_force_plant_init(&m->force, &m->kinematics, R0, phi0, M, damping, v_start,
+                                              mi->integers[VI_substeps], message)
+                     : cobot_plant_component_init(&m->component, &m->kinematics, R0, phi0,
+                                                  mi->integers[VI_substeps], message)) {
         return cobot_fail_prefix(message, "R_start, phi_start, substeps: ");
     }
+    m->force_driven = force_driven;
     m->built = 1;
     publish(mi, m);
     return 0;
@@ -141,6 +210,20 @@ ModelStatus model_do_step(ModelInstance *mi, double t, double h)
         return MODEL_ERROR;
     }
     model_gather(mi, VI_steering_rate, COBOT_CVT_COUNT, rates);
+    if (m->force_driven) {
+        double F[COBOT_TASK_DIMENSION + 1];
+        const double v_before = m->force.state.v;
+        model_gather(mi, VI_operator_force, COBOT_TASK_DIMENSION, F);
+        if (cobot_force_plant_set_inputs(&m->force, rates, F, &message)
+            || cobot_force_plant_advance(&m->force, h, &message)) {
+            model_log(mi, MODEL_ERROR, "%s at t = %.6g s: %s", NAME, t, message.text);
+            return MODEL_ERROR;
+        }
+        /* the trapezoid of |v| (exact while v keeps its sign over the step) */
+        mi->reals[VI_path_length] += 0.5 * (fabs(v_before) + fabs(m->force.state.v)) * h;
+        publish(mi, m);
+        return MODEL_OK;
+    }
     if (cobot_plant_component_set_inputs(&m->component, rates, s_dot, &message)
         || cobot_plant_component_advance(&m->component, h, &message)) {
         model_log(mi, MODEL_ERROR, "%s at t = %.6g s: %s", NAME, t, message.text);
@@ -164,8 +247,10 @@ void model_state_write(const ModelInstance *mi, void *buffer)
     memset(&record, 0, sizeof record);
     memcpy(record.tag, STATE_TAG, sizeof record.tag);
     record.built = m->built;
-    record.substeps = m->component.substeps;
+    record.force_driven = m->force_driven;
+    record.substeps = m->force_driven ? m->force.base.substeps : m->component.substeps;
     record.state = m->component.state;
+    record.force_state = m->force.state;
     memcpy(buffer, &record, sizeof record);
 }
 
@@ -177,7 +262,7 @@ ModelStatus model_state_read(ModelInstance *mi, const void *buffer, size_t size)
     if (!model_state_fits(mi, NAME, size, sizeof record)) return MODEL_ERROR;
     memcpy(&record, buffer, sizeof record);
     if (memcmp(record.tag, STATE_TAG, sizeof record.tag) != 0 || (record.built != 0 && record.built != 1)
-        || record.substeps < 0) {
+        || record.substeps < 0 || (record.force_driven != 0 && record.force_driven != 1)) {
         model_log(mi, MODEL_ERROR, "%s: the FMU state is not a state of this cobot model", NAME);
         return MODEL_ERROR;
     }
@@ -193,6 +278,17 @@ ModelStatus model_state_read(ModelInstance *mi, const void *buffer, size_t size)
     m->component.kinematics = &m->kinematics;
     m->component.substeps = record.substeps >= 1 ? record.substeps : 1;
     m->component.state = record.state;
+    m->force_driven = record.force_driven;
+    if (record.force_driven) {   /* M and damping from the restored parameters */
+        double v_start;
+        int force_driven;
+        if (drive_settings(mi, &force_driven, m->force.M, &m->force.damping, &v_start, &message)) {
+            model_log(mi, MODEL_ERROR, "%s: cannot restore the FMU state: %s", NAME, message.text);
+            return MODEL_ERROR;
+        }
+        m->force.base = m->component;
+        m->force.state = record.force_state;
+    }
     m->built = 1;
     publish(mi, m);
     return MODEL_OK;
