@@ -471,16 +471,20 @@ double cobot_largest_curvature(const CobotKinematics *k, const double *R, const 
     return upper;
 }
 
+double cobot_turn_distance(double a_s, double kappa_max)
+{
+    double c;
+    a_s = fmin(fmax(a_s, 0.0), 1.0);
+    if (kappa_max == INFINITY || a_s == 0.0) return 0.0;
+    if (!(kappa_max > 0.0)) return INFINITY;
+    c = sqrt(fmax(0.0, 1.0 - a_s * a_s));
+    return a_s * a_s / ((1.0 + c) * kappa_max);   /* 1 - c = a_s^2 / (1 + c), no cancellation */
+}
+
 double cobot_trigger_distance(double a_s, double kappa_max, double p_fast, double v, double h_last)
 {
-    double c, turn, approach;
     a_s = fmin(fmax(a_s, 0.0), 1.0);
-    c = sqrt(fmax(0.0, 1.0 - a_s * a_s));
-    if (kappa_max == INFINITY) turn = 0.0;
-    else if (kappa_max > 0.0) turn = (1.0 - c) / kappa_max;
-    else turn = a_s > 0.0 ? INFINITY : 0.0;
-    approach = a_s / fabs(p_fast);
-    return fmax(approach, turn) + fabs(v) * h_last * a_s;
+    return fmax(a_s / fabs(p_fast), cobot_turn_distance(a_s, kappa_max)) + fabs(v) * h_last * a_s;
 }
 
 int cobot_fastest_real_pole(const double re[2], const double im[2], double *p_fast, CobotMessage *m)
@@ -646,6 +650,37 @@ static int free_evaluate(const CobotModeComponent *c, const double *R, const dou
     return 0;
 }
 
+/* WallModes.steer's turn guard on the wall law's output `steering` (wall j): while
+ * approaching (a_s > 0) with d <= (1 - c)/kappa_max + |v| h_last a_s, the rates of a turn
+ * towards the free side at kappa_max, clipped to the limit. Inactive without a limit. */
+static void turn_guard(const CobotModeComponent *c, int j, const double *R, const double *phi, double v,
+                       const double *F, CobotSteeringOutput *steering)
+{
+    const CobotKinematics *k = c->kinematics;
+    CobotWallPoint where;
+    double a_s, kappa, N[2], T_dot[2];
+    const double limit = c->steering_rate_limit;
+    int i;
+    (void)F;   /* WallModes.check also forms n_in.F, which the guard does not use */
+    if (!(limit < INFINITY)) return;
+    cobot_wall_locate(c->walls + j, R, &where);   /* WallModes.check(j, R, out.T, ...) */
+    a_s = cobot_approach_sine(steering->T, v, where.n_in);
+    kappa = cobot_largest_curvature(k, R, steering->T, phi, v, where.n_in, limit);
+    if (!(a_s > 0.0 && where.distance <= cobot_turn_distance(a_s, kappa) + fabs(v) * c->state.walls.h_last * a_s)
+        || kappa == 0.0 || kappa == INFINITY) {
+        return;
+    }
+    cobot_turn_direction(steering->T, where.n_in, N);
+    T_dot[0] = (v * kappa) * N[0];
+    T_dot[1] = (v * kappa) * N[1];
+    cobot_turning_rates(k, R, steering->T, T_dot, v, phi, steering->steering_rates);
+    for (i = 0; i < k->p; i++) {   /* numpy.clip */
+        const double r = steering->steering_rates[i];
+        steering->steering_rates[i] = r < -limit ? -limit : (r > limit ? limit : r);
+    }
+    steering->rate_limited = 1;
+}
+
 /* ModeSteeringComponent._evaluate for "free" and "walls" (WallModes.decide). */
 static int mode_evaluate(CobotModeComponent *c, CobotModeOutput *out, CobotMessage *m)
 {
@@ -710,6 +745,7 @@ static int mode_evaluate(CobotModeComponent *c, CobotModeOutput *out, CobotMessa
                                     T_reference, &steering, m)) {
             return 1;
         }
+        turn_guard(c, out->wall, R, phi, v, F, &steering);
         memcpy(out->steering_rates, steering.steering_rates, sizeof(double) * k->p);
         memcpy(out->T, steering.T, sizeof(double) * k->n);
         out->rate_limited = steering.rate_limited;

@@ -91,6 +91,8 @@ void   cobot_turn_direction(const double *T, const double *n_in, double *N);
 double cobot_largest_curvature(const CobotKinematics *k, const double *R, const double *T,
                                const double *phi, double v, const double *n_in, double limit);
 double cobot_trigger_distance(double a_s, double kappa_max, double p_fast, double v, double h_last);
+/* walls.turn_distance: (1 - c)/kappa_max, 0 for kappa_max = inf, inf for 0 while approaching. */
+double cobot_turn_distance(double a_s, double kappa_max);
 
 /* walls.fastest_real_pole: p_fast of two real poles; complex ones are refused. */
 int cobot_fastest_real_pole(const double re[2], const double im[2], double *p_fast, CobotMessage *m);
