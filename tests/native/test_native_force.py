@@ -327,3 +327,217 @@ def test_walls_refuse_complex_poles(unicycle):
     assert lib.fastest_real_pole((-2.0, -5.0)) == W.fastest_real_pole((-2.0, -5.0)) == -5.0
     with pytest.raises(NativeError, match="two real outer-loop poles"):
         lib.fastest_real_pole((-2 + 1j, -2 - 1j))
+
+
+# -- FMU level: the native FMUs against the pythonfmu FMUs ------------------------------------
+
+from cobotfmi.cosim import run_system, scenario_system, simulate_fmi  # noqa: E402
+from cobotfmi.scenarios import FORCE_SCENARIOS  # noqa: E402
+from native_fmi_support import native_models  # noqa: E402,F401  (session fixture)
+from native_fmi_support import ERROR, OK, drive, errors_in  # noqa: E402
+
+AGREEMENT = 1e-9
+
+
+@pytest.fixture(scope="module")
+def force_runs():
+    """(scenario, scheme) -> (native result, pythonfmu result), cached per module."""
+    return {}
+
+
+def runs(force_runs, native_models, models, key, scheme="gauss-seidel"):
+    if (key, scheme) not in force_runs:
+        scenario = FORCE_SCENARIOS[key]
+        if scheme == "gauss-seidel":
+            force_runs[key, scheme] = (simulate_fmi(scenario, native_models), simulate_fmi(scenario, models))
+        else:
+            force_runs[key, scheme] = tuple(
+                run_system(scenario_system(scenario, 0.001, 0.01, directory), quiet=True, scheme=scheme,
+                           models_dir=directory) for directory in (native_models, models))
+    return force_runs[key, scheme]
+
+
+def assert_agree(native, python, key):
+    assert native.columns == python.columns
+    assert np.array_equal(native.time, python.time)
+    for column in native.columns:
+        a, b = np.asarray(native[column], dtype=float), np.asarray(python[column], dtype=float)
+        same = (a == b) | (np.isnan(a) & np.isnan(b))   # wall_distance is inf without walls
+        with np.errstate(invalid="ignore"):
+            deviation = float(np.max(np.where(same, 0.0, np.abs(a - b)))) if a.size else 0.0
+        assert deviation <= AGREEMENT, f"{key} {column}: native - pythonfmu = {deviation:.3g}"
+
+
+@pytest.mark.parametrize("key", sorted(FORCE_SCENARIOS))
+def test_force_scenarios_native_agree_with_pythonfmu(force_runs, native_models, models, key):
+    """Every column (R, phi, v, R_dot, the energies, steering rates, s_p, mode_active,
+    wall_distance, contact_count, ...) over the whole run at 1 ms, Gauss-Seidel."""
+    native, python = runs(force_runs, native_models, models, key)
+    assert_agree(native, python, key)
+
+
+@pytest.mark.parametrize("key", ["unicycle-wall", "jib-axis-wall"])
+def test_force_scenarios_agree_under_jacobi_stepping(force_runs, native_models, models, key):
+    """Jacobi: the controller's outputs after a step are those of the force-driven cobot
+    predicted at t + h (its own integrator from the held rates and force)."""
+    native, python = runs(force_runs, native_models, models, key, "jacobi")
+    assert_agree(native, python, key)
+
+
+def test_unicycle_wall_contacts_and_releases_once_through_the_native_fmus(force_runs, native_models, models):
+    native, _ = runs(force_runs, native_models, models, "unicycle-wall")
+    modes = np.asarray(native["mode_active"])
+    switches = int(np.count_nonzero(np.diff(modes)))
+    assert set(np.unique(modes)) == {1, 2} and switches == 2, f"{switches} mode switches"
+    assert native["contact_count"][-1] == 1
+    assert float(np.min(native["wall_distance"])) > -1e-3
+
+
+def test_native_energy_balance_in_the_force_scenarios(force_runs, native_models, models):
+    for key in sorted(FORCE_SCENARIOS):
+        native, _ = runs(force_runs, native_models, models, key)
+        E, W, D = (np.asarray(native[c]) for c in ("kinetic_energy", "work", "dissipation"))
+        scale = max(np.abs(W).max(), np.abs(D).max(), np.abs(E).max())
+        assert np.abs((E - E[0]) - (W - D)).max() <= 1e-8 * scale, key
+
+
+# -- each role alone, through fmpy -----------------------------------------------------------
+
+#: start values of a short standalone run per role (1 ms steps, 0.5 s)
+STANDALONE = {
+    "operator-hand": ("Operator.fmu", {"profile": "hand", "hand_times": "0 0.3", "hand_waypoints": "0 0; 1.5 1",
+                                       "hand_force_limit": 60.0, "R[1]": 0.2, "R_dot[2]": -0.1}),
+    "operator-force-table": ("Operator.fmu", {"profile": "force_table", "dimension": 3, "table_times": "0 0.2 0.4",
+                                              "table_forces": "1 2 3; -1 0 4; 0 0 0"}),
+    "unicycle-force": ("UnicycleCobot.fmu", {"drive": "force", "mass": 50.0, "damping": 5.0, "v_start": 0.5,
+                                             "R_start[1]": 0.0, "operator_force[2]": 10.0,
+                                             "steering_rate[1]": 0.4}),
+    "scooter-force": ("ScooterCobot.fmu", {"drive": "force", "mass": 50.0, "rotational_inertia": 5.0,
+                                           "v_start": 0.5, "R_start[1]": 0.0, "operator_force[1]": 5.0,
+                                           "operator_force[3]": 1.0, "steering_rate[2]": -0.2}),
+    "unicycle-speed-outputs": ("UnicycleCobot.fmu", {"operator_speed": 0.7, "steering_rate[1]": 0.2}),
+    "unicycle-free": ("UnicycleController.fmu", {"mode": "free", "mass": 50.0, "damping": 5.0, "R[1]": 0.1,
+                                                 "operator_speed": 0.5, "operator_force[2]": 10.0}),
+    "jib-free-slow": ("JibController.fmu", {"mode": "free", "mass": 20.0, "R[1]": 0.8, "phi[1]": 1.0,
+                                            "operator_speed": 0.01, "operator_force[1]": -3.0}),
+    "unicycle-walls": ("UnicycleController.fmu", {"mode": "walls", "mass": 50.0, "R[1]": 0.95,
+                                                  "walls": "line point 1 0 direction 0 1 free left",
+                                                  "steering_rate_limit": 3.0, "operator_speed": 0.5,
+                                                  "operator_force[1]": 10.0}),
+}
+
+
+def standalone(fmu, start_values):
+    from fmpy import read_model_description, simulate_fmu
+    outputs = [v.name for v in read_model_description(str(fmu)).modelVariables
+               if v.causality == "output" and v.type in ("Real", "Integer")]
+    return simulate_fmu(str(fmu), stop_time=0.5, step_size=0.001, output_interval=0.001,
+                        start_values=start_values, output=outputs), outputs
+
+
+@pytest.mark.parametrize("key", sorted(STANDALONE))
+def test_each_force_role_alone_agrees_with_its_pythonfmu_fmu(native_models, models, key):
+    name, start = STANDALONE[key]
+    native, outputs = standalone(native_models / name, start)
+    python, _ = standalone(models / name, start)
+    assert len(native) == len(python) == 501
+    for output in outputs:
+        a, b = native[output].astype(float), python[output].astype(float)
+        same = (a == b) | (np.isnan(a) & np.isnan(b))
+        with np.errstate(invalid="ignore"):
+            deviation = float(np.max(np.where(same, 0.0, np.abs(a - b))))
+        assert deviation <= AGREEMENT, f"{key} {output}: {deviation:.3g}"
+
+
+# -- bad input: fmi2Error and a message, nothing lost -------------------------------------------
+
+INITIALIZE = [["instantiate"], ["setup"], ["enter"], ["exit"]]
+END = [["terminate"], ["free"]]
+
+
+def assert_error_naming(report, *fragments):
+    assert report["status"] == ERROR, f"{report['action']} returned {report['status']}: {report['log']}"
+    messages = errors_in(report)
+    for fragment in fragments:
+        assert any(fragment in m for m in messages), f"{fragment!r} not in {messages}"
+
+
+BAD_SETUPS = {
+    "plant-mass-negative": ("UnicycleCobot.fmu", {"drive": "force", "mass": -1.0},
+                            ["mass = -1.0 kg: expected a positive mass, finite > 0 kg"]),
+    "plant-inertia-zero": ("ScooterCobot.fmu", {"drive": "force", "rotational_inertia": 0.0},
+                           ["rotational_inertia = 0.0 kg m^2"]),
+    "plant-drive-unknown": ("JibCobot.fmu", {"drive": "push"}, ["drive = 'push'; expected one of ['speed', 'force']"]),
+    "controller-mass-zero": ("UnicycleController.fmu", {"mode": "free", "mass": 0.0}, ["mass = 0.0 kg"]),
+    "walls-text-missing-field": ("UnicycleController.fmu", {"mode": "walls", "walls": "line point 1 0 free left"},
+                                 ["walls: wall 1 (line): missing field(s) ['direction']"]),
+    "walls-text-unknown-type": ("JibController.fmu", {"mode": "walls", "walls": "plane center 0 0 free left"},
+                                ["walls: wall 1: type 'plane'"]),
+    "walls-start-on-wrong-side": ("UnicycleController.fmu",
+                                  {"mode": "walls", "R[1]": 2.0, "walls": "line point 1 0 direction 0 1 free left"},
+                                  ["on the wrong side of wall 1", "expected > 0"]),
+    "walls-complex-poles": ("UnicycleController.fmu",
+                            {"mode": "walls", "pole_1_imag": 1.0, "pole_2_imag": -1.0,
+                             "walls": "line point 1 0 direction 0 1 free left"}, ["two real outer-loop poles"]),
+    "walls-in-three-dimensions": ("ScooterController.fmu",
+                                  {"mode": "walls", "walls": "line point 1 0 0 direction 0 1 0 free left"},
+                                  ["two-dimensional task space"]),
+    "walls-without-walls-mode": ("UnicycleController.fmu",
+                                 {"mode": "free", "walls": "line point 1 0 direction 0 1 free left"},
+                                 ["walls need mode 'walls'"]),
+    "mode-unknown": ("UnicycleController.fmu", {"mode": "drift"}, ["mode = 'drift'"]),
+    "hand-without-waypoints": ("Operator.fmu", {"profile": "hand", "hand_times": "", "hand_waypoints": ""},
+                               ["hand model needs at least 2 waypoints"]),
+    "hand-waypoints-of-another-dimension": ("Operator.fmu", {"profile": "hand", "hand_times": "0 1",
+                                                             "hand_waypoints": "0 0 0; 1 1 1"},
+                                            ["hand_waypoints: point(s) [1, 2] do not have 2 coordinates"]),
+    "force-beyond-dimension": ("Operator.fmu", {"profile": "force", "force[4]": 1.0},
+                               ["force: entries beyond dimension = 2 must be 0"]),
+}
+
+
+@pytest.mark.parametrize("key", sorted(BAD_SETUPS))
+def test_bad_force_setup_is_fmi2error_on_exit_initialization(native_models, tmp_path, key):
+    fmu, values, fragments = BAD_SETUPS[key]
+    actions = ([["instantiate"], ["setup"]] + [["set", k, v] for k, v in values.items()]
+               + [["enter"], ["exit"], ["step", 0.0, 0.001], ["reset"], ["free"]])
+    reports = drive(native_models / fmu, tmp_path, actions)
+    assert [r["status"] for r in reports[:2 + len(values) + 1]] == [OK] * (3 + len(values))
+    assert_error_naming(reports[3 + len(values)], *fragments)
+    assert reports[-3]["status"] == ERROR          # no step from the error phase
+    assert reports[-2]["status"] == OK and reports[-1]["status"] == OK   # reset recovers, free
+
+
+@pytest.mark.parametrize("fmu, setup", [
+    ("UnicycleCobot.fmu", [["drive", "force"]]),
+    ("UnicycleController.fmu", [["mode", "free"], ["operator_speed", 0.3]]),
+], ids=["plant", "controller"])
+def test_nan_force_is_refused_and_the_run_goes_on(native_models, tmp_path, fmu, setup):
+    actions = ([["instantiate"], ["setup"]] + [["set", *v] for v in setup] + [["enter"], ["exit"]]
+               + [["step", 0.0, 0.001], ["set", "operator_force[1]", "nan"], ["get", "operator_force[1]"],
+                  ["step", 0.001, 0.001]] + END)
+    reports = drive(native_models / fmu, tmp_path, actions)
+    k = 2 + len(setup) + 3
+    assert_error_naming(reports[k], "'operator_force[1]' = nan", "not a finite number")
+    assert reports[k + 1]["value"] == 0.0, "the refused value was stored"
+    assert [r["status"] for r in reports[k + 2:]] == [OK] * 3
+
+
+def test_walls_controller_state_round_trip_in_contact(native_models, tmp_path):
+    """An FMU state saved in contact restores the mode machine (mode, wall, contact count,
+    the wall law's s_p) exactly: the steps after it repeat bit for bit."""
+    setup = [["mode", "walls"], ["mass", 50.0], ["R[1]", 0.99], ["steering_rate_limit", 3.0],
+             ["walls", "line point 1 0 direction 0 1 free left"], ["operator_speed", 0.5],
+             ["operator_force[2]", 1.0]]
+    probe = [["step", None, 0.01], ["get", "mode_active"], ["get", "contact_count"], ["get", "s_p"],
+             ["get", "steering_rate[1]"]]
+    steps = [[a[0], 0.01 * k if a[1] is None else a[1], *a[2:]] for k in range(3) for a in probe]
+    replay = [[a[0], 0.01 * k if a[1] is None else a[1], *a[2:]] for k in range(1, 3) for a in probe]
+    actions = ([["instantiate"], ["setup"]] + [["set", *v] for v in setup] + [["enter"], ["exit"]]
+               + steps[:5] + [["get_state", "s"]] + steps[5:] + [["set_state", "s"]] + replay + END)
+    reports = drive(native_models / "UnicycleController.fmu", tmp_path, actions)
+    assert all(r["status"] == OK for r in reports), [(r["action"], r["log"]) for r in reports if r["status"]]
+    values = [r["value"] for r in reports if r["action"][0] == "get"]
+    first, second = values[:15], values[15:]
+    assert first[0] == 2 and first[1] == 1, f"not in contact after the first step: {first[:4]}"
+    assert first[5:] == second   # the two steps after the saved state, repeated
