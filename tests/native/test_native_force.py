@@ -538,6 +538,6 @@ def test_walls_controller_state_round_trip_in_contact(native_models, tmp_path):
     reports = drive(native_models / "UnicycleController.fmu", tmp_path, actions)
     assert all(r["status"] == OK for r in reports), [(r["action"], r["log"]) for r in reports if r["status"]]
     values = [r["value"] for r in reports if r["action"][0] == "get"]
-    first, second = values[:15], values[15:]
+    first, second = values[:12], values[12:]   # 4 values per step: 3 steps, then 2 again
     assert first[0] == 2 and first[1] == 1, f"not in contact after the first step: {first[:4]}"
-    assert first[5:] == second   # the two steps after the saved state, repeated
+    assert first[4:] == second   # the two steps after the saved state, repeated
