@@ -156,7 +156,8 @@ def test_fmpy_simulate_fmu_runs_it_standalone_like_the_pythonfmu_fmu(native_mode
     python, _ = standalone(models / name, STANDALONE[name])
     assert len(native) == len(python) == 501
     for output in outputs:
-        deviation = np.abs(native[output] - python[output]).max()
+        same = native[output] == python[output]  # equal infinities too (wall_distance without walls)
+        deviation = np.abs(np.where(same, 0.0, native[output] - python[output])).max()
         assert deviation <= AGREEMENT, f"{name} {output}: {deviation:.3g}"
 
 

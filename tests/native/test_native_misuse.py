@@ -150,7 +150,9 @@ def test_unknown_value_reference_and_wrong_type_are_errors(native_models, tmp_pa
     actions = INITIALIZE + [["get_vr", 9999], ["set_vr", "Real", 9999, 1.0], ["get_vr", 0, "String"],
                             ["set_vr", "Integer", 0, 3], ["step", 0.0, 0.001]] + END
     reports = drive(native_models / "JibCobot.fmu", tmp_path, actions)
-    assert_error_naming(reports[4], "fmi2GetReal: unknown value reference 9999 (valid: 0..16)")
+    from fmpy import read_model_description
+    last = len(read_model_description(str(native_models / "JibCobot.fmu")).modelVariables) - 1
+    assert_error_naming(reports[4], f"fmi2GetReal: unknown value reference 9999 (valid: 0..{last})")
     assert_error_naming(reports[5], "fmi2SetReal: unknown value reference 9999")
     assert_error_naming(reports[6], "value reference 0 is 'rho', a Real variable, not a String")
     assert_error_naming(reports[7], "value reference 0 is 'rho', a Real variable, not a Integer")
