@@ -4,6 +4,7 @@ closed form, the in-process components and the reference engine, the energy bala
 through the FMU outputs, and bad input through the FMUs."""
 
 import dataclasses
+import importlib.util
 import math
 import re
 
@@ -248,7 +249,7 @@ def test_fmus_follow_the_reference_engine(force_fmu_runs, name):
     fmi, reference = force_fmu_runs(name), simulate_reference(FORCE_SCENARIOS[name])
     assert fmi.columns[:len(reference.columns)] == reference.columns
     # free mode: first order in h; walls: the switches fall on the 1 ms grid
-    tolerance = 1e-3 if name in FREE else 2e-2
+    tolerance = 1e-3 if name in FREE else 1e-2
     assert np.abs(fmi.vector("R") - reference.vector("R")).max() < tolerance
     assert fmi["contact_count"][-1] == reference["contact_count"][-1]
     if name in WALLS:
@@ -342,3 +343,117 @@ def test_nan_force_is_an_fmi_error_and_nothing_is_lost(models, tmp_path):
     kept = error.results
     assert kept is not None and kept.time[-1] == pytest.approx(0.1)
     assert np.all(np.isfinite(kept.vector("R")))
+
+
+# -- FMU state and the committed system files ---------------------------------------------
+
+def test_fmu_state_round_trip_across_a_wall_contact(models):
+    """Saved before the contact of unicycle-wall and restored: the same contact, the
+    same rows (the plant's energy state, the operator's time, the controller's mode)."""
+    description = scenario_system(FORCE_SCENARIOS["unicycle-wall"], models_dir=models)
+    description.stop_time = 2.5
+    with Engine(description, quiet=True) as engine:
+        engine.initialize().step(1500)
+        state = engine.get_state()
+        serialized = engine.serialize_state(state)
+        first = engine.rows
+        engine.step(500)
+        expected = engine.recorded[first:].copy()
+        restored = engine.deserialize_state(serialized)
+        engine.set_state(restored)
+        engine.free_state(restored)
+        engine.free_state(state)
+        first = engine.rows
+        engine.step(500)
+        actual = engine.recorded[first:].copy()
+        column = engine.system.columns.index("contact_count")
+    assert np.array_equal(expected, actual)
+    assert expected[0, column] == 0 and expected[-1, column] == 1
+
+
+@pytest.mark.parametrize("name", sorted(FORCE_SCENARIOS))
+def test_committed_force_system_files_match_the_scenarios(name):
+    from conftest import ROOT
+    committed = (ROOT / "scenarios" / f"{name}.toml").read_text()
+    assert committed == system_toml(FORCE_SCENARIOS[name]), (
+        f"scenarios/{name}.toml is stale: run `cobot-fmi export-system {name}`")
+
+
+@pytest.mark.parametrize("engine", ["fmpy-ssp", pytest.param("libcosim", marks=pytest.mark.skipif(
+    importlib.util.find_spec("libcosimpy") is None, reason="libcosimpy is missing"))])
+def test_force_driven_ssp_runs_in_other_masters(models, tmp_path, engine):
+    """unicycle-wall as SSP through its first contact: libcosim and fmpy's SSP simulator
+    (Jacobi) agree with the project's engine in the Jacobi scheme."""
+    from cobotfmi.cosim.scenario_system import recorded
+    from cobotfmi.ssp import export_ssp, run_ssp, run_ssp_fmpy, run_ssp_libcosim, validate_ssp
+    scenario = FORCE_SCENARIOS["unicycle-wall"]
+    path = export_ssp(scenario, tmp_path, models_dir=models)
+    assert validate_ssp(path) == []
+    record = recorded(scenario, 2)
+    runner = {"fmpy-ssp": run_ssp_fmpy, "libcosim": run_ssp_libcosim}[engine]
+    other = runner(path, stop_time=2.0, output_interval=0.01, record=record)
+    ours = run_ssp(path, "jacobi", stop_time=2.0, output_interval=0.01, record=record)
+    assert other.columns == ours.columns
+    assert np.abs(other.data - ours.data).max() < 1e-9
+    assert ours["contact_count"][-1] == 1
+
+
+def test_analyze_refuses_force_driven_scenarios_clearly(tmp_path, capsys):
+    from cobotfmi.cli import main
+    assert main(["analyze", "unicycle-wall", "--out", str(tmp_path)]) == 2
+    assert "unicycle-wall is force-driven" in capsys.readouterr().err
+
+
+def test_walls_on_a_three_dimensional_cobot_are_refused_clearly():
+    params = {"mode": "walls", "walls": "line point 1 0 direction 0 1 free left"}
+    with pytest.raises(CobotValueError, match="two-dimensional task space; this cobot's has "
+                                              "dimension 3"):
+        mapping.mode_settings(params, 3)
+
+
+# -- the Operator slave in-process -------------------------------------------------------
+
+def _operator(**parameters):
+    """The Operator slave in-process (no FMI), parameters set, initialised at t = 0."""
+    from cobotfmi.native.model_description import slave_class
+    slave = slave_class("operator")(instance_name="operator", resources=None)
+    vr = {v.name: v.value_reference for v in slave.vars.values()}
+    for name, value in parameters.items():
+        if isinstance(value, str):
+            slave.set_string([vr[name]], [value])
+        elif isinstance(value, int):
+            slave.set_integer([vr[name]], [value])
+        else:
+            slave.set_real([vr[name]], [float(value)])
+    slave.setup_experiment(0.0, 1.0, None)
+    slave.enter_initialization_mode()
+    slave.exit_initialization_mode()
+    return slave, vr
+
+
+def _force(slave, vr):
+    return slave.get_real([vr[f"operator_force[{k}]"] for k in range(1, 7)])
+
+
+def test_operator_force_table_interpolates_and_pads_with_zeros():
+    slave, vr = _operator(profile="force_table", dimension=2, table_times="0 1",
+                          table_forces="0 0; 2 -4")
+    assert _force(slave, vr) == [0.0] * 6
+    slave.do_step(0.0, 0.25)
+    assert _force(slave, vr) == [0.5, -1.0, 0.0, 0.0, 0.0, 0.0]
+    assert slave.get_real([vr["operator_speed"]]) == [0.0]
+
+
+def test_operator_hand_reads_the_cobot_motion():
+    slave, vr = _operator(profile="hand", dimension=2, hand_times="0 1",
+                          hand_waypoints="1 0; 1 0", hand_stiffness=300.0, hand_damping=30.0,
+                          hand_force_limit=60.0)
+    slave.set_real([vr["R[1]"], vr["R_dot[2]"]], [0.9, 0.5])
+    # F = K (x_h - R) + B (x_h' - R_dot) = (30, -15) N, |F| < 60 N
+    assert _force(slave, vr)[:3] == pytest.approx([30.0, -15.0, 0.0], abs=1e-12)
+    slave.set_real([vr["R[1]"]], [0.0])  # F = (300, -15): scaled to |F| = 60 N
+    F = np.array(_force(slave, vr)[:2])
+    assert np.hypot(*F) == pytest.approx(60.0, rel=1e-12) and F[1] / F[0] == pytest.approx(-0.05)
+    slave.set_real([vr["R_dot[1]"]], [float("nan")])
+    _force(slave, vr)
+    assert "input R_dot[1] is not finite" in slave.error_message

@@ -19,10 +19,11 @@ settings -> core objects
 Force-driven cobots (issue 11, ``docs/force.md``) add the plant's drive
 (:class:`DriveSettings`: :func:`drive_parameters`, :func:`drive_settings`), the
 controller's mode and walls (fields of :class:`ControllerSettings`; the text grammar
-of the ``walls`` String parameter: :func:`format_walls`, :func:`parse_walls`) and the
+of the ``walls`` String parameter: :func:`format_walls`, :func:`parse_walls`; read back
+and checked by :func:`mode_settings`; built by :func:`mode_steering`) and the
 operator's force profiles and hand model (:func:`operator_parameters`,
-:func:`operator_spec`). A scenario that leaves them at their defaults gets exactly the
-parameters it got before.
+:func:`operator_spec`, :func:`operator_model`). A scenario that leaves them at their
+defaults gets exactly the parameters it got before.
 
 Numpy only, relative imports only: it travels into every FMU with the rest of core.
 """
@@ -535,6 +536,9 @@ def mode_settings(parameters, dimension):
     mass, inertia, damping = _check_inertia(values)
     caster_speed = check_positive(values["caster_speed"], "caster_speed", "length unit/s")
     release = check_positive(values["wall_release_force"], "wall_release_force", "N")
+    if values["walls"].strip() and dimension != 2:
+        raise CobotValueError(f"walls: virtual walls need a two-dimensional task space; this "
+                              f"cobot's has dimension {dimension}")
     walls = tuple(parse_walls(values["walls"], dimension))
     if walls and mode != "walls":
         raise CobotValueError(f"walls are given but mode = {mode!r}; walls need mode 'walls'")
