@@ -214,3 +214,19 @@ class Walls:
         if self.handle:
             self.lib.h_walls_free(P(self.handle))
             self.handle = None
+
+
+DRIVER = Path(__file__).resolve().parent / "native_force_driver.c"
+
+
+def compile_force_driver(architecture, directory):
+    """native_force_driver.c with the runtime and ``architecture``'s maps, as a program
+    (-g -O0, for valgrind)."""
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    target = directory / "native_force_driver"
+    command = compile_command(directory, architecture, target, [RUNTIME / name for name in FORCE_SOURCES] + [DRIVER])
+    command = [c for c in command if c not in ("-shared", "-fPIC", "-O2")] + ["-g", "-O0"]
+    result = subprocess.run(command, capture_output=True, text=True)
+    assert result.returncode == 0 and not result.stderr, f"{' '.join(command)}\n{result.stderr}"
+    return target

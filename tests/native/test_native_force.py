@@ -541,3 +541,19 @@ def test_walls_controller_state_round_trip_in_contact(native_models, tmp_path):
     first, second = values[:12], values[12:]   # 4 values per step: 3 steps, then 2 again
     assert first[0] == 2 and first[1] == 1, f"not in contact after the first step: {first[:4]}"
     assert first[4:] == second   # the two steps after the saved state, repeated
+
+
+def test_force_runtime_frees_everything_and_reads_nothing_invalid(tmp_path):
+    """The walls parser, the wall paths, the force profiles and the mode-aware component on
+    valid and invalid input under valgrind: no leak, no invalid access."""
+    import shutil
+    import subprocess
+    from native_force_build import compile_force_driver
+    driver = compile_force_driver(ARCHITECTURES["unicycle"][0], tmp_path)
+    assert subprocess.run([str(driver)], capture_output=True, text=True).returncode == 0
+    if shutil.which("valgrind") is None:
+        pytest.skip("no valgrind")
+    result = subprocess.run(["valgrind", "--error-exitcode=7", "--leak-check=full", "--errors-for-leak-kinds=all",
+                             str(driver)], capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert "All heap blocks were freed" in result.stderr
