@@ -557,3 +557,43 @@ def test_force_runtime_frees_everything_and_reads_nothing_invalid(tmp_path):
                              str(driver)], capture_output=True, text=True, timeout=600)
     assert result.returncode == 0, result.stderr[-3000:]
     assert "All heap blocks were freed" in result.stderr
+
+
+def test_force_plant_state_round_trip(native_models, tmp_path):
+    """An FMU state of the force-driven plant (R, phi, w, W, D, the held inputs) saved
+    mid-run restores it exactly, also through serialisation."""
+    setup = [["drive", "force"], ["mass", 50.0], ["damping", 5.0], ["v_start", 0.5], ["R_start[1]", 0.0],
+             ["operator_force[2]", 10.0], ["steering_rate[1]", 0.4]]
+    probe = ["v", "R[2]", "kinetic_energy", "work", "dissipation", "path_length"]
+
+    def steps(first, count):
+        return [a for k in range(first, first + count)
+                for a in [["step", 0.01 * k, 0.01]] + [["get", name] for name in probe]]
+    actions = ([["instantiate"], ["setup"]] + [["set", *v] for v in setup] + [["enter"], ["exit"]]
+               + steps(0, 2) + [["get_state", "s"], ["serialize", "s", "blob"]] + steps(2, 2)
+               + [["set_state", "s"]] + steps(2, 2) + [["deserialize", "blob", "t", None], ["set_state", "t"]]
+               + steps(2, 2) + END)
+    reports = drive(native_models / "UnicycleCobot.fmu", tmp_path, actions)
+    assert all(r["status"] == OK for r in reports), [(r["action"], r["log"]) for r in reports if r["status"]]
+    values = [r["value"] for r in reports if r["action"][0] == "get"]
+    n = len(probe) * 2
+    after, restored, deserialized = values[n:2 * n], values[2 * n:3 * n], values[3 * n:]
+    assert after == restored == deserialized
+    assert after[3] > 0.0 and after[4] > 0.0   # the push does work as T turns to it; damping loses some
+
+
+@pytest.mark.skipif(__import__("importlib").util.find_spec("libcosimpy") is None, reason="no libcosimpy")
+def test_libcosim_runs_the_native_force_fmus_from_an_ssp(native_models, models, tmp_path):
+    """unicycle-wall as SSP of the native FMUs through its first contact in libcosim
+    (Jacobi) agrees with the project's engine on the pythonfmu FMUs to 1e-9."""
+    from cobotfmi.cosim.scenario_system import recorded
+    from cobotfmi.ssp import export_ssp, run_ssp, run_ssp_libcosim
+    scenario = FORCE_SCENARIOS["unicycle-wall"]
+    record = recorded(scenario, 2)
+    native = run_ssp_libcosim(export_ssp(scenario, tmp_path / "native", models_dir=native_models),
+                              stop_time=2.0, output_interval=0.01, record=record)
+    python = run_ssp(export_ssp(scenario, tmp_path / "python", models_dir=models), "jacobi", stop_time=2.0,
+                     output_interval=0.01, record=record)
+    assert native.columns == python.columns
+    assert np.abs(native.data - python.data).max() < AGREEMENT
+    assert native["contact_count"][-1] == 1
