@@ -214,50 +214,16 @@ int cobot_agreement_errors(const CobotSteering *s, const double *R, const double
     return 0;
 }
 
-int cobot_finish_steering_rates(const CobotSteering *s, const double *R, const double *T,
-                                const double *phi, double s_dot, double *rates, int *limited,
-                                CobotMessage *m)
-{
-    const CobotKinematics *k = s->kinematics;
-    const int p = k->p;
-    const double limit = s->steering_rate_limit;
-    int i;
-    if (k->redundant && s->agreement_gain > 0.0) {
-        double errors[COBOT_MAX_CVTS];
-        const double gain = s->agreement_gain * fabs(s_dot);
-        if (cobot_agreement_errors(s, R, T, phi, errors, m)) {
-            return 1;
-        }
-        for (i = 0; i < p; i++) {
-            rates[i] = rates[i] + gain * errors[i];
-        }
-    }
-    *limited = 0;
-    if (limit < INFINITY) {
-        for (i = 0; i < p; i++) {
-            if (fabs(rates[i]) > limit) {
-                *limited = 1;
-            }
-        }
-        if (*limited) {
-            for (i = 0; i < p; i++) {   /* numpy.clip */
-                const double r = rates[i];
-                rates[i] = r < -limit ? -limit : (r > limit ? limit : r);
-            }
-        }
-    }
-    return 0;
-}
-
 int cobot_steering_evaluate(const CobotSteering *s, const double *R, const double *phi,
                             double s_dot, double s_p, double s_p_prime,
                             const double *T_reference, CobotSteeringOutput *out, CobotMessage *m)
 {
     const CobotKinematics *k = s->kinematics;
-    const int n = k->n;
+    const int n = k->n, p = k->p;
     CobotTangent estimate;
     double sensed_T[COBOT_MAX_TASK], sense;
-    int j;
+    const double limit = s->steering_rate_limit;
+    int i, j;
     if (cobot_task_tangent(k, R, phi, T_reference, &estimate, m)) {
         return 1;
     }
@@ -268,8 +234,29 @@ int cobot_steering_evaluate(const CobotSteering *s, const double *R, const doubl
     }
     cobot_controller_command(&s->controller, n, R, sensed_T, s_p, sense * s_p_prime, &out->command);
     cobot_steering_rates(k, R, out->T, out->command.kN, s_dot, phi, out->steering_rates);
-    if (cobot_finish_steering_rates(s, R, out->T, phi, s_dot, out->steering_rates, &out->rate_limited, m)) {
-        return 1;
+    if (k->redundant && s->agreement_gain > 0.0) {
+        double errors[COBOT_MAX_CVTS];
+        const double gain = s->agreement_gain * fabs(s_dot);
+        if (cobot_agreement_errors(s, R, out->T, phi, errors, m)) {
+            return 1;
+        }
+        for (i = 0; i < p; i++) {
+            out->steering_rates[i] = out->steering_rates[i] + gain * errors[i];
+        }
+    }
+    out->rate_limited = 0;
+    if (limit < INFINITY) {
+        for (i = 0; i < p; i++) {
+            if (fabs(out->steering_rates[i]) > limit) {
+                out->rate_limited = 1;
+            }
+        }
+        if (out->rate_limited) {
+            for (i = 0; i < p; i++) {   /* numpy.clip */
+                const double r = out->steering_rates[i];
+                out->steering_rates[i] = r < -limit ? -limit : (r > limit ? limit : r);
+            }
+        }
     }
     out->disagreement = estimate.disagreement;
     out->s_p_rate = s_p_prime * s_dot;

@@ -86,13 +86,6 @@ int cobot_steering_evaluate(const CobotSteering *s, const double *R, const doubl
                             double s_dot, double s_p, double s_p_prime,
                             const double *T_reference, CobotSteeringOutput *out, CobotMessage *m);
 
-/* loop.finish_steering_rates: the agreement term of a redundant cobot (agreement_gain
- * |s_dot| (phi_i* - phi_i)), then the clip to the steering-rate limit, on rates[p] in
- * place; *limited = 1 when a rate was clipped. */
-int cobot_finish_steering_rates(const CobotSteering *s, const double *R, const double *T,
-                                const double *phi, double s_dot, double *rates, int *limited,
-                                CobotMessage *m);
-
 /* SteeringController.agreement_errors: phi_i* - phi_i (rad). */
 int cobot_agreement_errors(const CobotSteering *s, const double *R, const double *T,
                            const double *phi, double *errors, CobotMessage *m);
