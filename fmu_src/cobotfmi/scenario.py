@@ -5,6 +5,7 @@ objects of the core (kinematics, path, operator model, steering controller,
 initial state). The paper's scenarios are in :mod:`cobotfmi.scenarios`.
 """
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -17,6 +18,7 @@ from .core.force import FreeModeLaw, check_nonnegative, check_positive, task_ine
 from .core.geometry import check_unit_tangent
 from .core.operator import make_force_profile
 from .core.parameters import ControllerSettings, operator_model, steering_controller
+from .core.perturbation import plant_perturbation
 from .core.walls import WallModes, make_walls
 
 DRIVES = ("speed", "force")
@@ -85,6 +87,11 @@ class Scenario:
         v0 (m/s): below it free mode turns like a caster.
     wall_release_force : float
         F_release (N): contact ends when the force points into the free region by more.
+    plant_perturbation : dict or PlantPerturbation, optional
+        What the plant does differently from the controller's model (issue 12):
+        ``{"parameters": {...}, "sideslip": ..., "sensor_noise": {"R", "phi", "seed"}}``,
+        see :func:`cobotfmi.core.perturbation.plant_perturbation` and
+        ``docs/perturbations.md``. None (default): the nominal plant.
     """
 
     name: str
@@ -115,6 +122,7 @@ class Scenario:
     walls: list = field(default_factory=list)
     caster_speed: float = 0.05
     wall_release_force: float = 5.0
+    plant_perturbation: object = None
 
     def build(self):
         """The run-time objects of this scenario (a :class:`BuiltScenario`)."""
@@ -137,6 +145,7 @@ class Scenario:
             raise CobotValueError(f"{self.name}: drive = {self.drive!r}; expected one of {list(DRIVES)}")
         if self.mode not in MODES:
             raise CobotValueError(f"{self.name}: mode = {self.mode!r}; expected one of {list(MODES)}")
+        perturbation, plant_kinematics = self._plant(kinematics, R0)
         if self.drive == "speed":
             if self.mode != "path":
                 raise CobotValueError(f"{self.name}: mode {self.mode!r} needs drive = 'force' "
@@ -146,8 +155,22 @@ class Scenario:
                                                                      self.s_p_prime0)
             return BuiltScenario(self, kinematics, steering.path_following.path,
                                  operator_model(self.operator), steering, R0, phi0, T0, s_p0,
-                                 s_p_prime0)
-        return self._build_force(kinematics, R0, phi0, T0)
+                                 s_p_prime0, plant_kinematics=plant_kinematics,
+                                 perturbation=perturbation)
+        return dataclasses.replace(self._build_force(kinematics, R0, phi0, T0),
+                                   plant_kinematics=plant_kinematics, perturbation=perturbation)
+
+    def _plant(self, kinematics, R0):
+        """The checked plant perturbation and the plant's kinematics (the controller's
+        nominal ones unless the perturbation changes the geometry)."""
+        perturbation = plant_perturbation(self.plant_perturbation, kinematics)
+        plant_kinematics = kinematics
+        if perturbation.parameters:
+            plant_kinematics = self.architecture.kinematics(
+                {**dict(zip(kinematics.parameter_names, kinematics.parameters)),
+                 **perturbation.parameters})
+            plant_kinematics.check_configuration(R0)
+        return perturbation, plant_kinematics
 
     def _build_force(self, kinematics, R0, phi0, T0):
         """The run-time objects of a force-driven scenario (issue 11)."""
@@ -203,7 +226,12 @@ class Scenario:
 
 @dataclass
 class BuiltScenario:
-    """The run-time objects of a scenario."""
+    """The run-time objects of a scenario.
+
+    ``kinematics`` is the controller's (nominal) model; ``plant_kinematics`` the
+    plant's (other parameter values under a geometry error, else the same object) and
+    ``perturbation`` the checked :class:`~cobotfmi.core.perturbation.PlantPerturbation`.
+    """
 
     scenario: Scenario
     kinematics: object
@@ -222,16 +250,21 @@ class BuiltScenario:
     damping: float = 0.0
     free_law: object = None
     wall_modes: object = None
+    plant_kinematics: object = None
+    perturbation: object = None
 
     def components(self):
         """Controller, plant and operator co-simulation components, initialised at t = 0
-        (what the FMUs wrap; for running the loop in-process without FMI)."""
+        (what the FMUs wrap; for running the loop in-process without FMI). Under a
+        plant perturbation, feed the controller the plant's ``R_measured`` and
+        ``phi_measured`` (R and phi themselves without sensor noise)."""
         if self.drive == "force":
             return self._force_components()
         controller = SteeringComponent(self.steering, self.s_p0, self.s_p_prime0)
-        plant = CobotComponent(self.kinematics, self.R0, self.phi0)
+        plant = CobotComponent(self.plant_kinematics or self.kinematics, self.R0, self.phi0,
+                               disturbance=self.perturbation and self.perturbation.disturbance())
         operator = OperatorComponent(self.operator)
-        controller.set_inputs(plant.R, plant.phi, operator.speed)
+        controller.set_inputs(plant.R_measured, plant.phi_measured, operator.speed)
         controller.initialize()
         return controller, plant, operator
 
@@ -239,8 +272,9 @@ class BuiltScenario:
         """Controller (:class:`ModeSteeringComponent`), plant (:class:`ForceCobotComponent`)
         and operator (:class:`ForceOperatorComponent`) of a force-driven scenario."""
         scenario = self.scenario
-        plant = ForceCobotComponent(self.kinematics, self.R0, self.phi0, self.M, self.damping,
-                                    scenario.v_start)
+        plant = ForceCobotComponent(self.plant_kinematics or self.kinematics, self.R0, self.phi0,
+                                    self.M, self.damping, scenario.v_start,
+                                    disturbance=self.perturbation and self.perturbation.disturbance())
         operator = ForceOperatorComponent(self.operator)
         operator.set_inputs(plant.R, plant.R_dot)
         path_component = None
@@ -248,6 +282,6 @@ class BuiltScenario:
             path_component = SteeringComponent(self.steering, self.s_p0, self.s_p_prime0)
         controller = ModeSteeringComponent(self.kinematics, scenario.mode, self.free_law,
                                            self.wall_modes, path_component)
-        controller.set_inputs(plant.R, plant.phi, plant.v, operator.force)
+        controller.set_inputs(plant.R_measured, plant.phi_measured, plant.v, operator.force)
         controller.initialize()
         return controller, plant, operator

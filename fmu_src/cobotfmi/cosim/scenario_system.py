@@ -88,7 +88,7 @@ def plant_parameters(scenario, built):
     """The Cobot FMU's parameter values for a scenario."""
     return fmu_parameters.plant_parameters(
         fmu_parameters.architecture_parameters(built.kinematics), built.R0, built.phi0,
-        drive_settings(scenario))
+        drive_settings(scenario), getattr(built, "perturbation", None))
 
 
 def recorded(scenario, n):
@@ -149,8 +149,11 @@ def scenario_system(scenario, step_size=0.001, output_interval=None, models_dir=
     else:
         system.connect("operator.operator_speed", "plant.operator_speed")
         system.connect("operator.operator_speed", "controller.operator_speed")
-    system.connect("plant.R", "controller.R")
-    system.connect("plant.phi", "controller.phi")
+    # with sensor noise the controller sees the measured outputs (docs/perturbations.md)
+    noisy = built.perturbation is not None and built.perturbation.sensor_noise is not None
+    measured = "_measured" if noisy else ""
+    system.connect(f"plant.R{measured}", "controller.R")
+    system.connect(f"plant.phi{measured}", "controller.phi")
     system.connect("controller.steering_rate", "plant.steering_rate")
     return system
 

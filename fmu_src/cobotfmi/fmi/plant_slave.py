@@ -3,7 +3,9 @@
 from ..core.components import CobotComponent, ForceCobotComponent
 from ..core.errors import CobotValueError
 from ..core.force import task_inertia
-from ..core.parameters import DRIVE_PARAMETERS, drive_settings, plant_start
+from ..core.parameters import (DRIVE_PARAMETERS, PERTURBATION_PARAMETERS, drive_settings,
+                               plant_disturbance, plant_start)
+from ..core.perturbation import SEED_LIMIT, SIDESLIP_LIMIT
 from .architecture_slave import ArchitectureSlave
 
 
@@ -34,6 +36,14 @@ class CobotPlantSlave(ArchitectureSlave):
     or inertia, negative damping and a force that is not finite are refused with
     fmi2Error naming them. In speed drive v is the operator_speed held over the last
     step and the energies are 0.
+
+    Plant perturbations the controller does not know about (docs/perturbations.md):
+    the architecture parameters may differ from the controller's (geometry error);
+    ``sideslip[i]`` (rad) makes the plant move along the allowed direction of CVT i
+    steered by phi_i + sideslip_i while it reports phi_i; ``noise_R[k]``,
+    ``noise_phi[i]`` and ``noise_seed`` add seeded Gaussian noise, one sample per
+    communication step, to the outputs ``R_measured`` and ``phi_measured`` (R and phi
+    when there is none).
     """
 
     fmu_state_attributes = ()
@@ -45,6 +55,7 @@ class CobotPlantSlave(ArchitectureSlave):
         self._register_inputs()
         self._register_outputs()
         self._register_drive()  # after the speed-driven interface: its value references stay
+        self._register_perturbation()  # after the drive's, for the same reason
         self.component = None
         #: drive "force" (ForceCobotComponent) rather than "speed" (CobotComponent)
         self.force_driven = False
@@ -134,6 +145,36 @@ class CobotPlantSlave(ArchitectureSlave):
             setattr(self, name, 0.0)
             self.add_real(name, "output", "continuous", "J", text)
 
+    def _register_perturbation(self):
+        """The perturbation parameters and the measured outputs (registered last: the
+        value references of every other variable stay as they were)."""
+        maps = self.MAPS
+        n, p = maps.TASK_DIMENSION, len(maps.CVTS)
+        self.add_real_vector("sideslip", "parameter", "fixed", "rad",
+                             [f"sideslip angle delta of {c}: the plant moves along the allowed "
+                              f"direction of phi + delta" for c in self.cvt_names],
+                             start=[0.0] * p, min=-SIDESLIP_LIMIT, max=SIDESLIP_LIMIT)
+        self.add_real_vector("noise_R", "parameter", "fixed", self.task_units,
+                             [f"standard deviation of the noise on R_measured[{k + 1}] ({c})"
+                              for k, (c, _, _) in enumerate(maps.TASK_COORDINATES)],
+                             start=[0.0] * n, min=0.0)
+        self.add_real_vector("noise_phi", "parameter", "fixed", "rad",
+                             [f"standard deviation of the noise on the measured steering angle of "
+                              f"{c}" for c in self.cvt_names], start=[0.0] * p, min=0.0)
+        self.noise_seed = 0
+        self.add_integer("noise_seed", "parameter", "fixed",
+                         "seed of the sensor noise (counter-based: splitmix64 of seed, step, "
+                         "channel; Box-Muller)", start=0, min=0, max=SEED_LIMIT)
+        self.add_real_vector("R_measured", "output", "continuous", self.task_units,
+                             [f"measured configuration: R[{k + 1}] plus sensor noise"
+                              for k in range(n)], size=n)
+        self.add_real_vector("phi_measured", "output", "continuous", "rad",
+                             [f"measured steering angle of {c}: phi plus sensor noise"
+                              for c in self.cvt_names], size=p)
+
+    def _disturbance(self):
+        return plant_disturbance(self.values_of(PERTURBATION_PARAMETERS))
+
     def _build(self):
         R0, phi0 = plant_start(self.values_of(("R_start", "phi_start")))
         drive = drive_settings(self.values_of(DRIVE_PARAMETERS))
@@ -141,9 +182,11 @@ class CobotPlantSlave(ArchitectureSlave):
         if drive.drive == "force":
             M = task_inertia(self.MAPS.TASK_COORDINATES, drive.mass, drive.rotational_inertia)
             self.component = ForceCobotComponent(kinematics, R0, phi0, M, drive.damping,
-                                                 drive.v_start, int(self.substeps))
+                                                 drive.v_start, int(self.substeps),
+                                                 self._disturbance())
         else:
-            self.component = CobotComponent(kinematics, R0, phi0, int(self.substeps))
+            self.component = CobotComponent(kinematics, R0, phi0, int(self.substeps),
+                                            self._disturbance())
         self.force_driven = drive.drive == "force"
         self._built_revision = self.parameter_revision
         self._publish()
@@ -163,6 +206,8 @@ class CobotPlantSlave(ArchitectureSlave):
         else:  # the speed held over the last step; no energy bookkeeping
             self.v = float(c.s_dot)
         self.R_dot[:] = self.v * c.T
+        self.R_measured[:] = c.R_measured
+        self.phi_measured[:] = c.phi_measured
 
     def on_enter_initialization_mode(self):
         self._try(self._build)  # the outputs at the start, readable in initialisation mode
