@@ -16,6 +16,7 @@ model descriptions).
 """
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -602,3 +603,48 @@ def test_libcosim_runs_the_native_force_fmus_from_an_ssp(native_models, models, 
     assert native.columns == python.columns
     assert np.abs(native.data - python.data).max() < AGREEMENT
     assert native["contact_count"][-1] == 1
+
+
+@pytest.mark.parametrize("key", ["unicycle-wall", "scooter-free"])
+def test_c_host_runs_the_native_force_fmus_like_the_project_master(native_models, tmp_path, key):
+    """tests/c_host/host.c (a plain C master, no Python) on a force scenario's native
+    FMUs: operator -> controller -> plant wiring, the hand's R, R_dot from the plant; every
+    recorded Real column equals the project master's to 1e-12."""
+    import shutil
+    import subprocess
+    import fmpy
+    from conftest import ROOT
+    from test_c_host import host_configuration
+    compiler_path = shutil.which("gcc") or shutil.which("cc")
+    host = tmp_path / "host"
+    subprocess.run([compiler_path, "-std=c99", "-O2", f"-I{Path(fmpy.__file__).parent / 'c-code'}", "-o",
+                    str(host), str(ROOT / "tests" / "c_host" / "host.c"), "-ldl"], check=True, capture_output=True)
+    description = scenario_system(FORCE_SCENARIOS[key], 0.001, None, native_models)
+    text = host_configuration(description, tmp_path)
+    master = run_system(description, quiet=True)
+    reals = set()
+    for line in text.splitlines():   # the host records Real variables only
+        if line.startswith("record "):
+            column, component, vr = line.split()[1:]
+            if _variable_type(tmp_path / component, int(vr)) == "Real":
+                reals.add(column)
+    lines = [line for line in text.splitlines() if not line.startswith("record ") or line.split()[1] in reals]
+    config = tmp_path / "host.cfg"
+    config.write_text("\n".join(lines) + "\n")
+    environment = {k: v for k, v in __import__("os").environ.items() if k not in ("LD_PRELOAD", "PYTHONPATH")}
+    process = subprocess.run([str(host), str(config)], capture_output=True, text=True, cwd=tmp_path,
+                             env=environment, timeout=300)
+    assert process.returncode == 0, process.stdout[-2000:] + process.stderr[-3000:]
+    data = np.loadtxt(tmp_path / "host.csv", delimiter=",", skiprows=1, ndmin=2)
+    columns = ["time"] + [c for c in master.columns[1:] if c in reals]
+    expected = np.column_stack([np.asarray(master[c], dtype=float) for c in columns])
+    assert data.shape == expected.shape
+    same = (data == expected) | (np.isnan(data) & np.isnan(expected))
+    with np.errstate(invalid="ignore"):
+        deviation = float(np.max(np.where(same, 0.0, np.abs(data - expected))))
+    assert deviation <= 1e-12, f"the C host differs from the project master by {deviation:.3g}"
+
+
+def _variable_type(unzipped, vr):
+    from fmpy import read_model_description
+    return next(v.type for v in read_model_description(str(unzipped)).modelVariables if v.valueReference == vr)
