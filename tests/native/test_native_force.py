@@ -470,11 +470,11 @@ def assert_error_naming(report, *fragments):
 
 BAD_SETUPS = {
     "plant-mass-negative": ("UnicycleCobot.fmu", {"drive": "force", "mass": -1.0},
-                            ["mass = -1.0 kg: expected a positive mass, finite > 0 kg"]),
+                            ["mass must be finite and > 0 kg, got -1.0"]),
     "plant-inertia-zero": ("ScooterCobot.fmu", {"drive": "force", "rotational_inertia": 0.0},
-                           ["rotational_inertia = 0.0 kg m^2"]),
+                           ["rotational_inertia must be finite and > 0 kg m^2"]),
     "plant-drive-unknown": ("JibCobot.fmu", {"drive": "push"}, ["drive = 'push'; expected one of ['speed', 'force']"]),
-    "controller-mass-zero": ("UnicycleController.fmu", {"mode": "free", "mass": 0.0}, ["mass = 0.0 kg"]),
+    "controller-mass-zero": ("UnicycleController.fmu", {"mode": "free", "mass": 0.0}, ["mass must be finite and > 0 kg"]),
     "walls-text-missing-field": ("UnicycleController.fmu", {"mode": "walls", "walls": "line point 1 0 free left"},
                                  ["walls: wall 1 (line): missing field(s) ['direction']"]),
     "walls-text-unknown-type": ("JibController.fmu", {"mode": "walls", "walls": "plane center 0 0 free left"},
@@ -502,14 +502,47 @@ BAD_SETUPS = {
 }
 
 
+def python_slave_error(fmu, values):
+    """The error the pythonfmu slave of ``fmu`` reports on leaving initialisation with
+    these parameter (and input) values, in-process."""
+    from cobotfmi.cobots import ARCHITECTURES as BUILT_IN
+    from cobotfmi.native.model_description import slave_class
+    name = fmu[:-len(".fmu")]
+    if name == "Operator":
+        cls = slave_class("operator")
+    elif name.endswith("Cobot"):
+        cls = slave_class("cobot", BUILT_IN[name[:-len("Cobot")]])
+    else:
+        cls = slave_class("controller", BUILT_IN[name[:-len("Controller")]])
+    slave = cls(instance_name="python", resources=None)
+    variables = {v.name: v for v in slave.vars.values()}
+    for key, value in values.items():
+        variable = variables[key]
+        if isinstance(value, str):
+            slave.set_string([variable.value_reference], [value])
+        elif type(variable).__name__ == "Integer":
+            slave.set_integer([variable.value_reference], [value])
+        else:
+            slave.set_real([variable.value_reference], [float(value)])
+    slave.setup_experiment(0.0)
+    slave.enter_initialization_mode()
+    slave.exit_initialization_mode()
+    return slave.error_message
+
+
 @pytest.mark.parametrize("key", sorted(BAD_SETUPS))
-def test_bad_force_setup_is_fmi2error_on_exit_initialization(native_models, tmp_path, key):
+def test_bad_force_setup_is_fmi2error_with_the_pythonfmu_message(native_models, tmp_path, key):
+    """fmi2Error from fmi2ExitInitializationMode, the message the pythonfmu slave reports
+    (and the fragments that name what is wrong), no step from the error phase, fmi2Reset
+    recovers."""
     fmu, values, fragments = BAD_SETUPS[key]
     actions = ([["instantiate"], ["setup"]] + [["set", k, v] for k, v in values.items()]
                + [["enter"], ["exit"], ["step", 0.0, 0.001], ["reset"], ["free"]])
     reports = drive(native_models / fmu, tmp_path, actions)
     assert [r["status"] for r in reports[:2 + len(values) + 1]] == [OK] * (3 + len(values))
-    assert_error_naming(reports[3 + len(values)], *fragments)
+    expected = python_slave_error(fmu, values)
+    assert expected, f"the pythonfmu slave accepted {values}"
+    assert_error_naming(reports[3 + len(values)], expected, *fragments)
     assert reports[-3]["status"] == ERROR          # no step from the error phase
     assert reports[-2]["status"] == OK and reports[-1]["status"] == OK   # reset recovers, free
 

@@ -639,7 +639,7 @@ static int check_start(const CobotModeComponent *c, const double *R, CobotMessag
         cobot_wall_locate(c->walls + j, R, &where);
         if (!(where.distance > 0.0)) {
             char text[COBOT_MESSAGE_SIZE / 4];
-            cobot_format_vector(text, sizeof text, R, 2);
+            cobot_format_double_list(text, sizeof text, R, 2);   /* R.tolist() */
             return cobot_fail(m, "the start configuration R = %s is on the wrong side of wall %d (%s wall, "
                               "free on its %s): signed distance %.6g m; expected > 0 (in the free "
                               "region)", text, j + 1, c->walls[j].type, c->walls[j].free_left ? "left" : "right",

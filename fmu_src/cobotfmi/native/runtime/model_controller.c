@@ -91,15 +91,13 @@ static void release_path(ControllerModel *m)
     m->wall_count = 0;
 }
 
-/* parameters._check_number: a finite value above 0 (>= 0 when not strict). */
-static int check_number(double value, const char *name, const char *what, const char *unit, int strict,
-                        CobotMessage *message)
+/* force.check_positive (strict) and check_nonnegative: a finite value > 0 (>= 0). */
+static int check_number(double value, const char *name, const char *unit, int strict, CobotMessage *message)
 {
     char text[40];
     if (isfinite(value) && (strict ? value > 0.0 : value >= 0.0)) return 0;
     cobot_format_double(text, sizeof text, value);
-    return cobot_fail(message, "%s = %s %s: expected %s, finite %s 0 %s", name, text, unit, what,
-                      strict ? ">" : ">=", unit);
+    return cobot_fail(message, "%s must be finite and %s 0 %s, got %s", name, strict ? ">" : ">=", unit, text);
 }
 
 /* parameters.mode_settings: the mode (0 path, 1 free, 2 walls) and its checked parameters;
@@ -117,13 +115,20 @@ static int mode_settings(ModelInstance *mi, int *mode, CobotWallSpec **specs, si
         cobot_repr_string(quoted, sizeof quoted, name);
         return cobot_fail(message, "mode = %s; expected one of ['path', 'free', 'walls']", quoted);
     }
-    if (check_number(r[VI_mass], "mass", "a positive mass", "kg", 1, message)
-        || check_number(r[VI_rotational_inertia], "rotational_inertia", "a positive rotational inertia",
-                        "kg m^2", 1, message)
-        || check_number(r[VI_damping], "damping", "a non-negative damping", "N s/m", 0, message)
-        || check_number(r[VI_caster_speed], "caster_speed", "a positive speed", "length unit/s", 1, message)
-        || check_number(r[VI_wall_release_force], "wall_release_force", "a positive force", "N", 1, message)) {
+    if (check_number(r[VI_mass], "mass", "kg", 1, message)
+        || check_number(r[VI_rotational_inertia], "rotational_inertia", "kg m^2", 1, message)
+        || check_number(r[VI_damping], "damping", "N s/m", 0, message)
+        || check_number(r[VI_caster_speed], "caster_speed", "length unit/s", 1, message)
+        || check_number(r[VI_wall_release_force], "wall_release_force", "N", 1, message)) {
         return 1;
+    }
+    {
+        const char *c = mi->strings[VI_walls];
+        while (*c == ' ' || *c == '\t' || *c == '\n' || *c == '\r' || *c == '\v' || *c == '\f') c++;
+        if (*c != '\0' && COBOT_TASK_DIMENSION != 2) {
+            return cobot_fail(message, "walls: virtual walls need a two-dimensional task space; this "
+                              "cobot's has dimension %d", COBOT_TASK_DIMENSION);
+        }
     }
     if (cobot_parse_walls(mi->strings[VI_walls], COBOT_TASK_DIMENSION, specs, count, message->text,
                           sizeof message->text)) {

@@ -60,16 +60,13 @@ typedef struct PlantStateRecord {
 
 static const char STATE_TAG[8] = "cnplnt3";
 
-/* parameters._check_number: a finite value above `low` (>= when not strict). */
-static int check_number(double value, const char *name, const char *what, const char *unit,
-                        int has_low, int strict, CobotMessage *message)
+/* force.check_positive (strict) and check_nonnegative: a finite value > 0 (>= 0). */
+static int check_number(double value, const char *name, const char *unit, int strict, CobotMessage *message)
 {
     char text[40];
-    if (isfinite(value) && (!has_low || (strict ? value > 0.0 : value >= 0.0))) return 0;
+    if (isfinite(value) && (strict ? value > 0.0 : value >= 0.0)) return 0;
     cobot_format_double(text, sizeof text, value);
-    if (!has_low) return cobot_fail(message, "%s = %s %s: expected %s, finite", name, text, unit, what);
-    return cobot_fail(message, "%s = %s %s: expected %s, finite %s 0 %s", name, text, unit, what,
-                      strict ? ">" : ">=", unit);
+    return cobot_fail(message, "%s must be finite and %s 0 %s, got %s", name, strict ? ">" : ">=", unit, text);
 }
 
 /* parameters.drive_settings: *force_driven from drive, and the checked M, damping, v_start. */
@@ -84,12 +81,15 @@ static int drive_settings(ModelInstance *mi, int *force_driven, double *M, doubl
         return cobot_fail(message, "drive = %s; expected one of ['speed', 'force']", quoted);
     }
     *force_driven = strcmp(drive, "force") == 0;
-    if (check_number(r[VI_mass], "mass", "a positive mass", "kg", 1, 1, message)
-        || check_number(r[VI_rotational_inertia], "rotational_inertia", "a positive rotational inertia",
-                        "kg m^2", 1, 1, message)
-        || check_number(r[VI_damping], "damping", "a non-negative damping", "N s/m", 1, 0, message)
-        || check_number(r[VI_v_start], "v_start", "a speed", "length unit/s", 0, 0, message)) {
+    if (check_number(r[VI_mass], "mass", "kg", 1, message)
+        || check_number(r[VI_rotational_inertia], "rotational_inertia", "kg m^2", 1, message)
+        || check_number(r[VI_damping], "damping", "N s/m", 0, message)) {
         return 1;
+    }
+    if (!isfinite(r[VI_v_start])) {
+        char text[40];
+        cobot_format_double(text, sizeof text, r[VI_v_start]);
+        return cobot_fail(message, "v_start must be finite (length unit/s), got %s", text);
     }
     cobot_task_inertia(COBOT_TASK_DIMENSION, COBOT_TASK_IS_ANGLE, r[VI_mass], r[VI_rotational_inertia], M);
     *damping = r[VI_damping];
