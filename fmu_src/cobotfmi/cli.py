@@ -69,12 +69,15 @@ def output_directory(path, option="--out"):
 
 
 def resolve_scenarios(names):
-    """Scenario objects for names, ``all`` (the path-following scenarios), ``force`` (the
-    force-driven ones) or ``file.py:name``."""
+    """Scenario objects for names, ``all`` (every built-in scenario), ``paper`` (the
+    path-following ones), ``force`` (the force-driven ones) or ``file.py:name``."""
 
     chosen = []
     for name in names:
         if name == "all":
+            chosen.extend(SCENARIOS.values())
+            chosen.extend(FORCE_SCENARIOS.values())
+        elif name == "paper":
             chosen.extend(SCENARIOS.values())
         elif name == "force":
             chosen.extend(FORCE_SCENARIOS.values())
@@ -229,8 +232,10 @@ def command_analyze(args):
     """``cobot-fmi analyze``: write SCENARIO-analysis.md and figures for each scenario."""
     output_directory(args.out)
     scenarios = resolve_scenarios(args.scenarios)
+    # 'all' and 'force' take in force-driven scenarios; only ones named are an error
     force_driven = [s.name for s in scenarios if is_force_driven(s)]
-    if force_driven:
+    scenarios = [s for s in scenarios if not is_force_driven(s)]
+    if not scenarios or any(name in args.scenarios for name in force_driven):
         raise CobotValueError(
             f"analyze checks the outer-loop design of path following at a given speed profile; "
             f"{', '.join(force_driven)} {'is' if len(force_driven) == 1 else 'are'} force-driven "
@@ -256,8 +261,8 @@ def command_analyze(args):
     return 0
 
 
-_SCENARIOS_HELP = ("a scenario name, 'all' (the path-following ones), 'force' (the "
-                   "force-driven ones), or FILE.py:NAME")
+_SCENARIOS_HELP = ("a scenario name, 'all' (every built-in one), 'paper' (the path-following "
+                   "ones), 'force' (the force-driven ones), or FILE.py:NAME")
 _MODELS_HELP = "directory of the FMUs; missing or stale ones are built (default: models)"
 
 
