@@ -154,22 +154,29 @@ def _simulate_perturbed(built, rtol, atol, output_interval, noise_step):
         count, bounds = 1, np.array([0.0, grid[-1]])
     started = _time.perf_counter()
     states, evaluations = [], 0
+    eps = 1e-9 * max(1.0, float(grid[-1]))  # grid points this close to a bound are on it
     for k in range(count):
         if noisy:
             held["R"], held["phi"] = disturbance.measure(np.zeros(n), np.zeros(p), k)
         low, high = bounds[k], bounds[k + 1]
         last = k == count - 1
-        inside = grid[(grid >= low) & ((grid <= high) if last else (grid < high))]
-        if high <= low:
+        inside = grid[(grid >= low - eps) & ((grid <= high + eps) if last else (grid < high - eps))]
+        if not high > low:
             continue
+        at_low = np.abs(inside - low) <= eps
+        at_high = np.abs(inside - high) <= eps
+        dense = bool(np.any(~at_low & ~at_high))
+        # first try the whole interval in one step (no initial-step search; the solver
+        # shrinks the step if the tolerances ask for it)
         solution = solve_ivp(rhs, (low, high), y, method="DOP853", rtol=rtol, atol=atol,
-                             dense_output=True)
+                             dense_output=dense, first_step=high - low)
         if not solution.success:
             raise CobotValueError(f"{scenario.name}: the reference integration failed at "
                                   f"t = {low:g} s: {solution.message}")
-        if inside.size:
-            states.extend(solution.sol(inside).T)
-        y = solution.y[:, -1]
+        end = solution.y[:, -1]
+        for t, on_low, on_high in zip(inside, at_low, at_high):
+            states.append(y if on_low else end if on_high else solution.sol(t))
+        y = end
         evaluations += solution.nfev
     wall = _time.perf_counter() - started
     result = SimulationResult.from_states(built, grid, np.array(states), engine="reference")
