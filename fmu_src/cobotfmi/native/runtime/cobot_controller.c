@@ -184,14 +184,13 @@ int cobot_steering_init(CobotSteering *s, const CobotKinematics *kinematics,
     return 0;
 }
 
-int cobot_agreement_errors(const CobotSteering *s, const double *R, const double *T,
-                           const double *phi, double *errors, CobotMessage *m)
+/* cobot_agreement_errors with J at R and the angles' tangents given. */
+static int agreement_errors_at(const CobotKinematics *k, const double *J, const CobotAngles *a,
+                               const double *T, double *errors, CobotMessage *m)
 {
-    const CobotKinematics *k = s->kinematics;
-    double J[2 * COBOT_MAX_CVTS * COBOT_MAX_TASK];
+    const double *phi = a->phi;
     const int n = k->n;
     int i;
-    cobot_arch_coupling_jacobians(R, k->parameters, J);
     for (i = 0; i < k->p; i++) {
         const double *Ji = J + 2 * n * i;
         double direction[2], t[2], angle;
@@ -201,7 +200,13 @@ int cobot_agreement_errors(const CobotSteering *s, const double *R, const double
         if (hypot(direction[0], direction[1]) < 1e-12) {
             continue;
         }
-        cobot_cvt_tangent(k, i, phi[i], t);
+        if (k->kinds[i] == COBOT_CVT_WHEEL) {   /* cobot_cvt_tangent(k, i, phi[i], t) */
+            t[0] = a->raw[2 * i];
+            t[1] = a->raw[2 * i + 1];
+        } else {
+            t[0] = a->raw[2 * i] / a->norm[i];
+            t[1] = a->raw[2 * i + 1] / a->norm[i];
+        }
         if (t[0] * direction[0] + t[1] * direction[1] < 0.0) {
             direction[0] = -direction[0];
             direction[1] = -direction[1];
@@ -214,6 +219,17 @@ int cobot_agreement_errors(const CobotSteering *s, const double *R, const double
     return 0;
 }
 
+int cobot_agreement_errors(const CobotSteering *s, const double *R, const double *T,
+                           const double *phi, double *errors, CobotMessage *m)
+{
+    const CobotKinematics *k = s->kinematics;
+    double J[2 * COBOT_MAX_CVTS * COBOT_MAX_TASK];
+    CobotAngles a;
+    cobot_arch_coupling_jacobians(R, k->parameters, J);
+    cobot_angles(k, phi, &a);
+    return agreement_errors_at(k, J, &a, T, errors, m);
+}
+
 int cobot_steering_evaluate(const CobotSteering *s, const double *R, const double *phi,
                             double s_dot, double s_p, double s_p_prime,
                             const double *T_reference, CobotSteeringOutput *out, CobotMessage *m)
@@ -221,10 +237,13 @@ int cobot_steering_evaluate(const CobotSteering *s, const double *R, const doubl
     const CobotKinematics *k = s->kinematics;
     const int n = k->n, p = k->p;
     CobotTangent estimate;
-    double sensed_T[COBOT_MAX_TASK], sense;
+    CobotAngles angles;   /* the tangents at phi and J at R, shared by the three maps below */
+    double sensed_T[COBOT_MAX_TASK], sense, J[2 * COBOT_MAX_CVTS * COBOT_MAX_TASK];
     const double limit = s->steering_rate_limit;
     int i, j;
-    if (cobot_task_tangent(k, R, phi, T_reference, &estimate, m)) {
+    cobot_arch_coupling_jacobians(R, k->parameters, J);
+    cobot_angles(k, phi, &angles);
+    if (cobot_task_tangent_at(k, J, &angles, T_reference, &estimate, m)) {
         return 1;
     }
     memcpy(out->T, estimate.T, sizeof(double) * n);
@@ -233,11 +252,11 @@ int cobot_steering_evaluate(const CobotSteering *s, const double *R, const doubl
         sensed_T[j] = sense * out->T[j];
     }
     cobot_controller_command(&s->controller, n, R, sensed_T, s_p, sense * s_p_prime, &out->command);
-    cobot_steering_rates(k, R, out->T, out->command.kN, s_dot, phi, out->steering_rates);
+    cobot_steering_rates_at(k, R, J, &angles, out->T, out->command.kN, s_dot, out->steering_rates);
     if (k->redundant && s->agreement_gain > 0.0) {
         double errors[COBOT_MAX_CVTS];
         const double gain = s->agreement_gain * fabs(s_dot);
-        if (cobot_agreement_errors(s, R, out->T, phi, errors, m)) {
+        if (agreement_errors_at(k, J, &angles, out->T, errors, m)) {
             return 1;
         }
         for (i = 0; i < p; i++) {

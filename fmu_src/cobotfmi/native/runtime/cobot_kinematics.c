@@ -220,21 +220,38 @@ int cobot_cvt_steering_angle(const CobotKinematics *k, int i, const double *dire
     return 0;
 }
 
-void cobot_coupling_tangents(const CobotKinematics *k, const double *phi, double *tangents)
+void cobot_angles(const CobotKinematics *k, const double *phi, CobotAngles *a)
+{
+    int i;
+    a->phi = phi;
+    for (i = 0; i < k->p; i++) {
+        double *t = a->raw + 2 * i;
+        cobot_cvt_raw_tangent(k, i, phi[i], t);
+        a->norm[i] = hypot(t[0], t[1]);
+    }
+}
+
+/* cobot_coupling_tangents from the angles' raw tangents. */
+static void coupling_tangents_at(const CobotKinematics *k, const CobotAngles *a, double *tangents)
 {
     int i;
     for (i = 0; i < k->p; i++) {
-        double t[2];
-        cobot_cvt_raw_tangent(k, i, phi[i], t);
+        const double *t = a->raw + 2 * i;
         if (k->unit_tangent_maps) {   /* divided by 1.0: unchanged */
             tangents[2 * i] = t[0];
             tangents[2 * i + 1] = t[1];
         } else {
-            const double norm = hypot(t[0], t[1]);
-            tangents[2 * i] = t[0] / norm;
-            tangents[2 * i + 1] = t[1] / norm;
+            tangents[2 * i] = t[0] / a->norm[i];
+            tangents[2 * i + 1] = t[1] / a->norm[i];
         }
     }
+}
+
+void cobot_coupling_tangents(const CobotKinematics *k, const double *phi, double *tangents)
+{
+    CobotAngles a;
+    cobot_angles(k, phi, &a);
+    coupling_tangents_at(k, &a, tangents);
 }
 
 /* -- forward tangent transformation (kinematics.task_tangent, transforms.py) ----------- */
@@ -306,11 +323,11 @@ int cobot_task_tangent_from_couplings(const CobotKinematics *k, const double *ta
     return 0;
 }
 
-static int task_tangent_generic(const CobotKinematics *k, const double *J, const double *phi,
+static int task_tangent_generic(const CobotKinematics *k, const double *J, const CobotAngles *a,
                                 const double *reference, CobotTangent *out, CobotMessage *m)
 {
     double tangents[2 * COBOT_MAX_CVTS], first[COBOT_MAX_TASK];
-    cobot_coupling_tangents(k, phi, tangents);
+    coupling_tangents_at(k, a, tangents);
     if (cobot_task_tangent_from_couplings(k, tangents, J, out->T, &out->disagreement,
                                           &out->margin, m)) {
         return 1;
@@ -332,7 +349,7 @@ static int singular_constraints(const CobotKinematics *k, const double *phi, Cob
 }
 
 /* kinematics._task_tangent_cofactor: n - 1 CVTs in n = 2 or 3 dimensions, in scalars. */
-static int task_tangent_cofactor(const CobotKinematics *k, const double *J, const double *phi,
+static int task_tangent_cofactor(const CobotKinematics *k, const double *J, const CobotAngles *a,
                                  const double *reference, CobotTangent *out, CobotMessage *m)
 {
     const int n = k->n;
@@ -340,11 +357,10 @@ static int task_tangent_cofactor(const CobotKinematics *k, const double *J, cons
     int i, j;
     for (i = 0; i < k->p; i++) {
         const double *row_x = J + 2 * n * i, *row_y = row_x + n;
-        double t[2], length;
-        cobot_cvt_raw_tangent(k, i, phi[i], t);
-        length = hypot(t[0], t[1]);
-        t[0] = t[0] / length;
-        t[1] = t[1] / length;
+        const double length = a->norm[i];
+        double t[2];
+        t[0] = a->raw[2 * i] / length;
+        t[1] = a->raw[2 * i + 1] / length;
         for (j = 0; j < n; j++) {
             rows[i][j] = t[0] * row_y[j] - t[1] * row_x[j];
         }
@@ -373,7 +389,7 @@ static int task_tangent_cofactor(const CobotKinematics *k, const double *J, cons
     }
     norm = sqrt(sum);
     if (!(norm > 1e-300)) {
-        return singular_constraints(k, phi, m);
+        return singular_constraints(k, a->phi, m);
     }
     for (j = 0; j < n; j++) {
         out->T[j] = lam[j] / norm;
@@ -431,15 +447,12 @@ static double power_iteration(const double adj[3][3], const double *v, double *x
 }
 
 /* Rows a_i = (W t_i)^T J_i / |t_i| of the three constraints (Scooter). */
-static void adjugate_rows(const CobotKinematics *k, const double *J, const double *phi,
-                          double r[3][3])
+static void adjugate_rows(const double *J, const CobotAngles *a, double r[3][3])
 {
     int i, j;
     for (i = 0; i < 3; i++) {
-        const double *row_x = J + 6 * i, *row_y = row_x + 3;
-        double t[2], norm;
-        cobot_cvt_raw_tangent(k, i, phi[i], t);
-        norm = hypot(t[0], t[1]);
+        const double *row_x = J + 6 * i, *row_y = row_x + 3, *t = a->raw + 2 * i;
+        const double norm = a->norm[i];
         for (j = 0; j < 3; j++) {
             r[i][j] = (t[0] * row_y[j] - t[1] * row_x[j]) / norm;
         }
@@ -497,18 +510,18 @@ static void normal_matrix(const double r[3][3], double S[3][3], double adj[3][3]
 
 /* kinematics._task_tangent_adjugate: three CVTs in a 3-D task space (Scooter): power
  * iteration on adj(A^T A) from v; the SVD where it does not converge. */
-static int task_tangent_adjugate(const CobotKinematics *k, const double *J, const double *phi,
+static int task_tangent_adjugate(const CobotKinematics *k, const double *J, const CobotAngles *a,
                                  const double *reference, CobotTangent *out, CobotMessage *m)
 {
     double r[3][3], v[3], S[3][3], adj[3][3], x[3];
     double disagreement, trace, pairs, lam3, total, product, lam2, discriminant, sum = 0.0;
     int i, j;
-    adjugate_rows(k, J, phi, r);
+    adjugate_rows(J, a, r);
     adjugate_start((const double (*)[3])r, v);
     normal_matrix((const double (*)[3])r, S, adj);
     if (!(power_iteration((const double (*)[3])adj, v, x) < 1e-12)) {
         /* not converged: the SVD decides (task_tangent_from_couplings) */
-        return task_tangent_generic(k, J, phi, reference, out, m);
+        return task_tangent_generic(k, J, a, reference, out, m);
     }
     for (i = 0; i < 3; i++) {
         const double residual = r[i][0] * x[0] + r[i][1] * x[1] + r[i][2] * x[2];
@@ -526,8 +539,8 @@ static int task_tangent_adjugate(const CobotKinematics *k, const double *J, cons
         out->T[j] = x[j];
     }
     if (reference == NULL) {
-        double t[2], first[3];
-        cobot_cvt_raw_tangent(k, 0, phi[0], t);
+        const double *t = a->raw;
+        double first[3];
         for (j = 0; j < 3; j++) {
             first[j] = t[0] * J[j] + t[1] * J[3 + j];
         }
@@ -540,18 +553,26 @@ static int task_tangent_adjugate(const CobotKinematics *k, const double *J, cons
     return 0;
 }
 
+int cobot_task_tangent_at(const CobotKinematics *k, const double *J, const CobotAngles *a,
+                          const double *reference, CobotTangent *out, CobotMessage *m)
+{
+    if (k->fast_null_vector) {
+        return task_tangent_cofactor(k, J, a, reference, out, m);
+    }
+    if (k->fast_redundant_3) {
+        return task_tangent_adjugate(k, J, a, reference, out, m);
+    }
+    return task_tangent_generic(k, J, a, reference, out, m);
+}
+
 int cobot_task_tangent(const CobotKinematics *k, const double *R, const double *phi,
                        const double *reference, CobotTangent *out, CobotMessage *m)
 {
     double J[2 * COBOT_MAX_CVTS * COBOT_MAX_TASK];
+    CobotAngles a;
     cobot_arch_coupling_jacobians(R, k->parameters, J);
-    if (k->fast_null_vector) {
-        return task_tangent_cofactor(k, J, phi, reference, out, m);
-    }
-    if (k->fast_redundant_3) {
-        return task_tangent_adjugate(k, J, phi, reference, out, m);
-    }
-    return task_tangent_generic(k, J, phi, reference, out, m);
+    cobot_angles(k, phi, &a);
+    return cobot_task_tangent_at(k, J, &a, reference, out, m);
 }
 
 /* -- inverse transformations ------------------------------------------------------------ */
@@ -588,11 +609,20 @@ int cobot_steering_angles(const CobotKinematics *k, const double *R, const doubl
 void cobot_coupling_speeds(const CobotKinematics *k, const double *R, const double *T,
                            double s_dot, const double *phi, double *u)
 {
-    double J[2 * COBOT_MAX_CVTS * COBOT_MAX_TASK], tangents[2 * COBOT_MAX_CVTS];
+    double J[2 * COBOT_MAX_CVTS * COBOT_MAX_TASK];
+    CobotAngles angles;
+    cobot_arch_coupling_jacobians(R, k->parameters, J);
+    cobot_angles(k, phi, &angles);
+    cobot_coupling_speeds_at(k, J, &angles, T, s_dot, u);
+}
+
+void cobot_coupling_speeds_at(const CobotKinematics *k, const double *J, const CobotAngles *angles,
+                              const double *T, double s_dot, double *u)
+{
+    double tangents[2 * COBOT_MAX_CVTS];
     const int n = k->n;
     int i, a, j;
-    cobot_arch_coupling_jacobians(R, k->parameters, J);
-    cobot_coupling_tangents(k, phi, tangents);
+    coupling_tangents_at(k, angles, tangents);
     for (i = 0; i < k->p; i++) {   /* einsum("ia,iaj,j->i") * s_dot */
         double sum = 0.0;
         for (a = 0; a < 2; a++) {
@@ -607,10 +637,21 @@ void cobot_coupling_speeds(const CobotKinematics *k, const double *R, const doub
 void cobot_steering_rates(const CobotKinematics *k, const double *R, const double *T,
                           const double *kN, double s_dot, const double *phi, double *rates)
 {
-    double J[2 * COBOT_MAX_CVTS * COBOT_MAX_TASK], H[2 * COBOT_MAX_CVTS];
+    double J[2 * COBOT_MAX_CVTS * COBOT_MAX_TASK];
+    CobotAngles a;
+    cobot_arch_coupling_jacobians(R, k->parameters, J);
+    cobot_angles(k, phi, &a);
+    cobot_steering_rates_at(k, R, J, &a, T, kN, s_dot, rates);
+}
+
+void cobot_steering_rates_at(const CobotKinematics *k, const double *R, const double *J,
+                             const CobotAngles *a, const double *T, const double *kN,
+                             double s_dot, double *rates)
+{
+    double H[2 * COBOT_MAX_CVTS];
+    const double *phi = a->phi;
     const int n = k->n;
     int i;
-    cobot_arch_coupling_jacobians(R, k->parameters, J);
     cobot_arch_coupling_second_terms(R, T, k->parameters, H);
     for (i = 0; i < k->p; i++) {
         const double *row_x = J + 2 * n * i, *row_y = row_x + n;
@@ -619,13 +660,13 @@ void cobot_steering_rates(const CobotKinematics *k, const double *R, const doubl
         const double r2x = H[2 * i] + cobot_dot(row_x, kN, n);
         const double r2y = H[2 * i + 1] + cobot_dot(row_y, kN, n);
         const double ratio = hypot(r1x, r1y);        /* |J_i T| = d s_i / d s */
-        double kappa, t[2], sense, u;
+        const double *t = a->raw + 2 * i;
+        double kappa, sense, u;
         rates[i] = 0.0;
         if (ratio < 1e-12) {
             continue;
         }
         kappa = (r1x * r2y - r1y * r2x) / pow(ratio, 3.0);   /* eqs. (18), (19) */
-        cobot_cvt_raw_tangent(k, i, phi[i], t);
         sense = t[0] * r1x + t[1] * r1y >= 0.0 ? 1.0 : -1.0;
         u = sense * ratio * s_dot;                           /* signed coupling speed */
         rates[i] = u * (sense * kappa) / cobot_cvt_beta_rate(k, i, phi[i]);  /* eqs. (22), (26) */

@@ -38,6 +38,18 @@ typedef struct CobotTangent {
  * defaults). Checks finiteness, [min, max] and the parameter conditions. */
 int cobot_kinematics_init(CobotKinematics *k, const double *parameters, CobotMessage *m);
 
+/* The coupling tangents at one set of steering angles, computed once and shared by every
+ * map evaluated at those angles (a wheel costs one cos and one sin per set, however many
+ * maps use it). raw[2 i], raw[2 i + 1]: cobot_cvt_raw_tangent(phi_i); norm[i]: its hypot.
+ * Every *_at function below gives bit for bit what its plain counterpart gives. */
+typedef struct CobotAngles {
+    const double *phi;                 /* not owned: the angles themselves, p of them */
+    double raw[2 * COBOT_MAX_CVTS];
+    double norm[COBOT_MAX_CVTS];
+} CobotAngles;
+
+void cobot_angles(const CobotKinematics *k, const double *phi, CobotAngles *a);
+
 /* R finite and inside the domain of the maps (SingularConfigurationError otherwise). */
 int cobot_check_configuration(const CobotKinematics *k, const double *R, CobotMessage *m);
 
@@ -63,6 +75,11 @@ int cobot_task_tangent(const CobotKinematics *k, const double *R, const double *
 
 /* transforms.task_tangent_from_couplings for given tangents[p][2] and J[p][2][n]:
  * a unit null vector T (sign arbitrary), the disagreement and the margin. */
+/* cobot_task_tangent with the coupling Jacobians J at R (cobot_arch_coupling_jacobians)
+ * and the angles' tangents given. */
+int cobot_task_tangent_at(const CobotKinematics *k, const double *J, const CobotAngles *a,
+                          const double *reference, CobotTangent *out, CobotMessage *m);
+
 int cobot_task_tangent_from_couplings(const CobotKinematics *k, const double *tangents,
                                       const double *J, double *T, double *disagreement,
                                       double *margin, CobotMessage *m);
@@ -78,5 +95,12 @@ void cobot_coupling_speeds(const CobotKinematics *k, const double *R, const doub
 /* CobotKinematics.steering_rates: rates[p] realising the curvature kN (eqs. 17-19, 22, 26). */
 void cobot_steering_rates(const CobotKinematics *k, const double *R, const double *T,
                           const double *kN, double s_dot, const double *phi, double *rates);
+
+/* The same two with J at R and the angles' tangents given. */
+void cobot_coupling_speeds_at(const CobotKinematics *k, const double *J, const CobotAngles *a,
+                              const double *T, double s_dot, double *u);
+void cobot_steering_rates_at(const CobotKinematics *k, const double *R, const double *J,
+                             const CobotAngles *a, const double *T, const double *kN,
+                             double s_dot, double *rates);
 
 #endif

@@ -88,17 +88,33 @@ static void shifted(const double *R, double a, const double *k, int n, double *o
     }
 }
 
-int cobot_integrate_motion(const CobotKinematics *k, const double *R, const double *phi,
-                           const double *T, const double *steering_rates, double s_dot, double h,
-                           int substeps, double *R_out, double *phi_out, CobotTangent *estimate,
-                           CobotMessage *m)
+/* T at a stage: the coupling Jacobians at R (into J), the tangents of the angles given. */
+static int stage_tangent(const CobotKinematics *k, const double *R, const CobotAngles *angles,
+                         const double *reference, double *J, CobotTangent *out, CobotMessage *m)
+{
+    cobot_arch_coupling_jacobians(R, k->parameters, J);
+    return cobot_task_tangent_at(k, J, angles, reference, out, m);
+}
+
+/* cobot_integrate_motion; also the coupling Jacobians at R_out (J_out) and the tangents of
+ * phi_out (*angles_out, whose phi points into phi_out), for the outputs at the end.
+ * The stages at the same angles share their tangents: k2 and k3 at phi + phi_dot dt / 2,
+ * k4 and the final estimate at phi + phi_dot dt (as numpy computes them twice, bit for bit
+ * the same). */
+static int integrate_motion(const CobotKinematics *k, const double *R, const double *phi,
+                            const double *T, const double *steering_rates, double s_dot, double h,
+                            int substeps, double *R_out, double *phi_out, CobotTangent *estimate,
+                            double *J_out, CobotAngles *angles_out, CobotMessage *m)
 {
     const int n = k->n, p = k->p;
     const double dt = h / substeps;
     double Rc[COBOT_MAX_TASK], phic[COBOT_MAX_CVTS], Tc[COBOT_MAX_TASK];
     double half[COBOT_MAX_CVTS], end[COBOT_MAX_CVTS], stage[COBOT_MAX_TASK], start[COBOT_MAX_TASK];
+    double J[2 * COBOT_MAX_CVTS * COBOT_MAX_TASK];
+    CobotAngles at_half, at_end;
     CobotTangent k2, k3, k4, final;
     int step, j;
+    cobot_angles(k, phi, &at_end);   /* substeps >= 1 replaces it; keeps *angles_out defined */
     memcpy(Rc, R, sizeof(double) * n);
     memcpy(phic, phi, sizeof(double) * p);
     memcpy(Tc, T, sizeof(double) * n);
@@ -111,12 +127,14 @@ int cobot_integrate_motion(const CobotKinematics *k, const double *R, const doub
             half[j] = phic[j] + steering_rates[j] * (0.5 * dt);
             end[j] = phic[j] + steering_rates[j] * dt;
         }
+        cobot_angles(k, half, &at_half);
+        cobot_angles(k, end, &at_end);
         shifted(Rc, a, Tc, n, stage);
-        if (cobot_task_tangent(k, stage, half, Tc, &k2, m)) return 1;
+        if (stage_tangent(k, stage, &at_half, Tc, J, &k2, m)) return 1;
         shifted(Rc, a, k2.T, n, stage);
-        if (cobot_task_tangent(k, stage, half, Tc, &k3, m)) return 1;
+        if (stage_tangent(k, stage, &at_half, Tc, J, &k3, m)) return 1;
         shifted(Rc, b, k3.T, n, stage);
-        if (cobot_task_tangent(k, stage, end, Tc, &k4, m)) return 1;
+        if (stage_tangent(k, stage, &at_end, Tc, J, &k4, m)) return 1;
         memcpy(start, Rc, sizeof(double) * n);
         for (j = 0; j < n; j++) {   /* R + (dt s_dot / 6) (k1 + 2 k2 + 2 k3 + k4) */
             Rc[j] = Rc[j] + c * (Tc[j] + 2.0 * k2.T[j] + 2.0 * k3.T[j] + k4.T[j]);
@@ -124,13 +142,33 @@ int cobot_integrate_motion(const CobotKinematics *k, const double *R, const doub
         memcpy(phic, end, sizeof(double) * p);
         if (cobot_check_configuration(k, Rc, m)) return 1;
         if (chord_reaches_edge(k, start, Rc, m)) return 1;
-        if (cobot_task_tangent(k, Rc, phic, k4.T, &final, m)) return 1;
+        if (stage_tangent(k, Rc, &at_end, k4.T, J, &final, m)) return 1;
         memcpy(Tc, final.T, sizeof(double) * n);
     }
     memcpy(R_out, Rc, sizeof(double) * n);
     memcpy(phi_out, phic, sizeof(double) * p);
     *estimate = final;
+    if (J_out != NULL) {
+        if (substeps >= 1) {
+            memcpy(J_out, J, sizeof(double) * 2 * p * n);
+        } else {
+            cobot_arch_coupling_jacobians(R_out, k->parameters, J_out);
+        }
+    }
+    if (angles_out != NULL) {
+        *angles_out = at_end;
+        angles_out->phi = phi_out;
+    }
     return 0;
+}
+
+int cobot_integrate_motion(const CobotKinematics *k, const double *R, const double *phi,
+                           const double *T, const double *steering_rates, double s_dot, double h,
+                           int substeps, double *R_out, double *phi_out, CobotTangent *estimate,
+                           CobotMessage *m)
+{
+    return integrate_motion(k, R, phi, T, steering_rates, s_dot, h, substeps, R_out, phi_out,
+                            estimate, NULL, NULL, m);
 }
 
 void cobot_plant_component_update_outputs(CobotPlantComponent *c, double s_dot)
@@ -192,18 +230,23 @@ int cobot_plant_component_set_inputs(CobotPlantComponent *c, const double *steer
 int cobot_plant_component_advance(CobotPlantComponent *c, double h, CobotMessage *m)
 {
     CobotPlantState *s = &c->state;
+    const CobotKinematics *k = c->kinematics;
     CobotTangent estimate;
-    double R[COBOT_MAX_TASK], phi[COBOT_MAX_CVTS];
-    const int substeps = substeps_for(h, s->steering_rates, c->kinematics->p, s->s_dot, c->substeps, m);
+    CobotAngles angles;
+    double R[COBOT_MAX_TASK], phi[COBOT_MAX_CVTS], J[2 * COBOT_MAX_CVTS * COBOT_MAX_TASK];
+    const int substeps = substeps_for(h, s->steering_rates, k->p, s->s_dot, c->substeps, m);
     if (substeps == 0) return 1;
-    if (cobot_integrate_motion(c->kinematics, s->R, s->phi, s->T, s->steering_rates, s->s_dot, h,
-                               substeps, R, phi, &estimate, m)) {
+    if (integrate_motion(k, s->R, s->phi, s->T, s->steering_rates, s->s_dot, h, substeps, R, phi,
+                         &estimate, J, &angles, m)) {
         return 1;
     }
-    memcpy(s->R, R, sizeof(double) * c->kinematics->n);
-    memcpy(s->phi, phi, sizeof(double) * c->kinematics->p);
-    memcpy(s->T, estimate.T, sizeof(double) * c->kinematics->n);
+    memcpy(s->R, R, sizeof(double) * k->n);
+    memcpy(s->phi, phi, sizeof(double) * k->p);
+    memcpy(s->T, estimate.T, sizeof(double) * k->n);
     s->disagreement = estimate.disagreement;
-    cobot_plant_component_update_outputs(c, s->s_dot);
+    angles.phi = s->phi;
+    /* cobot_plant_component_update_outputs(c, s->s_dot), with J and the tangents at the end */
+    cobot_arch_joint_map(s->R, k->parameters, s->q);
+    cobot_coupling_speeds_at(k, J, &angles, s->T, s->s_dot, s->u);
     return 0;
 }
