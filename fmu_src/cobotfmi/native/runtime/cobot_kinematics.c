@@ -227,7 +227,10 @@ void cobot_angles(const CobotKinematics *k, const double *phi, CobotAngles *a)
     for (i = 0; i < k->p; i++) {
         double *t = a->raw + 2 * i;
         cobot_cvt_raw_tangent(k, i, phi[i], t);
-        a->norm[i] = hypot(t[0], t[1]);
+        /* a wheel's (cos, sin) is a unit vector: its hypot is 1.0, or 1 -/+ 1 ulp for 1 to 2
+         * % of the angles (glibc's and CPython's hypot alike, not the same angles); taken
+         * as 1.0, as cobot_coupling_tangents always did */
+        a->norm[i] = k->kinds[i] == COBOT_CVT_WHEEL ? 1.0 : hypot(t[0], t[1]);
     }
 }
 
@@ -359,8 +362,8 @@ static int task_tangent_cofactor(const CobotKinematics *k, const double *J, cons
         const double *row_x = J + 2 * n * i, *row_y = row_x + n;
         const double length = a->norm[i];
         double t[2];
-        t[0] = a->raw[2 * i] / length;
-        t[1] = a->raw[2 * i + 1] / length;
+        t[0] = length != 1.0 ? a->raw[2 * i] / length : a->raw[2 * i];   /* x / 1.0 == x */
+        t[1] = length != 1.0 ? a->raw[2 * i + 1] / length : a->raw[2 * i + 1];
         for (j = 0; j < n; j++) {
             rows[i][j] = t[0] * row_y[j] - t[1] * row_x[j];
         }
@@ -454,7 +457,12 @@ static void adjugate_rows(const double *J, const CobotAngles *a, double r[3][3])
         const double *row_x = J + 6 * i, *row_y = row_x + 3, *t = a->raw + 2 * i;
         const double norm = a->norm[i];
         for (j = 0; j < 3; j++) {
-            r[i][j] = (t[0] * row_y[j] - t[1] * row_x[j]) / norm;
+            r[i][j] = t[0] * row_y[j] - t[1] * row_x[j];
+        }
+        if (norm != 1.0) {   /* x / 1.0 == x: skipped for the wheels */
+            for (j = 0; j < 3; j++) {
+                r[i][j] = r[i][j] / norm;
+            }
         }
     }
 }
@@ -511,7 +519,8 @@ static void normal_matrix(const double r[3][3], double S[3][3], double adj[3][3]
 /* kinematics._task_tangent_adjugate: three CVTs in a 3-D task space (Scooter): power
  * iteration on adj(A^T A) from v; the SVD where it does not converge. */
 static int task_tangent_adjugate(const CobotKinematics *k, const double *J, const CobotAngles *a,
-                                 const double *reference, CobotTangent *out, CobotMessage *m)
+                                 const double *reference, int margins, CobotTangent *out,
+                                 CobotMessage *m)
 {
     double r[3][3], v[3], S[3][3], adj[3][3], x[3];
     double disagreement, trace, pairs, lam3, total, product, lam2, discriminant, sum = 0.0;
@@ -523,18 +532,6 @@ static int task_tangent_adjugate(const CobotKinematics *k, const double *J, cons
         /* not converged: the SVD decides (task_tangent_from_couplings) */
         return task_tangent_generic(k, J, a, reference, out, m);
     }
-    for (i = 0; i < 3; i++) {
-        const double residual = r[i][0] * x[0] + r[i][1] * x[1] + r[i][2] * x[2];
-        sum += residual * residual;
-    }
-    disagreement = sqrt(sum);
-    trace = S[0][0] + S[1][1] + S[2][2];
-    pairs = adj[0][0] + adj[1][1] + adj[2][2];   /* l1 l2 + l1 l3 + l2 l3 */
-    lam3 = disagreement * disagreement;
-    total = trace - lam3;
-    product = pairs - lam3 * (trace - lam3);
-    discriminant = total * total - 4.0 * product;
-    lam2 = 0.5 * (total - sqrt(discriminant < 0.0 ? 0.0 : discriminant));
     for (j = 0; j < 3; j++) {
         out->T[j] = x[j];
     }
@@ -548,21 +545,50 @@ static int task_tangent_adjugate(const CobotKinematics *k, const double *J, cons
     } else {
         orient(out->T, reference, 3);
     }
+    if (!margins) {
+        out->disagreement = out->margin = 0.0;
+        return 0;
+    }
+    for (i = 0; i < 3; i++) {
+        const double residual = r[i][0] * x[0] + r[i][1] * x[1] + r[i][2] * x[2];
+        sum += residual * residual;
+    }
+    disagreement = sqrt(sum);
+    trace = S[0][0] + S[1][1] + S[2][2];
+    pairs = adj[0][0] + adj[1][1] + adj[2][2];   /* l1 l2 + l1 l3 + l2 l3 */
+    lam3 = disagreement * disagreement;
+    total = trace - lam3;
+    product = pairs - lam3 * (trace - lam3);
+    discriminant = total * total - 4.0 * product;
+    lam2 = 0.5 * (total - sqrt(discriminant < 0.0 ? 0.0 : discriminant));
     out->disagreement = disagreement;
     out->margin = sqrt(lam2 < 0.0 ? 0.0 : lam2);
     return 0;
 }
 
-int cobot_task_tangent_at(const CobotKinematics *k, const double *J, const CobotAngles *a,
-                          const double *reference, CobotTangent *out, CobotMessage *m)
+static int task_tangent_at(const CobotKinematics *k, const double *J, const CobotAngles *a,
+                           const double *reference, int margins, CobotTangent *out,
+                           CobotMessage *m)
 {
     if (k->fast_null_vector) {
         return task_tangent_cofactor(k, J, a, reference, out, m);
     }
     if (k->fast_redundant_3) {
-        return task_tangent_adjugate(k, J, a, reference, out, m);
+        return task_tangent_adjugate(k, J, a, reference, margins, out, m);
     }
     return task_tangent_generic(k, J, a, reference, out, m);
+}
+
+int cobot_task_tangent_at(const CobotKinematics *k, const double *J, const CobotAngles *a,
+                          const double *reference, CobotTangent *out, CobotMessage *m)
+{
+    return task_tangent_at(k, J, a, reference, 1, out, m);
+}
+
+int cobot_task_direction_at(const CobotKinematics *k, const double *J, const CobotAngles *a,
+                            const double *reference, CobotTangent *out, CobotMessage *m)
+{
+    return task_tangent_at(k, J, a, reference, 0, out, m);
 }
 
 int cobot_task_tangent(const CobotKinematics *k, const double *R, const double *phi,

@@ -80,6 +80,11 @@ int cobot_task_tangent(const CobotKinematics *k, const double *R, const double *
 int cobot_task_tangent_at(const CobotKinematics *k, const double *J, const CobotAngles *a,
                           const double *reference, CobotTangent *out, CobotMessage *m);
 
+/* The same T, for a caller that needs T alone (a Runge-Kutta stage): for three CVTs in
+ * three dimensions the disagreement and rank margin may be left 0 instead of computed. */
+int cobot_task_direction_at(const CobotKinematics *k, const double *J, const CobotAngles *a,
+                            const double *reference, CobotTangent *out, CobotMessage *m);
+
 int cobot_task_tangent_from_couplings(const CobotKinematics *k, const double *tangents,
                                       const double *J, double *T, double *disagreement,
                                       double *margin, CobotMessage *m);

@@ -46,15 +46,6 @@ void cobot_format_vector(char *text, size_t size, const double *x, int count)
     }
 }
 
-double cobot_dot(const double *a, const double *b, int count)
-{
-    double sum = 0.0;
-    int k;
-    for (k = 0; k < count; k++) {
-        sum += a[k] * b[k];
-    }
-    return sum;
-}
 
 #define SVD_MAX_ROWS (2 * COBOT_MAX_CVTS > COBOT_MAX_JOINTS ? 2 * COBOT_MAX_CVTS : COBOT_MAX_JOINTS)
 

@@ -27,8 +27,17 @@ int cobot_fail_prefix(CobotMessage *m, const char *prefix);
 /* "[a, b, c]" with %.17g elements, into text (always NUL-terminated). */
 void cobot_format_vector(char *text, size_t size, const double *x, int count);
 
-/* Sum_k a[k] b[k], in index order from 0.0 (as numpy's dot of short vectors). */
-double cobot_dot(const double *a, const double *b, int count);
+/* Sum_k a[k] b[k], in index order from 0.0 (as numpy's dot of short vectors). Inline: it
+ * is called a few dozen times per step with n <= 3. */
+static inline double cobot_dot(const double *a, const double *b, int count)
+{
+    double sum = 0.0;
+    int k;
+    for (k = 0; k < count; k++) {
+        sum += a[k] * b[k];
+    }
+    return sum;
+}
 
 /* Singular value decomposition of the rows x cols matrix A (row-major), by one-sided
  * (Hestenes) Jacobi rotations on A padded with zero rows to at least cols rows.

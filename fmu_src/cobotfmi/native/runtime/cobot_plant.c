@@ -88,12 +88,15 @@ static void shifted(const double *R, double a, const double *k, int n, double *o
     }
 }
 
-/* T at a stage: the coupling Jacobians at R (into J), the tangents of the angles given. */
+/* T at a stage: the coupling Jacobians at R (into J), the tangents of the angles given;
+ * the disagreement and margin only when `margins` (the final estimate: k2, k3, k4 use T). */
 static int stage_tangent(const CobotKinematics *k, const double *R, const CobotAngles *angles,
-                         const double *reference, double *J, CobotTangent *out, CobotMessage *m)
+                         const double *reference, int margins, double *J, CobotTangent *out,
+                         CobotMessage *m)
 {
     cobot_arch_coupling_jacobians(R, k->parameters, J);
-    return cobot_task_tangent_at(k, J, angles, reference, out, m);
+    return margins ? cobot_task_tangent_at(k, J, angles, reference, out, m)
+                   : cobot_task_direction_at(k, J, angles, reference, out, m);
 }
 
 /* cobot_integrate_motion; also the coupling Jacobians at R_out (J_out) and the tangents of
@@ -130,11 +133,11 @@ static int integrate_motion(const CobotKinematics *k, const double *R, const dou
         cobot_angles(k, half, &at_half);
         cobot_angles(k, end, &at_end);
         shifted(Rc, a, Tc, n, stage);
-        if (stage_tangent(k, stage, &at_half, Tc, J, &k2, m)) return 1;
+        if (stage_tangent(k, stage, &at_half, Tc, 0, J, &k2, m)) return 1;
         shifted(Rc, a, k2.T, n, stage);
-        if (stage_tangent(k, stage, &at_half, Tc, J, &k3, m)) return 1;
+        if (stage_tangent(k, stage, &at_half, Tc, 0, J, &k3, m)) return 1;
         shifted(Rc, b, k3.T, n, stage);
-        if (stage_tangent(k, stage, &at_end, Tc, J, &k4, m)) return 1;
+        if (stage_tangent(k, stage, &at_end, Tc, 0, J, &k4, m)) return 1;
         memcpy(start, Rc, sizeof(double) * n);
         for (j = 0; j < n; j++) {   /* R + (dt s_dot / 6) (k1 + 2 k2 + 2 k3 + k4) */
             Rc[j] = Rc[j] + c * (Tc[j] + 2.0 * k2.T[j] + 2.0 * k3.T[j] + k4.T[j]);
@@ -142,7 +145,7 @@ static int integrate_motion(const CobotKinematics *k, const double *R, const dou
         memcpy(phic, end, sizeof(double) * p);
         if (cobot_check_configuration(k, Rc, m)) return 1;
         if (chord_reaches_edge(k, start, Rc, m)) return 1;
-        if (stage_tangent(k, Rc, &at_end, k4.T, J, &final, m)) return 1;
+        if (stage_tangent(k, Rc, &at_end, k4.T, 1, J, &final, m)) return 1;
         memcpy(Tc, final.T, sizeof(double) * n);
     }
     memcpy(R_out, Rc, sizeof(double) * n);
