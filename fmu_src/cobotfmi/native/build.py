@@ -11,8 +11,8 @@ into a staging directory ``sources/`` with
   (:func:`cobotfmi.native.codegen.architecture_c_source`),
 
 compiles them with the system C compiler into ``binaries/linux64/<id>.so``
-(``-std=c99 -O2 -fPIC -shared -fvisibility=hidden``: only the ``fmi2*`` functions are
-exported; linked against libc and libm only), and zips them with the
+(``-std=c99 -O3 -fno-math-errno -fPIC -shared -fvisibility=hidden``: only the ``fmi2*``
+functions are exported; linked against libc and libm only), and zips them with the
 modelDescription.xml (listing the sources in ``SourceFiles``, so that any tool can
 compile the FMU for another platform) and ``documentation/index.html``.
 
@@ -50,7 +50,10 @@ ROLE_SOURCES = {
 }
 FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
 GENERATED = ("config.h", "model_variables.h", "arch_maps.c")
-CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-fvisibility=hidden")
+#: -O3 -fno-math-errno: the same IEEE arithmetic as -O2 (no -ffast-math, no FMA contraction
+#: under -std=c99; bit-identical results), but sin and cos of one angle merged into one
+#: sincos, sqrt inlined and the maps' loops unrolled (docs/native.md, "Measured speed").
+CFLAGS = ("-std=c99", "-O3", "-fno-math-errno", "-fPIC", "-shared", "-fvisibility=hidden")
 PLATFORM = "linux64"
 
 
@@ -159,8 +162,8 @@ def documentation(role, architecture, identifier, root):
     parts.append("<h2>Rebuilding on another platform</h2><p>The sources are in sources/ "
                  "(listed in modelDescription.xml under SourceFiles). With fmpy: "
                  "<code>fmpy.build.build_platform_binary(unzipped_fmu_dir)</code> (CMake). Or "
-                 f"by hand, in sources/: <code>cc -std=c99 -O2 -fPIC -shared -fvisibility=hidden "
-                 f"-I. -o {identifier}.so {files} -lm</code> (Windows: <code>cl /O2 /LD /I. "
+                 f"by hand, in sources/: <code>cc -std=c99 -O3 -fno-math-errno -fPIC -shared "
+                 f"-fvisibility=hidden -I. -o {identifier}.so {files} -lm</code> (Windows: <code>cl /O2 /LD /I. "
                  f"{files} /Fe{identifier}.dll</code>), then put the library into "
                  "binaries/&lt;platform&gt;/.</p>")
     parts.append("<p>Every variable's unit, description and range are in modelDescription.xml. "
