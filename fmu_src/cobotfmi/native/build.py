@@ -163,7 +163,8 @@ def documentation(role, architecture, identifier, root):
                  "(listed in modelDescription.xml under SourceFiles). With fmpy: "
                  "<code>fmpy.build.build_platform_binary(unzipped_fmu_dir)</code> (CMake). Or "
                  f"by hand, in sources/: <code>cc -std=c99 -O3 -fno-math-errno -fPIC -shared "
-                 f"-fvisibility=hidden -I. -o {identifier}.so {files} -lm</code> (Windows: <code>cl /O2 /LD /I. "
+                 f"-fvisibility=hidden -I. -o {identifier}.so {files} -lm</code> "
+                 "(Windows: <code>cl /O2 /LD /I. "
                  f"{files} /Fe{identifier}.dll</code>), then put the library into "
                  "binaries/&lt;platform&gt;/.</p>")
     parts.append("<p>Every variable's unit, description and range are in modelDescription.xml. "
