@@ -105,6 +105,31 @@ class _CGenerator(_Generator):
         ``arguments`` is a list of (C parameter, its symbols); scalar arguments
         (like ``phi``) have the symbol itself instead of a tuple.
         """
+        signature, lines = self._c_body(arguments, expressions)
+        body = [f"void {name}({', '.join(signature + ['double *out'])})", "{"]
+        body += [f"    (void){a};" for a, _ in arguments]
+        body += lines
+        body.append("}")
+        return "\n".join(body) + "\n"
+
+    def _c_pair(self, name, arguments, first, second):
+        """``void name(<const double *arg>..., double *out1, double *out2)``: two maps of
+        the same arguments in one function, each in its own block exactly as
+        :meth:`_c_function` prints it alone (its own common subexpressions, so the same
+        operations), so that the compiler evaluates what they share (sin, cos) once."""
+        (out1, expressions1), (out2, expressions2) = first, second
+        signature, lines1 = self._c_body(arguments, expressions1)
+        _, lines2 = self._c_body(arguments, expressions2)
+        outputs = [f"double *restrict {out1}", f"double *restrict {out2}"]   # no alias: R read once
+        body = [f"void {name}({', '.join(signature + outputs)})", "{"]
+        body += [f"    (void){a};" for a, _ in arguments]
+        for out, lines in ((out1, lines1), (out2, lines2)):
+            body += ["    {", f"        double *out = {out};"] + ["    " + x for x in lines] + ["    }"]
+        body.append("}")
+        return "\n".join(body) + "\n"
+
+    def _c_body(self, arguments, expressions):
+        """(C parameters, lines of the body writing ``out[k]``) of :meth:`_c_function`."""
         flat = [sp.sympify(e) for e in expressions]
         replacements, reduced = sp.cse(flat, symbols=sp.numbered_symbols("_c"), optimizations="basic")
         used = set()
@@ -124,16 +149,12 @@ class _CGenerator(_Generator):
             for k, s in enumerate(symbols):
                 if s in used:
                     lines.append(f"    const double {self.c_printer.doprint(s)} = {argument}[{k}];")
-        body = [f"void {name}({', '.join(signature)}, double *out)", "{"]
-        body += [f"    (void){a};" for a, _ in arguments]
-        body += lines
         for symbol, value in replacements:
-            body.append(f"    const double {self.c_printer.doprint(symbol)} = {self.c_printer.doprint(value)};")
+            lines.append(f"    const double {self.c_printer.doprint(symbol)} = {self.c_printer.doprint(value)};")
         for k, e in enumerate(reduced):
             value = c_double(float(e)) if e.is_number else self.c_printer.doprint(e)
-            body.append(f"    out[{k}] = {value};")
-        body.append("}")
-        return "\n".join(body) + "\n"
+            lines.append(f"    out[{k}] = {value};")
+        return signature, lines
 
     def _cvt_functions(self):
         """Tangent maps of the symbolic CVTs and the dispatchers over all CVTs."""
@@ -246,6 +267,8 @@ class _CGenerator(_Generator):
                              flat(d["h"])),
             self._c_function("cobot_arch_domain_margins", args_R, d["domain"]),
             self._c_function("cobot_arch_parameter_margins", [args_P], d["conditions"]),
+            self._c_pair("cobot_arch_joint_map_and_coupling_jacobians", args_R,
+                         ("q", d["L"]), ("Ji", flat(d["Ji"]))),
         ]
         return "\n".join(parts)
 

@@ -54,6 +54,11 @@ void cobot_arch_coupling_map(const double *R, const double *p, double *out);
 void cobot_arch_coupling_jacobians(const double *R, const double *p, double *out);
 void cobot_arch_coupling_hessians(const double *R, const double *p, double *out);
 void cobot_arch_coupling_second_terms(const double *R, const double *T, const double *p, double *out);
+/* joint_map and coupling_jacobians at one R in one call, each bit for bit as on its own:
+ * the compiler evaluates the functions of R the two share (sin, cos of an angle) once
+ * (-fno-math-errno makes libm calls pure). */
+void cobot_arch_joint_map_and_coupling_jacobians(const double *R, const double *p, double *q,
+                                                 double *Ji);
 void cobot_arch_domain_margins(const double *R, const double *p, double *out);
 void cobot_arch_parameter_margins(const double *p, double *out);
 void cobot_arch_cvt_tangent(int i, double phi, const double *p, double *out);

@@ -184,20 +184,19 @@ int cobot_steering_init(CobotSteering *s, const CobotKinematics *kinematics,
     return 0;
 }
 
-/* cobot_agreement_errors with J at R and the angles' tangents given. */
-static int agreement_errors_at(const CobotKinematics *k, const double *J, const CobotAngles *a,
-                               const double *T, double *errors, CobotMessage *m)
+/* cobot_agreement_errors with the angles' tangents and the projections J_i T, |J_i T| of
+ * cobot_steering_rates_at given. */
+static int agreement_errors_at(const CobotKinematics *k, const CobotAngles *a,
+                               const double *projections, double *errors, CobotMessage *m)
 {
     const double *phi = a->phi;
-    const int n = k->n;
     int i;
     for (i = 0; i < k->p; i++) {
-        const double *Ji = J + 2 * n * i;
         double direction[2], t[2], angle;
-        direction[0] = cobot_dot(Ji, T, n);
-        direction[1] = cobot_dot(Ji + n, T, n);
+        direction[0] = projections[3 * i];
+        direction[1] = projections[3 * i + 1];
         errors[i] = 0.0;
-        if (hypot(direction[0], direction[1]) < 1e-12) {
+        if (projections[3 * i + 2] < 1e-12) {   /* hypot(direction) */
             continue;
         }
         if (k->kinds[i] == COBOT_CVT_WHEEL) {   /* cobot_cvt_tangent(k, i, phi[i], t) */
@@ -223,11 +222,19 @@ int cobot_agreement_errors(const CobotSteering *s, const double *R, const double
                            const double *phi, double *errors, CobotMessage *m)
 {
     const CobotKinematics *k = s->kinematics;
-    double J[2 * COBOT_MAX_CVTS * COBOT_MAX_TASK];
+    double J[2 * COBOT_MAX_CVTS * COBOT_MAX_TASK], projections[3 * COBOT_MAX_CVTS];
+    const int n = k->n;
     CobotAngles a;
+    int i;
     cobot_arch_coupling_jacobians(R, k->parameters, J);
     cobot_angles(k, phi, &a);
-    return agreement_errors_at(k, J, &a, T, errors, m);
+    for (i = 0; i < k->p; i++) {
+        const double *Ji = J + 2 * n * i;
+        projections[3 * i] = cobot_dot(Ji, T, n);
+        projections[3 * i + 1] = cobot_dot(Ji + n, T, n);
+        projections[3 * i + 2] = hypot(projections[3 * i], projections[3 * i + 1]);
+    }
+    return agreement_errors_at(k, &a, projections, errors, m);
 }
 
 int cobot_steering_evaluate(const CobotSteering *s, const double *R, const double *phi,
@@ -239,6 +246,7 @@ int cobot_steering_evaluate(const CobotSteering *s, const double *R, const doubl
     CobotTangent estimate;
     CobotAngles angles;   /* the tangents at phi and J at R, shared by the three maps below */
     double sensed_T[COBOT_MAX_TASK], sense, J[2 * COBOT_MAX_CVTS * COBOT_MAX_TASK];
+    double projections[3 * COBOT_MAX_CVTS];
     const double limit = s->steering_rate_limit;
     int i, j;
     cobot_arch_coupling_jacobians(R, k->parameters, J);
@@ -252,11 +260,12 @@ int cobot_steering_evaluate(const CobotSteering *s, const double *R, const doubl
         sensed_T[j] = sense * out->T[j];
     }
     cobot_controller_command(&s->controller, n, R, sensed_T, s_p, sense * s_p_prime, &out->command);
-    cobot_steering_rates_at(k, R, J, &angles, out->T, out->command.kN, s_dot, out->steering_rates);
+    cobot_steering_rates_at(k, R, J, &angles, out->T, out->command.kN, s_dot, out->steering_rates,
+                            projections);
     if (k->redundant && s->agreement_gain > 0.0) {
         double errors[COBOT_MAX_CVTS];
         const double gain = s->agreement_gain * fabs(s_dot);
-        if (agreement_errors_at(k, J, &angles, out->T, errors, m)) {
+        if (agreement_errors_at(k, &angles, projections, errors, m)) {
             return 1;
         }
         for (i = 0; i < p; i++) {

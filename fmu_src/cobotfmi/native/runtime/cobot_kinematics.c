@@ -667,12 +667,12 @@ void cobot_steering_rates(const CobotKinematics *k, const double *R, const doubl
     CobotAngles a;
     cobot_arch_coupling_jacobians(R, k->parameters, J);
     cobot_angles(k, phi, &a);
-    cobot_steering_rates_at(k, R, J, &a, T, kN, s_dot, rates);
+    cobot_steering_rates_at(k, R, J, &a, T, kN, s_dot, rates, NULL);
 }
 
 void cobot_steering_rates_at(const CobotKinematics *k, const double *R, const double *J,
                              const CobotAngles *a, const double *T, const double *kN,
-                             double s_dot, double *rates)
+                             double s_dot, double *rates, double *projections)
 {
     double H[2 * COBOT_MAX_CVTS];
     const double *phi = a->phi;
@@ -688,6 +688,11 @@ void cobot_steering_rates_at(const CobotKinematics *k, const double *R, const do
         const double ratio = hypot(r1x, r1y);        /* |J_i T| = d s_i / d s */
         const double *t = a->raw + 2 * i;
         double kappa, sense, u;
+        if (projections != NULL) {
+            projections[3 * i] = r1x;
+            projections[3 * i + 1] = r1y;
+            projections[3 * i + 2] = ratio;
+        }
         rates[i] = 0.0;
         if (ratio < 1e-12) {
             continue;

@@ -104,8 +104,10 @@ void cobot_steering_rates(const CobotKinematics *k, const double *R, const doubl
 /* The same two with J at R and the angles' tangents given. */
 void cobot_coupling_speeds_at(const CobotKinematics *k, const double *J, const CobotAngles *a,
                               const double *T, double s_dot, double *u);
+/* projections (3 p values, or NULL): J_i T (two) and |J_i T| per CVT, for the wheel
+ * agreement at the same R and T (cobot_agreement_errors). */
 void cobot_steering_rates_at(const CobotKinematics *k, const double *R, const double *J,
                              const CobotAngles *a, const double *T, const double *kN,
-                             double s_dot, double *rates);
+                             double s_dot, double *rates, double *projections);
 
 #endif

@@ -99,15 +99,17 @@ static int stage_tangent(const CobotKinematics *k, const double *R, const CobotA
                    : cobot_task_direction_at(k, J, angles, reference, out, m);
 }
 
-/* cobot_integrate_motion; also the coupling Jacobians at R_out (J_out) and the tangents of
- * phi_out (*angles_out, whose phi points into phi_out), for the outputs at the end.
+/* cobot_integrate_motion; also the coupling Jacobians at R_out (J_out), the joint
+ * coordinates there (q_out, with J in one call) and the tangents of phi_out (*angles_out,
+ * whose phi points into phi_out), for the outputs at the end (each may be NULL).
  * The stages at the same angles share their tangents: k2 and k3 at phi + phi_dot dt / 2,
  * k4 and the final estimate at phi + phi_dot dt (as numpy computes them twice, bit for bit
  * the same). */
 static int integrate_motion(const CobotKinematics *k, const double *R, const double *phi,
                             const double *T, const double *steering_rates, double s_dot, double h,
                             int substeps, double *R_out, double *phi_out, CobotTangent *estimate,
-                            double *J_out, CobotAngles *angles_out, CobotMessage *m)
+                            double *J_out, double *q_out, CobotAngles *angles_out,
+                            CobotMessage *m)
 {
     const int n = k->n, p = k->p;
     const double dt = h / substeps;
@@ -145,18 +147,23 @@ static int integrate_motion(const CobotKinematics *k, const double *R, const dou
         memcpy(phic, end, sizeof(double) * p);
         if (cobot_check_configuration(k, Rc, m)) return 1;
         if (chord_reaches_edge(k, start, Rc, m)) return 1;
-        if (stage_tangent(k, Rc, &at_end, k4.T, 1, J, &final, m)) return 1;
+        if (q_out != NULL && step == substeps - 1) {
+            cobot_arch_joint_map_and_coupling_jacobians(Rc, k->parameters, q_out, J);
+            if (cobot_task_tangent_at(k, J, &at_end, k4.T, &final, m)) return 1;
+        } else if (stage_tangent(k, Rc, &at_end, k4.T, 1, J, &final, m)) {
+            return 1;
+        }
         memcpy(Tc, final.T, sizeof(double) * n);
     }
     memcpy(R_out, Rc, sizeof(double) * n);
     memcpy(phi_out, phic, sizeof(double) * p);
     *estimate = final;
+    if (substeps < 1) {   /* no stage computed them (the public callers pass substeps >= 1) */
+        double q[COBOT_MAX_JOINTS];
+        cobot_arch_joint_map_and_coupling_jacobians(R_out, k->parameters, q_out ? q_out : q, J);
+    }
     if (J_out != NULL) {
-        if (substeps >= 1) {
-            memcpy(J_out, J, sizeof(double) * 2 * p * n);
-        } else {
-            cobot_arch_coupling_jacobians(R_out, k->parameters, J_out);
-        }
+        memcpy(J_out, J, sizeof(double) * 2 * p * n);
     }
     if (angles_out != NULL) {
         *angles_out = at_end;
@@ -171,7 +178,7 @@ int cobot_integrate_motion(const CobotKinematics *k, const double *R, const doub
                            CobotMessage *m)
 {
     return integrate_motion(k, R, phi, T, steering_rates, s_dot, h, substeps, R_out, phi_out,
-                            estimate, NULL, NULL, m);
+                            estimate, NULL, NULL, NULL, m);
 }
 
 void cobot_plant_component_update_outputs(CobotPlantComponent *c, double s_dot)
@@ -237,10 +244,11 @@ int cobot_plant_component_advance(CobotPlantComponent *c, double h, CobotMessage
     CobotTangent estimate;
     CobotAngles angles;
     double R[COBOT_MAX_TASK], phi[COBOT_MAX_CVTS], J[2 * COBOT_MAX_CVTS * COBOT_MAX_TASK];
+    double q[COBOT_MAX_JOINTS];
     const int substeps = substeps_for(h, s->steering_rates, k->p, s->s_dot, c->substeps, m);
     if (substeps == 0) return 1;
     if (integrate_motion(k, s->R, s->phi, s->T, s->steering_rates, s->s_dot, h, substeps, R, phi,
-                         &estimate, J, &angles, m)) {
+                         &estimate, J, q, &angles, m)) {
         return 1;
     }
     memcpy(s->R, R, sizeof(double) * k->n);
@@ -248,8 +256,9 @@ int cobot_plant_component_advance(CobotPlantComponent *c, double h, CobotMessage
     memcpy(s->T, estimate.T, sizeof(double) * k->n);
     s->disagreement = estimate.disagreement;
     angles.phi = s->phi;
-    /* cobot_plant_component_update_outputs(c, s->s_dot), with J and the tangents at the end */
-    cobot_arch_joint_map(s->R, k->parameters, s->q);
+    /* cobot_plant_component_update_outputs(c, s->s_dot), with q, J and the tangents at the
+     * end from the last stage */
+    memcpy(s->q, q, sizeof(double) * k->N);
     cobot_coupling_speeds_at(k, J, &angles, s->T, s->s_dot, s->u);
     return 0;
 }
