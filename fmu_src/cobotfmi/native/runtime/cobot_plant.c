@@ -119,7 +119,6 @@ static int integrate_motion(const CobotKinematics *k, const double *R, const dou
     CobotAngles at_half, at_end;
     CobotTangent k2, k3, k4, final;
     int step, j;
-    cobot_angles(k, phi, &at_end);   /* substeps >= 1 replaces it; keeps *angles_out defined */
     memcpy(Rc, R, sizeof(double) * n);
     memcpy(phic, phi, sizeof(double) * p);
     memcpy(Tc, T, sizeof(double) * n);
@@ -161,6 +160,7 @@ static int integrate_motion(const CobotKinematics *k, const double *R, const dou
     if (substeps < 1) {   /* no stage computed them (the public callers pass substeps >= 1) */
         double q[COBOT_MAX_JOINTS];
         cobot_arch_joint_map_and_coupling_jacobians(R_out, k->parameters, q_out ? q_out : q, J);
+        cobot_angles(k, phi_out, &at_end);
     }
     if (J_out != NULL) {
         memcpy(J_out, J, sizeof(double) * 2 * p * n);
