@@ -19,9 +19,10 @@ the engine's own cost < 10 us per step for three FMUs.
 
 In the same run, the native C FMUs of the same scenario (measurement code in
 bench_native.py): us per step through the project's engine (whole run, and its best
-chunk of 500 steps like the engine column) and through the C host (tests/c_host/host.c),
-each as a multiple of real time, and the speed-up over the pythonfmu FMUs; for the jib
-the controller's and the plant's fmi2DoStep alone; and where the engine's time with
+chunk of 500 steps like the engine column) and through the C host (tests/c_host/host.c;
+its CPU time, which on a shared machine does not count the waits for a core), each as a
+multiple of real time and as a speed-up over the pythonfmu FMUs in the engine; for the
+jib the controller's and the plant's fmi2DoStep alone; and where the engine's time with
 native FMUs goes per step: its own Python with ctypes calls (the engine column for the
 native system), of which ctypes calls (calls per step x the cost of one ctypes call), against
 the FMUs' own time (the C host's figure). Goals (issue 9): >= 100x real time through the
@@ -127,10 +128,12 @@ def native_rows(names, native_models, h, repeat, null_function, work):
 def print_native(rows, python_rows, jib, call, h):
     """The native table, the jib's fmi2DoStep alone and the engine's split per step."""
     print(f"{'native':16s} {'engine us/step':>15s} {'x real time':>12s} {'speed-up':>9s} "
-          f"{'best 500 us':>12s} {'x real':>7s} {'C host us':>10s} {'C host x real':>14s}")
+          f"{'best 500 us':>12s} {'x real':>7s} {'C host us':>10s} {'C host x real':>14s} "
+          f"{'speed-up':>9s}")
     for name, (engine, c_host, _, _, chunked) in rows.items():
         print(f"{name:16s} {engine * 1e6:15.2f} {h / engine:12.0f} {python_rows[name] / engine:9.1f} "
-              f"{chunked * 1e6:12.2f} {h / chunked:7.0f} {c_host * 1e6:10.2f} {h / c_host:14.0f}")
+              f"{chunked * 1e6:12.2f} {h / chunked:7.0f} {c_host * 1e6:10.2f} {h / c_host:14.0f} "
+              f"{python_rows[name] / c_host:9.0f}")
     for role, (steps, stepping, loop) in (jib or {}).items():
         print(f"jib {role} alone, {steps} steps of jib-line: fmi2DoStep {stepping * 1e9:.0f} ns, "
               f"fmi2GetReal + fmi2DoStep + fmi2SetReal {loop * 1e9:.0f} ns per step")

@@ -4,7 +4,7 @@ run as the pythonfmu FMUs and prints them; this module has no main).
 * :func:`host_step_time`: microseconds per step of the native FMUs in
   tests/c_host/host.c (a C master, as a Modelica or system tool loads FMUs): the
   difference between a whole run and a one-step run of the host, divided by the steps
-  in between (the host writes its CSV every 10 ms, with ``%.17g``; that is included);
+  in between, in the host's CPU time (the host writes its CSV at the end only);
 * :func:`do_step_time`: one FMU alone (the jib controller, the jib plant) in a C loop fed
   the inputs of a recorded native run, fmi2GetReal + fmi2DoStep + fmi2SetReal per step,
   fmi2DoStep timed on its own with clock_gettime;
@@ -101,24 +101,35 @@ def compile_c(source, output, include, extra=()):
     return output
 
 
+def child_cpu_time():
+    """User + system CPU seconds of this process's finished children so far."""
+    import resource
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
 def host_step_time(host, description, work, repeat=3):
-    """Seconds per step of the C host: (whole run - one-step run) / (steps - 1), each run
-    the best of `repeat` (the machine is shared: a slow one-step run would hide steps)."""
+    """Seconds per step of the C host: (whole run - one-step run) / (steps - 1), in CPU
+    time of the host process (user + system: a single-threaded host on an otherwise idle
+    machine takes as much wall time; on a shared machine the wall time also counts the
+    time the host waits for a core), each the best of 5 x `repeat` runs, the one-step
+    and the whole runs taking turns (a run takes 2-30 ms)."""
     import dataclasses
     sys.path.insert(0, str(ROOT / "tests"))
     from test_c_host import host_configuration
-    times = {}
+    configs, times = {}, {}
     for label, stop in (("one", description.step_size), ("all", description.stop_time)):
         run = dataclasses.replace(description, stop_time=stop, output_interval=description.stop_time)
         directory = work / f"host-{label}"
         directory.mkdir(exist_ok=True)
-        config = directory / "host.cfg"
-        config.write_text(host_configuration(run, directory))
+        configs[label] = directory / "host.cfg"
+        configs[label].write_text(host_configuration(run, directory))
         times[label] = float("inf")
-        for _ in range(repeat):
-            started = time.perf_counter()
-            subprocess.run([str(host), str(config)], check=True, capture_output=True, cwd=directory)
-            times[label] = min(times[label], time.perf_counter() - started)
+    for _ in range(5 * repeat):
+        for label, config in configs.items():
+            started = child_cpu_time()
+            subprocess.run([str(host), str(config)], check=True, capture_output=True, cwd=config.parent)
+            times[label] = min(times[label], child_cpu_time() - started)
     steps = round(description.stop_time / description.step_size)
     return (times["all"] - times["one"]) / (steps - 1)
 
