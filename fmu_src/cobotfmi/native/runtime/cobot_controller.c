@@ -191,7 +191,7 @@ static int agreement_errors_at(const CobotKinematics *k, const CobotAngles *a,
 {
     const double *phi = a->phi;
     int i;
-    for (i = 0; i < k->p; i++) {
+    for (i = 0; i < COBOT_P(k); i++) {
         double direction[2], t[2], angle;
         direction[0] = projections[3 * i];
         direction[1] = projections[3 * i + 1];
@@ -223,12 +223,12 @@ int cobot_agreement_errors(const CobotSteering *s, const double *R, const double
 {
     const CobotKinematics *k = s->kinematics;
     double J[2 * COBOT_MAX_CVTS * COBOT_MAX_TASK], projections[3 * COBOT_MAX_CVTS];
-    const int n = k->n;
+    const int n = COBOT_N(k);
     CobotAngles a;
     int i;
     cobot_arch_coupling_jacobians(R, k->parameters, J);
     cobot_angles(k, phi, &a);
-    for (i = 0; i < k->p; i++) {
+    for (i = 0; i < COBOT_P(k); i++) {
         const double *Ji = J + 2 * n * i;
         projections[3 * i] = cobot_dot(Ji, T, n);
         projections[3 * i + 1] = cobot_dot(Ji + n, T, n);
@@ -242,7 +242,7 @@ int cobot_steering_evaluate(const CobotSteering *s, const double *R, const doubl
                             const double *T_reference, CobotSteeringOutput *out, CobotMessage *m)
 {
     const CobotKinematics *k = s->kinematics;
-    const int n = k->n, p = k->p;
+    const int n = COBOT_N(k), p = COBOT_P(k);
     CobotTangent estimate;
     CobotAngles angles;   /* the tangents at phi and J at R, shared by the three maps below */
     double sensed_T[COBOT_MAX_TASK], sense, J[2 * COBOT_MAX_CVTS * COBOT_MAX_TASK];
@@ -317,13 +317,13 @@ int cobot_controller_component_set_inputs(CobotControllerComponent *c, const dou
     const CobotKinematics *k = c->steering.kinematics;
     char text[COBOT_MESSAGE_SIZE / 2];
     int j;
-    for (j = 0; j < k->n; j++) {
+    for (j = 0; j < COBOT_N(k); j++) {
         if (!isfinite(R[j])) {
             cobot_format_vector(text, sizeof text, R, k->n);
             return cobot_fail(m, "controller input R must be finite, got %s", text);
         }
     }
-    for (j = 0; j < k->p; j++) {
+    for (j = 0; j < COBOT_P(k); j++) {
         if (!isfinite(phi[j])) {
             cobot_format_vector(text, sizeof text, phi, k->p);
             return cobot_fail(m, "controller input phi must be finite, got %s", text);
@@ -332,8 +332,8 @@ int cobot_controller_component_set_inputs(CobotControllerComponent *c, const dou
     if (!isfinite(s_dot)) {
         return cobot_fail(m, "controller input operator_speed must be finite, got %g", s_dot);
     }
-    memmove(c->state.R, R, sizeof(double) * k->n);
-    memmove(c->state.phi, phi, sizeof(double) * k->p);
+    memmove(c->state.R, R, sizeof(double) * COBOT_N(k));
+    memmove(c->state.phi, phi, sizeof(double) * COBOT_P(k));
     c->state.s_dot = s_dot;
     c->state.has_output = 0;
     c->state.has_prediction = 0;
@@ -400,13 +400,13 @@ int cobot_controller_component_advance(CobotControllerComponent *c, double h,
     s_p_ddot = out->command.s_p_ddot;
     s->s_p += s->s_p_prime * ds + 0.5 * s_p_ddot * ds * ds;
     s->s_p_prime += s_p_ddot * ds;
-    memcpy(s->T_reference, out->T, sizeof(double) * k->n);
+    memcpy(s->T_reference, out->T, sizeof(double) * COBOT_N(k));
     s->has_T_reference = 1;
-    memcpy(s->prediction_R, s->R, sizeof(double) * k->n);
-    memcpy(s->prediction_phi, s->phi, sizeof(double) * k->p);
-    memcpy(s->prediction_T, out->T, sizeof(double) * k->n);
+    memcpy(s->prediction_R, s->R, sizeof(double) * COBOT_N(k));
+    memcpy(s->prediction_phi, s->phi, sizeof(double) * COBOT_P(k));
+    memcpy(s->prediction_T, out->T, sizeof(double) * COBOT_N(k));
     memmove(s->prediction_rates, applied_rates ? applied_rates : out->steering_rates,
-            sizeof(double) * k->p);
+            sizeof(double) * COBOT_P(k));
     s->prediction_s_dot = s->s_dot;
     s->prediction_h = h;
     s->has_prediction = 1;

@@ -29,6 +29,11 @@ int cobot_kinematics_init(CobotKinematics *k, const double *parameters, CobotMes
                           k->N, k->p, k->parameter_count, COBOT_MAX_TASK, COBOT_MAX_JOINTS,
                           COBOT_MAX_CVTS, COBOT_MAX_PARAMETERS);
     }
+    if (COBOT_N(k) != k->n || COBOT_P(k) != k->p) {
+        return cobot_fail(m, "%s: config.h declares %d task coordinates and %d CVTs, the "
+                          "architecture's maps %d and %d: the FMU's sources do not belong "
+                          "together", cobot_arch_name, COBOT_N(k), COBOT_P(k), k->n, k->p);
+    }
     for (i = 0; i < k->parameter_count; i++) {
         const double value = parameters ? parameters[i] : cobot_arch_parameter_defaults[i];
         if (!isfinite(value)) {
@@ -224,7 +229,7 @@ void cobot_angles(const CobotKinematics *k, const double *phi, CobotAngles *a)
 {
     int i;
     a->phi = phi;
-    for (i = 0; i < k->p; i++) {
+    for (i = 0; i < COBOT_P(k); i++) {
         double *t = a->raw + 2 * i;
         cobot_cvt_raw_tangent(k, i, phi[i], t);
         /* a wheel's (cos, sin) is a unit vector: its hypot is 1.0, or 1 -/+ 1 ulp for 1 to 2
@@ -238,7 +243,7 @@ void cobot_angles(const CobotKinematics *k, const double *phi, CobotAngles *a)
 static void coupling_tangents_at(const CobotKinematics *k, const CobotAngles *a, double *tangents)
 {
     int i;
-    for (i = 0; i < k->p; i++) {
+    for (i = 0; i < COBOT_P(k); i++) {
         const double *t = a->raw + 2 * i;
         if (k->unit_tangent_maps) {   /* divided by 1.0: unchanged */
             tangents[2 * i] = t[0];
@@ -646,10 +651,10 @@ void cobot_coupling_speeds_at(const CobotKinematics *k, const double *J, const C
                               const double *T, double s_dot, double *u)
 {
     double tangents[2 * COBOT_MAX_CVTS];
-    const int n = k->n;
+    const int n = COBOT_N(k);
     int i, a, j;
     coupling_tangents_at(k, angles, tangents);
-    for (i = 0; i < k->p; i++) {   /* einsum("ia,iaj,j->i") * s_dot */
+    for (i = 0; i < COBOT_P(k); i++) {   /* einsum("ia,iaj,j->i") * s_dot */
         double sum = 0.0;
         for (a = 0; a < 2; a++) {
             for (j = 0; j < n; j++) {
@@ -676,10 +681,10 @@ void cobot_steering_rates_at(const CobotKinematics *k, const double *R, const do
 {
     double H[2 * COBOT_MAX_CVTS];
     const double *phi = a->phi;
-    const int n = k->n;
+    const int n = COBOT_N(k);
     int i;
     cobot_arch_coupling_second_terms(R, T, k->parameters, H);
-    for (i = 0; i < k->p; i++) {
+    for (i = 0; i < COBOT_P(k); i++) {
         const double *row_x = J + 2 * n * i, *row_y = row_x + n;
         /* r_i' = J_i T (eq. 17 numerator) and r_i'' = h_i + J_i kappa N (eq. 18 bracket) */
         const double r1x = cobot_dot(row_x, T, n), r1y = cobot_dot(row_y, T, n);

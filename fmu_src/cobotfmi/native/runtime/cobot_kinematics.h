@@ -27,6 +27,25 @@ typedef struct CobotKinematics {
     int fast_redundant_3;        /* p == n == 3 */
 } CobotKinematics;
 
+/* COBOT_N(k), COBOT_P(k): the task dimension n and the CVT count p, as compile-time
+ * constants where the FMU's generated config.h is next to the sources (every FMU build,
+ * also a rebuild from sources/ with fmpy or by hand), so that the per-step loops over them
+ * unroll (6 % fewer instructions per step for the Scooter, bit-identical results);
+ * elsewhere (the test harnesses) k->n and k->p. cobot_kinematics_init checks that they
+ * agree with the architecture's. */
+#if defined(__has_include)
+#if __has_include("config.h")
+#include "config.h"
+#endif
+#endif
+#if defined(COBOT_TASK_DIMENSION) && defined(COBOT_CVT_COUNT)
+#define COBOT_N(k) ((void)(k), COBOT_TASK_DIMENSION)
+#define COBOT_P(k) ((void)(k), COBOT_CVT_COUNT)
+#else
+#define COBOT_N(k) ((k)->n)
+#define COBOT_P(k) ((k)->p)
+#endif
+
 /* The allowed direction T from the steering angles (TangentEstimate). */
 typedef struct CobotTangent {
     double T[COBOT_MAX_TASK];

@@ -111,7 +111,7 @@ static int integrate_motion(const CobotKinematics *k, const double *R, const dou
                             double *J_out, double *q_out, CobotAngles *angles_out,
                             CobotMessage *m)
 {
-    const int n = k->n, p = k->p;
+    const int n = COBOT_N(k), p = COBOT_P(k);
     const double dt = h / substeps;
     double Rc[COBOT_MAX_TASK], phic[COBOT_MAX_CVTS], Tc[COBOT_MAX_TASK];
     double half[COBOT_MAX_CVTS], end[COBOT_MAX_CVTS], stage[COBOT_MAX_TASK], start[COBOT_MAX_TASK];
@@ -220,7 +220,7 @@ int cobot_plant_component_init(CobotPlantComponent *c, const CobotKinematics *k,
 int cobot_plant_component_set_inputs(CobotPlantComponent *c, const double *steering_rates,
                                      double s_dot, CobotMessage *m)
 {
-    const int p = c->kinematics->p;
+    const int p = COBOT_P(c->kinematics);
     int i;
     for (i = 0; i < p; i++) {
         if (!isfinite(steering_rates[i])) {
@@ -245,15 +245,15 @@ int cobot_plant_component_advance(CobotPlantComponent *c, double h, CobotMessage
     CobotAngles angles;
     double R[COBOT_MAX_TASK], phi[COBOT_MAX_CVTS], J[2 * COBOT_MAX_CVTS * COBOT_MAX_TASK];
     double q[COBOT_MAX_JOINTS];
-    const int substeps = substeps_for(h, s->steering_rates, k->p, s->s_dot, c->substeps, m);
+    const int substeps = substeps_for(h, s->steering_rates, COBOT_P(k), s->s_dot, c->substeps, m);
     if (substeps == 0) return 1;
     if (integrate_motion(k, s->R, s->phi, s->T, s->steering_rates, s->s_dot, h, substeps, R, phi,
                          &estimate, J, q, &angles, m)) {
         return 1;
     }
-    memcpy(s->R, R, sizeof(double) * k->n);
-    memcpy(s->phi, phi, sizeof(double) * k->p);
-    memcpy(s->T, estimate.T, sizeof(double) * k->n);
+    memcpy(s->R, R, sizeof(double) * COBOT_N(k));
+    memcpy(s->phi, phi, sizeof(double) * COBOT_P(k));
+    memcpy(s->T, estimate.T, sizeof(double) * COBOT_N(k));
     s->disagreement = estimate.disagreement;
     angles.phi = s->phi;
     /* cobot_plant_component_update_outputs(c, s->s_dot), with q, J and the tangents at the
