@@ -712,7 +712,15 @@ static double refine_closest(CobotPath *p, const double *R, double s, double *di
         fp = 1.0 + curvature;
         step = fp > 0.1 ? f / fp : f;
         s -= step;
-        if (fabs(step) < 1e-13) break;
+        if (fabs(step) < 1e-13) {
+            /* |R_p(s) - R| at the point before the last step, the one just evaluated: it
+             * differs from the Python's distance at s by at most |step| < 1e-13, as
+             * |d/ds |R_p - R|| = |f| / |R_p - R| <= |T_p| = 1; one path point less */
+            double sum = 0.0;
+            for (i = 0; i < p->n; i++) sum = fma(Rp[i] - R[i], Rp[i] - R[i], sum);
+            *distance = sqrt(sum);
+            return s;
+        }
     }
     *distance = distance_at(p, s, R);
     return s;

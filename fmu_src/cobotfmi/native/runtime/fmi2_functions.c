@@ -614,7 +614,15 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     BEGIN("fmi2SetReal", MASK_Set);
     CHECK_ARRAYS("fmi2SetReal");
     for (size_t i = 0; i < nvr; i++) {
-        const CobotVariable *v = variable(mi, vr[i], CV_REAL, "fmi2SetReal");
+        const CobotVariable *v;
+        if (vr[i] < NUMBER_OF_VARIABLES) {   /* the common case: a finite input in range */
+            const double x = value[i];
+            v = &COBOT_VARIABLES[vr[i]];
+            if (v->type == CV_REAL && v->causality == CV_INPUT && v->variability != CV_CONSTANT &&
+                isfinite(x) && !(v->has_min && x < v->min) && !(v->has_max && x > v->max))
+                continue;
+        }
+        v = variable(mi, vr[i], CV_REAL, "fmi2SetReal");   /* the checks that log why */
         if (v == NULL || !settable(mi, v, "fmi2SetReal") || !check_real(mi, v, value[i], "fmi2SetReal"))
             return fmi2Error;
     }
