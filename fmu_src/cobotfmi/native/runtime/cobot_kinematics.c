@@ -239,6 +239,39 @@ void cobot_angles(const CobotKinematics *k, const double *phi, CobotAngles *a)
     }
 }
 
+/* cos d and sin d for |d| <= 1/64 (Taylor series to d^8 and d^7: the first term left out is
+ * below 2e-22 of the result); 0 for a larger |d| or NaN. */
+static int small_angle_cos_sin(double d, double *c, double *s)
+{
+    double d2;
+    if (!(fabs(d) <= 0.015625)) {
+        return 0;
+    }
+    d2 = d * d;
+    *s = d - d * d2 * (1.0 / 6.0 - d2 * (1.0 / 120.0 - d2 * (1.0 / 5040.0)));
+    *c = 1.0 - d2 * (0.5 - d2 * (1.0 / 24.0 - d2 * (1.0 / 720.0 - d2 * (1.0 / 40320.0))));
+    return 1;
+}
+
+void cobot_angles_near(const CobotKinematics *k, const CobotAngles *near, const double *phi,
+                       CobotAngles *a)
+{
+    int i;
+    a->phi = phi;
+    for (i = 0; i < COBOT_P(k); i++) {
+        double *t = a->raw + 2 * i, c, s;
+        const double *t0 = near->raw + 2 * i;
+        if (k->kinds[i] == COBOT_CVT_WHEEL && small_angle_cos_sin(phi[i] - near->phi[i], &c, &s)) {
+            t[0] = t0[0] * c - t0[1] * s;   /* cos(a + d) = cos a cos d - sin a sin d */
+            t[1] = t0[1] * c + t0[0] * s;   /* sin(a + d) = sin a cos d + cos a sin d */
+            a->norm[i] = 1.0;
+        } else {
+            cobot_cvt_raw_tangent(k, i, phi[i], t);
+            a->norm[i] = k->kinds[i] == COBOT_CVT_WHEEL ? 1.0 : hypot(t[0], t[1]);
+        }
+    }
+}
+
 /* cobot_coupling_tangents from the angles' raw tangents. */
 static void coupling_tangents_at(const CobotKinematics *k, const CobotAngles *a, double *tangents)
 {

@@ -68,6 +68,12 @@ typedef struct CobotAngles {
 } CobotAngles;
 
 void cobot_angles(const CobotKinematics *k, const double *phi, CobotAngles *a);
+/* The tangents of phi from those of `near` (angles close to phi): a wheel's (cos, sin) of
+ * phi_i = near_i + d_i by the angle-addition formulas, d_i = phi_i - near_i, cos d_i and
+ * sin d_i by their Taylor series when |d_i| <= 1/64 (to an ulp); otherwise, and for the
+ * other CVTs, as cobot_angles. Equal to cobot_angles to a few ulps (not bit for bit). */
+void cobot_angles_near(const CobotKinematics *k, const CobotAngles *near, const double *phi,
+                       CobotAngles *a);
 
 /* R finite and inside the domain of the maps (SingularConfigurationError otherwise). */
 int cobot_check_configuration(const CobotKinematics *k, const double *R, CobotMessage *m);

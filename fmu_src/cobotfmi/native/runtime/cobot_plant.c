@@ -131,8 +131,10 @@ static int integrate_motion(const CobotKinematics *k, const double *R, const dou
             half[j] = phic[j] + steering_rates[j] * (0.5 * dt);
             end[j] = phic[j] + steering_rates[j] * dt;
         }
-        cobot_angles(k, half, &at_half);
+        /* the end's tangents exact (the state's angles, the outputs), the midpoint's from
+         * them (a few ulps; one sin and cos less per wheel and substep) */
         cobot_angles(k, end, &at_end);
+        cobot_angles_near(k, &at_end, half, &at_half);
         shifted(Rc, a, Tc, n, stage);
         if (stage_tangent(k, stage, &at_half, Tc, 0, J, &k2, m)) return 1;
         shifted(Rc, a, k2.T, n, stage);
