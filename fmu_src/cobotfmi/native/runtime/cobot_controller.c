@@ -210,6 +210,10 @@ static int agreement_errors_at(const CobotKinematics *k, const CobotAngles *a,
             direction[0] = -direction[0];
             direction[1] = -direction[1];
         }
+        if (k->kinds[i] == COBOT_CVT_WHEEL && isfinite(direction[0]) && isfinite(direction[1])) {
+            errors[i] = cobot_wheel_turn(t, direction);   /* no atan2 and angle wrap */
+            continue;
+        }
         if (cobot_cvt_steering_angle(k, i, direction, phi + i, &angle, m)) {
             return 1;
         }

@@ -103,7 +103,11 @@ int cobot_check_configuration(const CobotKinematics *k, const double *R, CobotMe
 double cobot_wrap_angle(double angle)
 {
     const double x = angle + PI;
-    double mod = fmod(x, TWO_PI);  /* Python's float %: the sign of the divisor */
+    double mod;
+    if (x > 0.0 && x < TWO_PI) {   /* fmod(x, TWO_PI) == x: the common case, without the call */
+        return x - PI;
+    }
+    mod = fmod(x, TWO_PI);  /* Python's float %: the sign of the divisor */
     if (mod != 0.0) {
         if (mod < 0.0) {
             mod += TWO_PI;
@@ -196,6 +200,17 @@ static double solve_angle_generic(const CobotKinematics *k, int i, double beta_t
     return phi;
 }
 
+double cobot_wheel_turn(const double *t, const double *direction)
+{
+    const double y = t[0] * direction[1] - t[1] * direction[0];
+    const double x = t[0] * direction[0] + t[1] * direction[1];
+    if (x > 0.0 && fabs(y) <= 0.015625 * x) {   /* atan z = z - z^3/3 + ... - z^9/9 + O(z^11) */
+        const double z = y / x, z2 = z * z;
+        return z - z * z2 * (1.0 / 3.0 - z2 * (1.0 / 5.0 - z2 * (1.0 / 7.0 - z2 * (1.0 / 9.0))));
+    }
+    return atan2(y, x);
+}
+
 int cobot_cvt_steering_angle(const CobotKinematics *k, int i, const double *direction,
                              const double *near, double *phi, CobotMessage *m)
 {
@@ -239,20 +254,6 @@ void cobot_angles(const CobotKinematics *k, const double *phi, CobotAngles *a)
     }
 }
 
-/* cos d and sin d for |d| <= 1/64 (Taylor series to d^8 and d^7: the first term left out is
- * below 2e-22 of the result); 0 for a larger |d| or NaN. */
-static int small_angle_cos_sin(double d, double *c, double *s)
-{
-    double d2;
-    if (!(fabs(d) <= 0.015625)) {
-        return 0;
-    }
-    d2 = d * d;
-    *s = d - d * d2 * (1.0 / 6.0 - d2 * (1.0 / 120.0 - d2 * (1.0 / 5040.0)));
-    *c = 1.0 - d2 * (0.5 - d2 * (1.0 / 24.0 - d2 * (1.0 / 720.0 - d2 * (1.0 / 40320.0))));
-    return 1;
-}
-
 void cobot_angles_near(const CobotKinematics *k, const CobotAngles *near, const double *phi,
                        CobotAngles *a)
 {
@@ -261,7 +262,7 @@ void cobot_angles_near(const CobotKinematics *k, const CobotAngles *near, const 
     for (i = 0; i < COBOT_P(k); i++) {
         double *t = a->raw + 2 * i, c, s;
         const double *t0 = near->raw + 2 * i;
-        if (k->kinds[i] == COBOT_CVT_WHEEL && small_angle_cos_sin(phi[i] - near->phi[i], &c, &s)) {
+        if (k->kinds[i] == COBOT_CVT_WHEEL && cobot_small_angle_cos_sin(phi[i] - near->phi[i], &c, &s)) {
             t[0] = t0[0] * c - t0[1] * s;   /* cos(a + d) = cos a cos d - sin a sin d */
             t[1] = t0[1] * c + t0[0] * s;   /* sin(a + d) = sin a cos d + cos a sin d */
             a->norm[i] = 1.0;
@@ -506,9 +507,9 @@ static void adjugate_rows(const double *J, const CobotAngles *a, double r[3][3])
 }
 
 /* v: the sum of the rows' pairwise cross products, each signed to agree with the largest. */
-static void adjugate_start(const double r[3][3], double *v)
+static void adjugate_start(const double r[3][3], double crosses[3][3], double *v)
 {
-    double crosses[3][3], best = -1.0;
+    double best = -1.0;
     int i, j, largest = 0;
     cross3(r[0], r[1], crosses[0]);
     cross3(r[1], r[2], crosses[1]);
@@ -531,27 +532,18 @@ static void adjugate_start(const double r[3][3], double *v)
     }
 }
 
-/* S = A^T A and its adjugate, in the order of the Python. */
-static void normal_matrix(const double r[3][3], double S[3][3], double adj[3][3])
+/* adj(A^T A) = adj(A) adj(A)^T = sum_i c_i c_i^T, the c_i (the columns of adj(A)) the
+ * crosses of A's rows: algebraically the Python's adjugate of S = A^T A (to ulps; no
+ * Gram matrix, no cancellation in its 2 x 2 minors). */
+static void normal_adjugate(const double c[3][3], double adj[3][3])
 {
-    S[0][0] = r[0][0] * r[0][0] + r[1][0] * r[1][0] + r[2][0] * r[2][0];
-    S[0][1] = r[0][0] * r[0][1] + r[1][0] * r[1][1] + r[2][0] * r[2][1];
-    S[0][2] = r[0][0] * r[0][2] + r[1][0] * r[1][2] + r[2][0] * r[2][2];
-    S[1][1] = r[0][1] * r[0][1] + r[1][1] * r[1][1] + r[2][1] * r[2][1];
-    S[1][2] = r[0][1] * r[0][2] + r[1][1] * r[1][2] + r[2][1] * r[2][2];
-    S[2][2] = r[0][2] * r[0][2] + r[1][2] * r[1][2] + r[2][2] * r[2][2];
-    S[1][0] = S[0][1];
-    S[2][0] = S[0][2];
-    S[2][1] = S[1][2];
-    adj[0][0] = S[1][1] * S[2][2] - S[1][2] * S[2][1];
-    adj[0][1] = S[0][2] * S[2][1] - S[0][1] * S[2][2];
-    adj[0][2] = S[0][1] * S[1][2] - S[0][2] * S[1][1];
-    adj[1][0] = S[1][2] * S[2][0] - S[1][0] * S[2][2];
-    adj[1][1] = S[0][0] * S[2][2] - S[0][2] * S[2][0];
-    adj[1][2] = S[0][2] * S[1][0] - S[0][0] * S[1][2];
-    adj[2][0] = S[1][0] * S[2][1] - S[1][1] * S[2][0];
-    adj[2][1] = S[0][1] * S[2][0] - S[0][0] * S[2][1];
-    adj[2][2] = S[0][0] * S[1][1] - S[0][1] * S[1][0];
+    int i, j;
+    for (i = 0; i < 3; i++) {
+        for (j = i; j < 3; j++) {
+            adj[i][j] = c[0][i] * c[0][j] + c[1][i] * c[1][j] + c[2][i] * c[2][j];
+            adj[j][i] = adj[i][j];
+        }
+    }
 }
 
 /* kinematics._task_tangent_adjugate: three CVTs in a 3-D task space (Scooter): power
@@ -560,12 +552,12 @@ static int task_tangent_adjugate(const CobotKinematics *k, const double *J, cons
                                  const double *reference, int margins, CobotTangent *out,
                                  CobotMessage *m)
 {
-    double r[3][3], v[3], S[3][3], adj[3][3], x[3];
+    double r[3][3], v[3], crosses[3][3], adj[3][3], x[3];
     double disagreement, trace, pairs, lam3, total, product, lam2, discriminant, sum = 0.0;
     int i, j;
     adjugate_rows(J, a, r);
-    adjugate_start((const double (*)[3])r, v);
-    normal_matrix((const double (*)[3])r, S, adj);
+    adjugate_start((const double (*)[3])r, crosses, v);
+    normal_adjugate((const double (*)[3])crosses, adj);
     if (!(power_iteration((const double (*)[3])adj, v, x) < 1e-12)) {
         /* not converged: the SVD decides (task_tangent_from_couplings) */
         return task_tangent_generic(k, J, a, reference, out, m);
@@ -592,7 +584,10 @@ static int task_tangent_adjugate(const CobotKinematics *k, const double *J, cons
         sum += residual * residual;
     }
     disagreement = sqrt(sum);
-    trace = S[0][0] + S[1][1] + S[2][2];
+    trace = 0.0;   /* trace(A^T A): the sum of the squares of A's entries */
+    for (i = 0; i < 3; i++) {
+        trace += r[i][0] * r[i][0] + r[i][1] * r[i][1] + r[i][2] * r[i][2];
+    }
     pairs = adj[0][0] + adj[1][1] + adj[2][2];   /* l1 l2 + l1 l3 + l2 l3 */
     lam3 = disagreement * disagreement;
     total = trace - lam3;

@@ -84,6 +84,11 @@ int cobot_check_configuration(const CobotKinematics *k, const double *R, CobotMe
 void   cobot_cvt_raw_tangent(const CobotKinematics *k, int i, double phi, double *t);
 void   cobot_cvt_tangent(const CobotKinematics *k, int i, double phi, double *t);
 double cobot_cvt_beta_rate(const CobotKinematics *k, int i, double phi);
+/* The angle (rad) that turns a wheel's unit tangent t = (cos phi, sin phi) into the
+ * direction d (finite, t . d >= 0): atan2(t x d, t . d) in [-pi/2, pi/2], equal to
+ * steering_angle(d, near=phi) - phi of cvt.py (to the ulps of phi that the Python's
+ * difference rounds to), by atan's series when |t x d| <= (t . d) / 64. */
+double cobot_wheel_turn(const double *t, const double *direction);
 int    cobot_cvt_steering_angle(const CobotKinematics *k, int i, const double *direction,
                                 const double *near, double *phi, CobotMessage *m);
 

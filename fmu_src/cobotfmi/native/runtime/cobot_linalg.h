@@ -6,6 +6,7 @@
 #ifndef COBOT_LINALG_H
 #define COBOT_LINALG_H
 
+#include <math.h>
 #include <stddef.h>
 
 #define COBOT_MAX_TASK 8          /* largest task dimension n */
@@ -26,6 +27,22 @@ int cobot_fail_prefix(CobotMessage *m, const char *prefix);
 
 /* "[a, b, c]" with %.17g elements, into text (always NUL-terminated). */
 void cobot_format_vector(char *text, size_t size, const double *x, int count);
+
+/* cos d and sin d for |d| <= 1/64 by their Taylor series to d^8 and d^7 (the first term
+ * left out is below 2e-22 of the result: equal to libm's to an ulp); 0 for a larger |d| or
+ * NaN. With the angle-addition formulas it gives the (cos, sin) of an angle next to one
+ * whose (cos, sin) are known for a few multiplications instead of a sincos. */
+static inline int cobot_small_angle_cos_sin(double d, double *c, double *s)
+{
+    double d2;
+    if (!(fabs(d) <= 0.015625)) {
+        return 0;
+    }
+    d2 = d * d;
+    *s = d - d * d2 * (1.0 / 6.0 - d2 * (1.0 / 120.0 - d2 * (1.0 / 5040.0)));
+    *c = 1.0 - d2 * (0.5 - d2 * (1.0 / 24.0 - d2 * (1.0 / 720.0 - d2 * (1.0 / 40320.0))));
+    return 1;
+}
 
 /* Sum_k a[k] b[k], in index order from 0.0 (as numpy's dot of short vectors). Inline: it
  * is called a few dozen times per step with n <= 3. */

@@ -13,6 +13,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "cobot_linalg.h"
 #include "cobot_parse.h"
 
 #define TWO_PI (2.0 * 3.14159265358979323846)
@@ -342,10 +343,11 @@ static CobotPathStatus helix_create(CobotPath *p, const CobotPathSpec *spec, cha
     return status;
 }
 
-static void helix_point(const CobotPath *p, double s, double *R, double *T, double *kN)
+/* helix_point with c = cos(sigma), sn = sin(sigma) given. */
+static void helix_point_at(const CobotPath *p, double sigma, double c, double sn, double *R,
+                           double *T, double *kN)
 {
-    double sigma = s / p->speed, a = p->radius, b = p->rise, L = p->speed;
-    double c = cos(sigma), sn = sin(sigma);
+    double a = p->radius, b = p->rise, L = p->speed;
     int i;
     for (i = 0; i < p->n; i++) {
         double radial = c * p->e1[i] + sn * p->e2[i];
@@ -353,6 +355,12 @@ static void helix_point(const CobotPath *p, double s, double *R, double *T, doub
         T[i] = (a * (-sn * p->e1[i] + c * p->e2[i]) + b * p->e3[i]) / L;
         kN[i] = -a * radial / (L * L);
     }
+}
+
+static void helix_point(const CobotPath *p, double s, double *R, double *T, double *kN)
+{
+    const double sigma = s / p->speed;
+    helix_point_at(p, sigma, cos(sigma), sin(sigma), R, T, kN);
 }
 
 /* Newton on f(s) = (R_p(s) - R) . T_p(s), f'(s) = 1 + (R_p(s) - R) . kN_p(s)
@@ -703,10 +711,29 @@ static double distance_at(CobotPath *p, double s, const double *R)
 static double refine_closest(CobotPath *p, const double *R, double s, double *distance)
 {
     double *Rp = p->scratch, *T = p->scratch + p->n, *kN = p->scratch + 2 * p->n;
+    double sigma_last = 0.0, c_last = 0.0, sn_last = 0.0;
     int iteration, i;
     for (iteration = 0; iteration < 30; iteration++) {
         double f = 0.0, curvature = 0.0, fp, step;
-        cobot_path_point(p, s, Rp, T, kN);
+        if (p->type == PATH_HELIX) {
+            /* the iterates' cos and sin from the last iterate's by the angle-addition
+             * formulas (each within a few ulps of libm's; the first one exact) */
+            const double sigma = s / p->speed;
+            double c, sn, cd, sd;
+            if (iteration > 0 && cobot_small_angle_cos_sin(sigma - sigma_last, &cd, &sd)) {
+                c = c_last * cd - sn_last * sd;
+                sn = sn_last * cd + c_last * sd;
+            } else {
+                c = cos(sigma);
+                sn = sin(sigma);
+            }
+            helix_point_at(p, sigma, c, sn, Rp, T, kN);
+            sigma_last = sigma;
+            c_last = c;
+            sn_last = sn;
+        } else {
+            cobot_path_point(p, s, Rp, T, kN);
+        }
         for (i = 0; i < p->n; i++) f = fma(Rp[i] - R[i], T[i], f);
         for (i = 0; i < p->n; i++) curvature = fma(Rp[i] - R[i], kN[i], curvature);
         fp = 1.0 + curvature;
