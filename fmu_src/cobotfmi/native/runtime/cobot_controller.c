@@ -184,27 +184,35 @@ int cobot_steering_init(CobotSteering *s, const CobotKinematics *kinematics,
     return 0;
 }
 
-int cobot_agreement_errors(const CobotSteering *s, const double *R, const double *T,
-                           const double *phi, double *errors, CobotMessage *m)
+/* cobot_agreement_errors with the angles' tangents and the projections J_i T, |J_i T| of
+ * cobot_steering_rates_at given. */
+static int agreement_errors_at(const CobotKinematics *k, const CobotAngles *a,
+                               const double *projections, double *errors, CobotMessage *m)
 {
-    const CobotKinematics *k = s->kinematics;
-    double J[2 * COBOT_MAX_CVTS * COBOT_MAX_TASK];
-    const int n = k->n;
+    const double *phi = a->phi;
     int i;
-    cobot_arch_coupling_jacobians(R, k->parameters, J);
-    for (i = 0; i < k->p; i++) {
-        const double *Ji = J + 2 * n * i;
+    for (i = 0; i < COBOT_P(k); i++) {
         double direction[2], t[2], angle;
-        direction[0] = cobot_dot(Ji, T, n);
-        direction[1] = cobot_dot(Ji + n, T, n);
+        direction[0] = projections[3 * i];
+        direction[1] = projections[3 * i + 1];
         errors[i] = 0.0;
-        if (hypot(direction[0], direction[1]) < 1e-12) {
+        if (projections[3 * i + 2] < 1e-12) {   /* hypot(direction) */
             continue;
         }
-        cobot_cvt_tangent(k, i, phi[i], t);
+        if (k->kinds[i] == COBOT_CVT_WHEEL) {   /* cobot_cvt_tangent(k, i, phi[i], t) */
+            t[0] = a->raw[2 * i];
+            t[1] = a->raw[2 * i + 1];
+        } else {
+            t[0] = a->raw[2 * i] / a->norm[i];
+            t[1] = a->raw[2 * i + 1] / a->norm[i];
+        }
         if (t[0] * direction[0] + t[1] * direction[1] < 0.0) {
             direction[0] = -direction[0];
             direction[1] = -direction[1];
+        }
+        if (k->kinds[i] == COBOT_CVT_WHEEL && isfinite(direction[0]) && isfinite(direction[1])) {
+            errors[i] = cobot_wheel_turn(t, direction);   /* no atan2 and angle wrap */
+            continue;
         }
         if (cobot_cvt_steering_angle(k, i, direction, phi + i, &angle, m)) {
             return 1;
@@ -214,17 +222,40 @@ int cobot_agreement_errors(const CobotSteering *s, const double *R, const double
     return 0;
 }
 
+int cobot_agreement_errors(const CobotSteering *s, const double *R, const double *T,
+                           const double *phi, double *errors, CobotMessage *m)
+{
+    const CobotKinematics *k = s->kinematics;
+    double J[2 * COBOT_MAX_CVTS * COBOT_MAX_TASK], projections[3 * COBOT_MAX_CVTS];
+    const int n = COBOT_N(k);
+    CobotAngles a;
+    int i;
+    cobot_arch_coupling_jacobians(R, k->parameters, J);
+    cobot_angles(k, phi, &a);
+    for (i = 0; i < COBOT_P(k); i++) {
+        const double *Ji = J + 2 * n * i;
+        projections[3 * i] = cobot_dot(Ji, T, n);
+        projections[3 * i + 1] = cobot_dot(Ji + n, T, n);
+        projections[3 * i + 2] = hypot(projections[3 * i], projections[3 * i + 1]);
+    }
+    return agreement_errors_at(k, &a, projections, errors, m);
+}
+
 int cobot_steering_evaluate(const CobotSteering *s, const double *R, const double *phi,
                             double s_dot, double s_p, double s_p_prime,
                             const double *T_reference, CobotSteeringOutput *out, CobotMessage *m)
 {
     const CobotKinematics *k = s->kinematics;
-    const int n = k->n, p = k->p;
+    const int n = COBOT_N(k), p = COBOT_P(k);
     CobotTangent estimate;
-    double sensed_T[COBOT_MAX_TASK], sense;
+    CobotAngles angles;   /* the tangents at phi and J at R, shared by the three maps below */
+    double sensed_T[COBOT_MAX_TASK], sense, J[2 * COBOT_MAX_CVTS * COBOT_MAX_TASK];
+    double projections[3 * COBOT_MAX_CVTS];
     const double limit = s->steering_rate_limit;
     int i, j;
-    if (cobot_task_tangent(k, R, phi, T_reference, &estimate, m)) {
+    cobot_arch_coupling_jacobians(R, k->parameters, J);
+    cobot_angles(k, phi, &angles);
+    if (cobot_task_tangent_at(k, J, &angles, T_reference, &estimate, m)) {
         return 1;
     }
     memcpy(out->T, estimate.T, sizeof(double) * n);
@@ -233,11 +264,12 @@ int cobot_steering_evaluate(const CobotSteering *s, const double *R, const doubl
         sensed_T[j] = sense * out->T[j];
     }
     cobot_controller_command(&s->controller, n, R, sensed_T, s_p, sense * s_p_prime, &out->command);
-    cobot_steering_rates(k, R, out->T, out->command.kN, s_dot, phi, out->steering_rates);
+    cobot_steering_rates_at(k, R, J, &angles, out->T, out->command.kN, s_dot, out->steering_rates,
+                            projections);
     if (k->redundant && s->agreement_gain > 0.0) {
         double errors[COBOT_MAX_CVTS];
         const double gain = s->agreement_gain * fabs(s_dot);
-        if (cobot_agreement_errors(s, R, out->T, phi, errors, m)) {
+        if (agreement_errors_at(k, &angles, projections, errors, m)) {
             return 1;
         }
         for (i = 0; i < p; i++) {
@@ -289,13 +321,13 @@ int cobot_controller_component_set_inputs(CobotControllerComponent *c, const dou
     const CobotKinematics *k = c->steering.kinematics;
     char text[COBOT_MESSAGE_SIZE / 2];
     int j;
-    for (j = 0; j < k->n; j++) {
+    for (j = 0; j < COBOT_N(k); j++) {
         if (!isfinite(R[j])) {
             cobot_format_vector(text, sizeof text, R, k->n);
             return cobot_fail(m, "controller input R must be finite, got %s", text);
         }
     }
-    for (j = 0; j < k->p; j++) {
+    for (j = 0; j < COBOT_P(k); j++) {
         if (!isfinite(phi[j])) {
             cobot_format_vector(text, sizeof text, phi, k->p);
             return cobot_fail(m, "controller input phi must be finite, got %s", text);
@@ -304,8 +336,8 @@ int cobot_controller_component_set_inputs(CobotControllerComponent *c, const dou
     if (!isfinite(s_dot)) {
         return cobot_fail(m, "controller input operator_speed must be finite, got %g", s_dot);
     }
-    memmove(c->state.R, R, sizeof(double) * k->n);
-    memmove(c->state.phi, phi, sizeof(double) * k->p);
+    memmove(c->state.R, R, sizeof(double) * COBOT_N(k));
+    memmove(c->state.phi, phi, sizeof(double) * COBOT_P(k));
     c->state.s_dot = s_dot;
     c->state.has_output = 0;
     c->state.has_prediction = 0;
@@ -372,13 +404,13 @@ int cobot_controller_component_advance(CobotControllerComponent *c, double h,
     s_p_ddot = out->command.s_p_ddot;
     s->s_p += s->s_p_prime * ds + 0.5 * s_p_ddot * ds * ds;
     s->s_p_prime += s_p_ddot * ds;
-    memcpy(s->T_reference, out->T, sizeof(double) * k->n);
+    memcpy(s->T_reference, out->T, sizeof(double) * COBOT_N(k));
     s->has_T_reference = 1;
-    memcpy(s->prediction_R, s->R, sizeof(double) * k->n);
-    memcpy(s->prediction_phi, s->phi, sizeof(double) * k->p);
-    memcpy(s->prediction_T, out->T, sizeof(double) * k->n);
+    memcpy(s->prediction_R, s->R, sizeof(double) * COBOT_N(k));
+    memcpy(s->prediction_phi, s->phi, sizeof(double) * COBOT_P(k));
+    memcpy(s->prediction_T, out->T, sizeof(double) * COBOT_N(k));
     memmove(s->prediction_rates, applied_rates ? applied_rates : out->steering_rates,
-            sizeof(double) * k->p);
+            sizeof(double) * COBOT_P(k));
     s->prediction_s_dot = s->s_dot;
     s->prediction_h = h;
     s->has_prediction = 1;

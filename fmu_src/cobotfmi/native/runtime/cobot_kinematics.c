@@ -29,6 +29,11 @@ int cobot_kinematics_init(CobotKinematics *k, const double *parameters, CobotMes
                           k->N, k->p, k->parameter_count, COBOT_MAX_TASK, COBOT_MAX_JOINTS,
                           COBOT_MAX_CVTS, COBOT_MAX_PARAMETERS);
     }
+    if (COBOT_N(k) != k->n || COBOT_P(k) != k->p) {
+        return cobot_fail(m, "%s: config.h declares %d task coordinates and %d CVTs, the "
+                          "architecture's maps %d and %d: the FMU's sources do not belong "
+                          "together", cobot_arch_name, COBOT_N(k), COBOT_P(k), k->n, k->p);
+    }
     for (i = 0; i < k->parameter_count; i++) {
         const double value = parameters ? parameters[i] : cobot_arch_parameter_defaults[i];
         if (!isfinite(value)) {
@@ -98,7 +103,11 @@ int cobot_check_configuration(const CobotKinematics *k, const double *R, CobotMe
 double cobot_wrap_angle(double angle)
 {
     const double x = angle + PI;
-    double mod = fmod(x, TWO_PI);  /* Python's float %: the sign of the divisor */
+    double mod;
+    if (x > 0.0 && x < TWO_PI) {   /* fmod(x, TWO_PI) == x: the common case, without the call */
+        return x - PI;
+    }
+    mod = fmod(x, TWO_PI);  /* Python's float %: the sign of the divisor */
     if (mod != 0.0) {
         if (mod < 0.0) {
             mod += TWO_PI;
@@ -191,6 +200,17 @@ static double solve_angle_generic(const CobotKinematics *k, int i, double beta_t
     return phi;
 }
 
+double cobot_wheel_turn(const double *t, const double *direction)
+{
+    const double y = t[0] * direction[1] - t[1] * direction[0];
+    const double x = t[0] * direction[0] + t[1] * direction[1];
+    if (x > 0.0 && fabs(y) <= 0.015625 * x) {   /* atan z = z - z^3/3 + ... - z^9/9 + O(z^11) */
+        const double z = y / x, z2 = z * z;
+        return z - z * z2 * (1.0 / 3.0 - z2 * (1.0 / 5.0 - z2 * (1.0 / 7.0 - z2 * (1.0 / 9.0))));
+    }
+    return atan2(y, x);
+}
+
 int cobot_cvt_steering_angle(const CobotKinematics *k, int i, const double *direction,
                              const double *near, double *phi, CobotMessage *m)
 {
@@ -220,21 +240,60 @@ int cobot_cvt_steering_angle(const CobotKinematics *k, int i, const double *dire
     return 0;
 }
 
-void cobot_coupling_tangents(const CobotKinematics *k, const double *phi, double *tangents)
+void cobot_angles(const CobotKinematics *k, const double *phi, CobotAngles *a)
 {
     int i;
-    for (i = 0; i < k->p; i++) {
-        double t[2];
+    a->phi = phi;
+    for (i = 0; i < COBOT_P(k); i++) {
+        double *t = a->raw + 2 * i;
         cobot_cvt_raw_tangent(k, i, phi[i], t);
+        /* a wheel's (cos, sin) is a unit vector: its hypot is 1.0, or 1 -/+ 1 ulp for 1 to 2
+         * % of the angles (glibc's and CPython's hypot alike, not the same angles); taken
+         * as 1.0, as cobot_coupling_tangents always did */
+        a->norm[i] = k->kinds[i] == COBOT_CVT_WHEEL ? 1.0 : hypot(t[0], t[1]);
+    }
+}
+
+void cobot_angles_near(const CobotKinematics *k, const CobotAngles *near, const double *phi,
+                       CobotAngles *a)
+{
+    int i;
+    a->phi = phi;
+    for (i = 0; i < COBOT_P(k); i++) {
+        double *t = a->raw + 2 * i, c, s;
+        const double *t0 = near->raw + 2 * i;
+        if (k->kinds[i] == COBOT_CVT_WHEEL && cobot_small_angle_cos_sin(phi[i] - near->phi[i], &c, &s)) {
+            t[0] = t0[0] * c - t0[1] * s;   /* cos(a + d) = cos a cos d - sin a sin d */
+            t[1] = t0[1] * c + t0[0] * s;   /* sin(a + d) = sin a cos d + cos a sin d */
+            a->norm[i] = 1.0;
+        } else {
+            cobot_cvt_raw_tangent(k, i, phi[i], t);
+            a->norm[i] = k->kinds[i] == COBOT_CVT_WHEEL ? 1.0 : hypot(t[0], t[1]);
+        }
+    }
+}
+
+/* cobot_coupling_tangents from the angles' raw tangents. */
+static void coupling_tangents_at(const CobotKinematics *k, const CobotAngles *a, double *tangents)
+{
+    int i;
+    for (i = 0; i < COBOT_P(k); i++) {
+        const double *t = a->raw + 2 * i;
         if (k->unit_tangent_maps) {   /* divided by 1.0: unchanged */
             tangents[2 * i] = t[0];
             tangents[2 * i + 1] = t[1];
         } else {
-            const double norm = hypot(t[0], t[1]);
-            tangents[2 * i] = t[0] / norm;
-            tangents[2 * i + 1] = t[1] / norm;
+            tangents[2 * i] = t[0] / a->norm[i];
+            tangents[2 * i + 1] = t[1] / a->norm[i];
         }
     }
+}
+
+void cobot_coupling_tangents(const CobotKinematics *k, const double *phi, double *tangents)
+{
+    CobotAngles a;
+    cobot_angles(k, phi, &a);
+    coupling_tangents_at(k, &a, tangents);
 }
 
 /* -- forward tangent transformation (kinematics.task_tangent, transforms.py) ----------- */
@@ -306,11 +365,11 @@ int cobot_task_tangent_from_couplings(const CobotKinematics *k, const double *ta
     return 0;
 }
 
-static int task_tangent_generic(const CobotKinematics *k, const double *J, const double *phi,
+static int task_tangent_generic(const CobotKinematics *k, const double *J, const CobotAngles *a,
                                 const double *reference, CobotTangent *out, CobotMessage *m)
 {
     double tangents[2 * COBOT_MAX_CVTS], first[COBOT_MAX_TASK];
-    cobot_coupling_tangents(k, phi, tangents);
+    coupling_tangents_at(k, a, tangents);
     if (cobot_task_tangent_from_couplings(k, tangents, J, out->T, &out->disagreement,
                                           &out->margin, m)) {
         return 1;
@@ -332,7 +391,7 @@ static int singular_constraints(const CobotKinematics *k, const double *phi, Cob
 }
 
 /* kinematics._task_tangent_cofactor: n - 1 CVTs in n = 2 or 3 dimensions, in scalars. */
-static int task_tangent_cofactor(const CobotKinematics *k, const double *J, const double *phi,
+static int task_tangent_cofactor(const CobotKinematics *k, const double *J, const CobotAngles *a,
                                  const double *reference, CobotTangent *out, CobotMessage *m)
 {
     const int n = k->n;
@@ -340,11 +399,10 @@ static int task_tangent_cofactor(const CobotKinematics *k, const double *J, cons
     int i, j;
     for (i = 0; i < k->p; i++) {
         const double *row_x = J + 2 * n * i, *row_y = row_x + n;
-        double t[2], length;
-        cobot_cvt_raw_tangent(k, i, phi[i], t);
-        length = hypot(t[0], t[1]);
-        t[0] = t[0] / length;
-        t[1] = t[1] / length;
+        const double length = a->norm[i];
+        double t[2];
+        t[0] = length != 1.0 ? a->raw[2 * i] / length : a->raw[2 * i];   /* x / 1.0 == x */
+        t[1] = length != 1.0 ? a->raw[2 * i + 1] / length : a->raw[2 * i + 1];
         for (j = 0; j < n; j++) {
             rows[i][j] = t[0] * row_y[j] - t[1] * row_x[j];
         }
@@ -373,7 +431,7 @@ static int task_tangent_cofactor(const CobotKinematics *k, const double *J, cons
     }
     norm = sqrt(sum);
     if (!(norm > 1e-300)) {
-        return singular_constraints(k, phi, m);
+        return singular_constraints(k, a->phi, m);
     }
     for (j = 0; j < n; j++) {
         out->T[j] = lam[j] / norm;
@@ -431,25 +489,27 @@ static double power_iteration(const double adj[3][3], const double *v, double *x
 }
 
 /* Rows a_i = (W t_i)^T J_i / |t_i| of the three constraints (Scooter). */
-static void adjugate_rows(const CobotKinematics *k, const double *J, const double *phi,
-                          double r[3][3])
+static void adjugate_rows(const double *J, const CobotAngles *a, double r[3][3])
 {
     int i, j;
     for (i = 0; i < 3; i++) {
-        const double *row_x = J + 6 * i, *row_y = row_x + 3;
-        double t[2], norm;
-        cobot_cvt_raw_tangent(k, i, phi[i], t);
-        norm = hypot(t[0], t[1]);
+        const double *row_x = J + 6 * i, *row_y = row_x + 3, *t = a->raw + 2 * i;
+        const double norm = a->norm[i];
         for (j = 0; j < 3; j++) {
-            r[i][j] = (t[0] * row_y[j] - t[1] * row_x[j]) / norm;
+            r[i][j] = t[0] * row_y[j] - t[1] * row_x[j];
+        }
+        if (norm != 1.0) {   /* x / 1.0 == x: skipped for the wheels */
+            for (j = 0; j < 3; j++) {
+                r[i][j] = r[i][j] / norm;
+            }
         }
     }
 }
 
 /* v: the sum of the rows' pairwise cross products, each signed to agree with the largest. */
-static void adjugate_start(const double r[3][3], double *v)
+static void adjugate_start(const double r[3][3], double crosses[3][3], double *v)
 {
-    double crosses[3][3], best = -1.0;
+    double best = -1.0;
     int i, j, largest = 0;
     cross3(r[0], r[1], crosses[0]);
     cross3(r[1], r[2], crosses[1]);
@@ -472,62 +532,42 @@ static void adjugate_start(const double r[3][3], double *v)
     }
 }
 
-/* S = A^T A and its adjugate, in the order of the Python. */
-static void normal_matrix(const double r[3][3], double S[3][3], double adj[3][3])
+/* adj(A^T A) = adj(A) adj(A)^T = sum_i c_i c_i^T, the c_i (the columns of adj(A)) the
+ * crosses of A's rows: algebraically the Python's adjugate of S = A^T A (to ulps; no
+ * Gram matrix, no cancellation in its 2 x 2 minors). */
+static void normal_adjugate(const double c[3][3], double adj[3][3])
 {
-    S[0][0] = r[0][0] * r[0][0] + r[1][0] * r[1][0] + r[2][0] * r[2][0];
-    S[0][1] = r[0][0] * r[0][1] + r[1][0] * r[1][1] + r[2][0] * r[2][1];
-    S[0][2] = r[0][0] * r[0][2] + r[1][0] * r[1][2] + r[2][0] * r[2][2];
-    S[1][1] = r[0][1] * r[0][1] + r[1][1] * r[1][1] + r[2][1] * r[2][1];
-    S[1][2] = r[0][1] * r[0][2] + r[1][1] * r[1][2] + r[2][1] * r[2][2];
-    S[2][2] = r[0][2] * r[0][2] + r[1][2] * r[1][2] + r[2][2] * r[2][2];
-    S[1][0] = S[0][1];
-    S[2][0] = S[0][2];
-    S[2][1] = S[1][2];
-    adj[0][0] = S[1][1] * S[2][2] - S[1][2] * S[2][1];
-    adj[0][1] = S[0][2] * S[2][1] - S[0][1] * S[2][2];
-    adj[0][2] = S[0][1] * S[1][2] - S[0][2] * S[1][1];
-    adj[1][0] = S[1][2] * S[2][0] - S[1][0] * S[2][2];
-    adj[1][1] = S[0][0] * S[2][2] - S[0][2] * S[2][0];
-    adj[1][2] = S[0][2] * S[1][0] - S[0][0] * S[1][2];
-    adj[2][0] = S[1][0] * S[2][1] - S[1][1] * S[2][0];
-    adj[2][1] = S[0][1] * S[2][0] - S[0][0] * S[2][1];
-    adj[2][2] = S[0][0] * S[1][1] - S[0][1] * S[1][0];
+    int i, j;
+    for (i = 0; i < 3; i++) {
+        for (j = i; j < 3; j++) {
+            adj[i][j] = c[0][i] * c[0][j] + c[1][i] * c[1][j] + c[2][i] * c[2][j];
+            adj[j][i] = adj[i][j];
+        }
+    }
 }
 
 /* kinematics._task_tangent_adjugate: three CVTs in a 3-D task space (Scooter): power
  * iteration on adj(A^T A) from v; the SVD where it does not converge. */
-static int task_tangent_adjugate(const CobotKinematics *k, const double *J, const double *phi,
-                                 const double *reference, CobotTangent *out, CobotMessage *m)
+static int task_tangent_adjugate(const CobotKinematics *k, const double *J, const CobotAngles *a,
+                                 const double *reference, int margins, CobotTangent *out,
+                                 CobotMessage *m)
 {
-    double r[3][3], v[3], S[3][3], adj[3][3], x[3];
+    double r[3][3], v[3], crosses[3][3], adj[3][3], x[3];
     double disagreement, trace, pairs, lam3, total, product, lam2, discriminant, sum = 0.0;
     int i, j;
-    adjugate_rows(k, J, phi, r);
-    adjugate_start((const double (*)[3])r, v);
-    normal_matrix((const double (*)[3])r, S, adj);
+    adjugate_rows(J, a, r);
+    adjugate_start((const double (*)[3])r, crosses, v);
+    normal_adjugate((const double (*)[3])crosses, adj);
     if (!(power_iteration((const double (*)[3])adj, v, x) < 1e-12)) {
         /* not converged: the SVD decides (task_tangent_from_couplings) */
-        return task_tangent_generic(k, J, phi, reference, out, m);
+        return task_tangent_generic(k, J, a, reference, out, m);
     }
-    for (i = 0; i < 3; i++) {
-        const double residual = r[i][0] * x[0] + r[i][1] * x[1] + r[i][2] * x[2];
-        sum += residual * residual;
-    }
-    disagreement = sqrt(sum);
-    trace = S[0][0] + S[1][1] + S[2][2];
-    pairs = adj[0][0] + adj[1][1] + adj[2][2];   /* l1 l2 + l1 l3 + l2 l3 */
-    lam3 = disagreement * disagreement;
-    total = trace - lam3;
-    product = pairs - lam3 * (trace - lam3);
-    discriminant = total * total - 4.0 * product;
-    lam2 = 0.5 * (total - sqrt(discriminant < 0.0 ? 0.0 : discriminant));
     for (j = 0; j < 3; j++) {
         out->T[j] = x[j];
     }
     if (reference == NULL) {
-        double t[2], first[3];
-        cobot_cvt_raw_tangent(k, 0, phi[0], t);
+        const double *t = a->raw;
+        double first[3];
         for (j = 0; j < 3; j++) {
             first[j] = t[0] * J[j] + t[1] * J[3 + j];
         }
@@ -535,23 +575,63 @@ static int task_tangent_adjugate(const CobotKinematics *k, const double *J, cons
     } else {
         orient(out->T, reference, 3);
     }
+    if (!margins) {
+        out->disagreement = out->margin = 0.0;
+        return 0;
+    }
+    for (i = 0; i < 3; i++) {
+        const double residual = r[i][0] * x[0] + r[i][1] * x[1] + r[i][2] * x[2];
+        sum += residual * residual;
+    }
+    disagreement = sqrt(sum);
+    trace = 0.0;   /* trace(A^T A): the sum of the squares of A's entries */
+    for (i = 0; i < 3; i++) {
+        trace += r[i][0] * r[i][0] + r[i][1] * r[i][1] + r[i][2] * r[i][2];
+    }
+    pairs = adj[0][0] + adj[1][1] + adj[2][2];   /* l1 l2 + l1 l3 + l2 l3 */
+    lam3 = disagreement * disagreement;
+    total = trace - lam3;
+    product = pairs - lam3 * (trace - lam3);
+    discriminant = total * total - 4.0 * product;
+    lam2 = 0.5 * (total - sqrt(discriminant < 0.0 ? 0.0 : discriminant));
     out->disagreement = disagreement;
     out->margin = sqrt(lam2 < 0.0 ? 0.0 : lam2);
     return 0;
+}
+
+static int task_tangent_at(const CobotKinematics *k, const double *J, const CobotAngles *a,
+                           const double *reference, int margins, CobotTangent *out,
+                           CobotMessage *m)
+{
+    if (k->fast_null_vector) {
+        return task_tangent_cofactor(k, J, a, reference, out, m);
+    }
+    if (k->fast_redundant_3) {
+        return task_tangent_adjugate(k, J, a, reference, margins, out, m);
+    }
+    return task_tangent_generic(k, J, a, reference, out, m);
+}
+
+int cobot_task_tangent_at(const CobotKinematics *k, const double *J, const CobotAngles *a,
+                          const double *reference, CobotTangent *out, CobotMessage *m)
+{
+    return task_tangent_at(k, J, a, reference, 1, out, m);
+}
+
+int cobot_task_direction_at(const CobotKinematics *k, const double *J, const CobotAngles *a,
+                            const double *reference, CobotTangent *out, CobotMessage *m)
+{
+    return task_tangent_at(k, J, a, reference, 0, out, m);
 }
 
 int cobot_task_tangent(const CobotKinematics *k, const double *R, const double *phi,
                        const double *reference, CobotTangent *out, CobotMessage *m)
 {
     double J[2 * COBOT_MAX_CVTS * COBOT_MAX_TASK];
+    CobotAngles a;
     cobot_arch_coupling_jacobians(R, k->parameters, J);
-    if (k->fast_null_vector) {
-        return task_tangent_cofactor(k, J, phi, reference, out, m);
-    }
-    if (k->fast_redundant_3) {
-        return task_tangent_adjugate(k, J, phi, reference, out, m);
-    }
-    return task_tangent_generic(k, J, phi, reference, out, m);
+    cobot_angles(k, phi, &a);
+    return cobot_task_tangent_at(k, J, &a, reference, out, m);
 }
 
 /* -- inverse transformations ------------------------------------------------------------ */
@@ -588,12 +668,21 @@ int cobot_steering_angles(const CobotKinematics *k, const double *R, const doubl
 void cobot_coupling_speeds(const CobotKinematics *k, const double *R, const double *T,
                            double s_dot, const double *phi, double *u)
 {
-    double J[2 * COBOT_MAX_CVTS * COBOT_MAX_TASK], tangents[2 * COBOT_MAX_CVTS];
-    const int n = k->n;
-    int i, a, j;
+    double J[2 * COBOT_MAX_CVTS * COBOT_MAX_TASK];
+    CobotAngles angles;
     cobot_arch_coupling_jacobians(R, k->parameters, J);
-    cobot_coupling_tangents(k, phi, tangents);
-    for (i = 0; i < k->p; i++) {   /* einsum("ia,iaj,j->i") * s_dot */
+    cobot_angles(k, phi, &angles);
+    cobot_coupling_speeds_at(k, J, &angles, T, s_dot, u);
+}
+
+void cobot_coupling_speeds_at(const CobotKinematics *k, const double *J, const CobotAngles *angles,
+                              const double *T, double s_dot, double *u)
+{
+    double tangents[2 * COBOT_MAX_CVTS];
+    const int n = COBOT_N(k);
+    int i, a, j;
+    coupling_tangents_at(k, angles, tangents);
+    for (i = 0; i < COBOT_P(k); i++) {   /* einsum("ia,iaj,j->i") * s_dot */
         double sum = 0.0;
         for (a = 0; a < 2; a++) {
             for (j = 0; j < n; j++) {
@@ -607,25 +696,44 @@ void cobot_coupling_speeds(const CobotKinematics *k, const double *R, const doub
 void cobot_steering_rates(const CobotKinematics *k, const double *R, const double *T,
                           const double *kN, double s_dot, const double *phi, double *rates)
 {
-    double J[2 * COBOT_MAX_CVTS * COBOT_MAX_TASK], H[2 * COBOT_MAX_CVTS];
-    const int n = k->n;
-    int i;
+    double J[2 * COBOT_MAX_CVTS * COBOT_MAX_TASK];
+    CobotAngles a;
     cobot_arch_coupling_jacobians(R, k->parameters, J);
+    cobot_angles(k, phi, &a);
+    cobot_steering_rates_at(k, R, J, &a, T, kN, s_dot, rates, NULL);
+}
+
+void cobot_steering_rates_at(const CobotKinematics *k, const double *R, const double *J,
+                             const CobotAngles *a, const double *T, const double *kN,
+                             double s_dot, double *rates, double *projections)
+{
+    double H[2 * COBOT_MAX_CVTS];
+    const double *phi = a->phi;
+    const int n = COBOT_N(k);
+    int i;
     cobot_arch_coupling_second_terms(R, T, k->parameters, H);
-    for (i = 0; i < k->p; i++) {
+    for (i = 0; i < COBOT_P(k); i++) {
         const double *row_x = J + 2 * n * i, *row_y = row_x + n;
         /* r_i' = J_i T (eq. 17 numerator) and r_i'' = h_i + J_i kappa N (eq. 18 bracket) */
         const double r1x = cobot_dot(row_x, T, n), r1y = cobot_dot(row_y, T, n);
         const double r2x = H[2 * i] + cobot_dot(row_x, kN, n);
         const double r2y = H[2 * i + 1] + cobot_dot(row_y, kN, n);
-        const double ratio = hypot(r1x, r1y);        /* |J_i T| = d s_i / d s */
-        double kappa, t[2], sense, u;
+        /* |J_i T| = d s_i / d s; sqrt of the sum of squares and ratio^3 as two products
+         * (where Python calls math.hypot and ratio ** 3: the same to an ulp, at a tenth
+         * of the cost; no overflow or underflow for |J_i T| within 1e-150..1e150) */
+        const double ratio = sqrt(r1x * r1x + r1y * r1y);
+        const double *t = a->raw + 2 * i;
+        double kappa, sense, u;
+        if (projections != NULL) {
+            projections[3 * i] = r1x;
+            projections[3 * i + 1] = r1y;
+            projections[3 * i + 2] = ratio;
+        }
         rates[i] = 0.0;
         if (ratio < 1e-12) {
             continue;
         }
-        kappa = (r1x * r2y - r1y * r2x) / pow(ratio, 3.0);   /* eqs. (18), (19) */
-        cobot_cvt_raw_tangent(k, i, phi[i], t);
+        kappa = (r1x * r2y - r1y * r2x) / (ratio * ratio * ratio);   /* eqs. (18), (19) */
         sense = t[0] * r1x + t[1] * r1y >= 0.0 ? 1.0 : -1.0;
         u = sense * ratio * s_dot;                           /* signed coupling speed */
         rates[i] = u * (sense * kappa) / cobot_cvt_beta_rate(k, i, phi[i]);  /* eqs. (22), (26) */
