@@ -40,7 +40,7 @@ ZERO = {"jib-line": {"parameters": {"rho": 1.0}, "sideslip": 0.0,
 PERTURBATIONS = {
     "jib-line": {"geometry": {"parameters": {"rho": 1.1}}, "sideslip": {"sideslip": 0.02},
                  "noise": {"sensor_noise": {"R": 1e-3, "phi": 2e-3, "seed": 7}}},
-    "scooter-helix": {"geometry": {"parameters": {"l_11": 0.52, "l_22": -0.45}},
+    "scooter-helix": {"geometry": {"parameters": {"l_11": 0.52, "l_22": 0.413}},
                       "sideslip": {"sideslip": [0.02, -0.01, 0.03]},
                       "noise": {"sensor_noise": {"R": [1e-3, 1e-3, 2e-3], "phi": 1e-3, "seed": 7}}},
 }
