@@ -13,6 +13,7 @@ fmi2Error). Subclasses declare their variables (:mod:`.variables`), implement
 
 from __future__ import annotations
 
+import gc
 import math
 import traceback
 from abc import abstractmethod
@@ -113,6 +114,11 @@ class CobotSlave(VariableDeclarations, FmuStateSupport, Fmi2Slave):
             )
 
     def __init__(self, **kwargs):
+        # A freed instance is a reference cycle (its variables' getters hold the slave;
+        # pythonfmu only drops its reference), so without a collection here 300
+        # instantiate/free cycles of the Operator FMU grew a host by 0.5-0.8 MB until the
+        # garbage collector ran; with it, by nothing (tests/faults/test_fmu_faults.py).
+        gc.collect()
         super().__init__(**kwargs)
         self._init_declarations()
         self._cobot_error: Optional[str] = None
