@@ -12,6 +12,18 @@ import numpy as np
 from .errors import CobotValueError
 
 
+def interpolate_table(times, values, t):
+    """values(t) interpolated linearly between strictly increasing ``times`` (s), held
+    constant beyond the ends (the speed and force tables; values may be vectors)."""
+    if t <= times[0]:
+        return values[0]
+    if t >= times[-1]:
+        return values[-1]
+    k = bisect.bisect_right(times, t) - 1
+    w = (t - times[k]) / (times[k + 1] - times[k])
+    return values[k] + w * (values[k + 1] - values[k])
+
+
 class ConstantSpeed:
     """s_dot(t) = speed."""
 
@@ -53,14 +65,7 @@ class PiecewiseLinearSpeed:
         self.speeds = v.tolist()
 
     def __call__(self, t):
-        times, speeds = self.times, self.speeds
-        if t <= times[0]:
-            return speeds[0]
-        if t >= times[-1]:
-            return speeds[-1]
-        k = bisect.bisect_right(times, t) - 1
-        w = (t - times[k]) / (times[k + 1] - times[k])
-        return speeds[k] + w * (speeds[k + 1] - speeds[k])
+        return interpolate_table(self.times, self.speeds, t)
 
     def describe(self):
         return "table " + ", ".join(f"({a:g} s, {b:g})" for a, b in zip(self.times, self.speeds))
@@ -154,14 +159,7 @@ class ForceTable:
         self.dimension = F.shape[1]
 
     def __call__(self, t, R=None, R_dot=None):
-        times, forces = self.times, self.forces
-        if t <= times[0]:
-            return forces[0].copy()
-        if t >= times[-1]:
-            return forces[-1].copy()
-        k = bisect.bisect_right(times, t) - 1
-        w = (t - times[k]) / (times[k + 1] - times[k])
-        return forces[k] + w * (forces[k + 1] - forces[k])
+        return np.array(interpolate_table(self.times, self.forces, t), dtype=float)
 
     def describe(self):
         return f"force table of {len(self.times)} points"
