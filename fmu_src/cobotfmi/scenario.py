@@ -50,8 +50,12 @@ class Scenario:
     T0 : list of float, optional
         Initial allowed direction; the steering angles are the ones that give it with
         every CVT rolling forward.
-    poles : (float, float)
-        Outer-loop poles per unit path length (default a double pole at -2).
+    poles : (float, float) or (float, float, float)
+        Outer-loop poles per unit path length (default a double pole at -2); three for
+        the integral outer loop.
+    outer_loop : str
+        "paper" (nu = -k_p dR - k_d dR', the default) or "integral" (with the integral
+        state z' = dR, ``docs/integral.md``).
     s_p0, s_p_prime0 : float, optional
         Initial controller state; defaults: closest path point and T(0) . T_p.
     agreement_gain : float
@@ -105,6 +109,7 @@ class Scenario:
     T0: list | None = None
     # the controller's settings, with the defaults of core.parameters.ControllerSettings
     poles: tuple = ControllerSettings.poles
+    outer_loop: str = ControllerSettings.outer_loop
     s_p0: float | None = ControllerSettings.s_p0
     s_p_prime0: float | None = ControllerSettings.s_p_prime0
     agreement_gain: float = ControllerSettings.agreement_gain
@@ -194,6 +199,9 @@ class Scenario:
             path = steering.path_following.path
             s_p0, s_p_prime0 = steering.path_following.initial_state(R0, T0, self.s_p0,
                                                                      self.s_p_prime0)
+        if self.outer_loop != "paper" and self.mode != "path":
+            raise CobotValueError(f"{name}: outer_loop = {self.outer_loop!r} is for mode 'path'; "
+                                  f"mode {self.mode!r} needs outer_loop = 'paper'")
         if self.walls and self.mode != "walls":
             raise CobotValueError(f"{name}: walls are given but mode = {self.mode!r}; expected "
                                   f"mode 'walls' (or no walls)")
@@ -215,7 +223,7 @@ class Scenario:
         and for a force-driven scenario also its mode, inertia and walls."""
         if self.drive != "force":
             return ControllerSettings(path=dict(self.path), poles=tuple(self.poles),
-                                      s_p0=self.s_p0, s_p_prime0=self.s_p_prime0,
+                                      outer_loop=self.outer_loop, s_p0=self.s_p0, s_p_prime0=self.s_p_prime0,
                                       agreement_gain=self.agreement_gain,
                                       steering_rate_limit=self.steering_rate_limit,
                                       singularity_threshold=self.singularity_threshold)

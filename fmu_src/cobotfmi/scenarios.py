@@ -22,8 +22,13 @@
 ``unicycle-wall`` (the operator's hand, the wall x = 1 m) and ``jib-axis-wall``
 (a circular wall r >= 0.3 m about the jib's boom axis).
 
-Every scenario uses a double outer-loop pole at -2 per unit path length
-(nu = -4 dR - 4 dR').
+``jib-line-slip`` and ``scooter-helix-slip`` are ``jib-line`` and ``scooter-helix``
+with the integral outer loop (triple pole at -2 per unit path length,
+nu = -8 z - 12 dR - 6 dR', ``docs/integral.md``) under a sideslip of 1 mrad (Scooter:
++1, -1, +1 mrad).
+
+Every other scenario uses the paper's loop with a double outer-loop pole at -2 per
+unit path length (nu = -4 dR - 4 dR').
 """
 
 import math
@@ -100,6 +105,48 @@ _register(Scenario(
               "speeds": [0.3, 1.0, 1.5, 0.8, 1.0]},
     duration=15.0,
     figures=("plane",),
+))
+
+# -- the integral outer loop under sideslip (docs/integral.md) -------------------------
+
+#: sideslip (rad) of the slip scenarios: about the creep of a traction drive under load
+SLIP = 1e-3
+
+_register(Scenario(
+    name="jib-line-slip",
+    description="Jib cobot following the line at 45 degrees with integral action while its "
+                "CVT slips by 1 mrad (the paper's loop ends 14 mm off).",
+    architecture=JIB,
+    parameters={"rho": 1.0},
+    R0=[1.5, 0.0],
+    T0=[0.0, 1.0],
+    path={"type": "line", "point": [0.0, 0.0], "direction": [1.0, 1.0]},
+    s_p0=1.5 * SQRT_HALF,
+    s_p_prime0=SQRT_HALF,
+    outer_loop="integral",
+    poles=(-2.0, -2.0, -2.0),
+    plant_perturbation={"sideslip": SLIP},
+    operator={"type": "ramp"},
+    duration=10.0,
+    figures=("plane",),
+))
+
+_register(Scenario(
+    name="scooter-helix-slip",
+    description="Scooter following the helix with integral action while its wheels slip by "
+                "+1, -1 and +1 mrad.",
+    architecture=SCOOTER,
+    R0=[1.5, 0.0, math.pi / 2],
+    phi0=[math.pi / 2] * 3,
+    path={"type": "helix", "center": [0.0, 0.0, math.pi / 2], "radius": 1.0,
+          "rise_per_radian": 1.0},
+    s_p0=0.0,
+    outer_loop="integral",
+    poles=(-2.0, -2.0, -2.0),
+    plant_perturbation={"sideslip": [SLIP, -SLIP, SLIP]},
+    operator={"type": "constant", "speed": 1.0},
+    duration=12.0,
+    figures=("error", "task3d", "coupling"),
 ))
 
 # -- force-driven cobots (issue 11) -----------------------------------------------------

@@ -1,11 +1,12 @@
 """Reference simulator: the whole closed loop of Fig. 7 as one ODE, solved by scipy.
 
 State: configuration R (n), steering angles phi (p), the controller's s_p and s_p'
-(dynamic extension), and the travelled path length s. With the operator speed
-s_dot(t):
+(dynamic extension), the travelled path length s, and with the integral outer loop
+its state z (n, ``docs/integral.md``). With the operator speed s_dot(t):
 
     R_dot = T(R, phi) s_dot,   phi_dot = steering rates (controller),
-    s_p_dot = s_p' s_dot,      s_p'_dot = s_p'' s_dot,      s_dot_travelled = |s_dot|.
+    s_p_dot = s_p' s_dot,      s_p'_dot = s_p'' s_dot,      s_dot_travelled = |s_dot|,
+    z_dot = |s_dot| dR (0 while the command is limited: conditional integration).
 
 Solved with DOP853 at tight tolerances (rtol 1e-10 by default): the ground truth
 for the co-simulation of the FMUs.
@@ -79,10 +80,13 @@ def simulate_reference(scenario, rtol=1e-10, atol=1e-12, output_interval=None,
     # The orientation of T is carried from one evaluation of rhs to the next, trial
     # points of rejected steps included: harmless while T turns by less than 90 degrees
     # between evaluations, which the tight tolerances guarantee.
+    integral = steering.path_following.integral
+
     def rhs(t, y):
         R, phi = y[:n], y[n:n + p]
         s_dot = operator(t)
-        out = steering.evaluate(R, phi, s_dot, y[n + p], y[n + p + 1], orientation["T"])
+        out = steering.evaluate(R, phi, s_dot, y[n + p], y[n + p + 1], orientation["T"],
+                                y[n + p + 3:] if integral else None)
         orientation["T"] = out.T
         dy = np.empty_like(y)
         dy[:n] = out.T * s_dot
@@ -90,12 +94,15 @@ def simulate_reference(scenario, rtol=1e-10, atol=1e-12, output_interval=None,
         dy[n + p] = out.s_p_rate
         dy[n + p + 1] = out.progress_ratio_rate
         dy[n + p + 2] = abs(s_dot)
+        if integral:
+            dy[n + p + 3:] = out.integral_rate
         return dy
 
     interval = output_interval or scenario.output_interval
     steps = int(round(scenario.duration / interval))
     grid = np.linspace(0.0, steps * interval, steps + 1)
-    y0 = np.concatenate([built.R0, built.phi0, [built.s_p0, built.s_p_prime0, 0.0]])
+    y0 = np.concatenate([built.R0, built.phi0, [built.s_p0, built.s_p_prime0, 0.0],
+                         np.zeros(n if integral else 0)])
     started = _time.perf_counter()
     solution = solve_ivp(rhs, (0.0, grid[-1]), y0, method="DOP853", t_eval=grid, rtol=rtol,
                          atol=atol)
@@ -124,11 +131,13 @@ def _simulate_perturbed(built, rtol, atol, output_interval, noise_step):
         built.R0, built.phi0 + sideslip).T}
     held = {"R": np.zeros(n), "phi": np.zeros(p)}  # the noise of the current interval
 
+    integral = steering.path_following.integral
+
     def rhs(t, y):
         R, phi = y[:n], y[n:n + p]
         s_dot = operator(t)
         out = steering.evaluate(R + held["R"], phi + held["phi"], s_dot, y[n + p], y[n + p + 1],
-                                orientation["T"])
+                                orientation["T"], y[n + p + 3:] if integral else None)
         orientation["T"] = out.T
         T_plant = plant_kinematics.task_tangent(R, phi + sideslip, orientation["T_plant"]).T
         orientation["T_plant"] = T_plant
@@ -138,12 +147,15 @@ def _simulate_perturbed(built, rtol, atol, output_interval, noise_step):
         dy[n + p] = out.s_p_rate
         dy[n + p + 1] = out.progress_ratio_rate
         dy[n + p + 2] = abs(s_dot)
+        if integral:
+            dy[n + p + 3:] = out.integral_rate
         return dy
 
     interval = output_interval or scenario.output_interval
     steps = int(round(scenario.duration / interval))
     grid = np.linspace(0.0, steps * interval, steps + 1)
-    y = np.concatenate([built.R0, built.phi0, [built.s_p0, built.s_p_prime0, 0.0]])
+    y = np.concatenate([built.R0, built.phi0, [built.s_p0, built.s_p_prime0, 0.0],
+                        np.zeros(n if integral else 0)])
     noisy = disturbance is not None and disturbance.sensor_noise is not None
     if noisy:
         if not (noise_step > 0.0 and math.isfinite(noise_step)):
@@ -276,6 +288,11 @@ def simulate_force_reference(scenario, rtol=1e-10, atol=1e-12, output_interval=N
             f"{scenario.name}: the reference engine does not apply plant perturbations to "
             f"force-driven scenarios; run it through the FMUs or the components "
             f"(docs/perturbations.md)")
+    if built.steering is not None and built.steering.path_following.integral:
+        raise CobotValueError(
+            f"{scenario.name}: the reference engine runs the integral outer loop for "
+            f"speed-driven scenarios only; run this force-driven one through the FMUs or the "
+            f"components (docs/integral.md)")
     dyn = _ForceDynamics(built)
     kin, modes = built.kinematics, built.wall_modes
     n, p = dyn.n, dyn.p

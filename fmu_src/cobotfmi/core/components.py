@@ -54,12 +54,17 @@ class SteeringComponent:
         Reference path length (length unit).
     progress_ratio : float
         ds_p/ds_T (1), the FMU output ``s_p_prime``.
+    z : ndarray or None
+        The integral outer loop's state z (z' = dR along the travelled path length;
+        task units x length unit), 0 at the start; None for the paper's loop.
     """
 
     def __init__(self, steering, s_p0=None, progress_ratio0=None):
         self.steering = steering
         self.kinematics = steering.kinematics
         self.path = steering.path_following.path
+        self.z = (np.zeros(self.kinematics.task_dimension) if steering.path_following.integral
+                  else None)
         self.R = np.zeros(self.kinematics.task_dimension)
         self.phi = np.zeros(self.kinematics.cvt_count)
         self.s_dot = 0.0
@@ -110,7 +115,7 @@ class SteeringComponent:
         if self._output is None:
             self.kinematics.check_configuration(self.R)
             self._output = self.steering.evaluate(self.R, self.phi, self.s_dot, self.s_p,
-                                                  self.progress_ratio, self.T_reference)
+                                                  self.progress_ratio, self.T_reference, self.z)
         return self._output
 
     def path_distance(self):
@@ -122,7 +127,10 @@ class SteeringComponent:
     # -- time -----------------------------------------------------------------------
 
     def advance(self, h, applied_rates=None):
-        """Integrate s_p and ds_p/ds_T over a step of h seconds (s_p'' and s_dot held).
+        """Integrate s_p and ds_p/ds_T over a step of h seconds (s_p'' and s_dot held),
+        and the integral loop's z unless the command is limited (conditional
+        integration): z += ds (dR + ds dR' / 2) over the travelled ds = |s_dot| h, the
+        integral of dR's expansion to first order in s (``docs/integral.md``).
 
         Parameters
         ----------
@@ -137,6 +145,10 @@ class SteeringComponent:
         s_p_ddot = out.command.s_p_ddot
         self.s_p += self.progress_ratio * ds + 0.5 * s_p_ddot * ds * ds
         self.progress_ratio += s_p_ddot * ds
+        if out.integrating:
+            travelled = abs(ds)
+            command = out.command
+            self.z = self.z + travelled * (command.dR + (0.5 * travelled) * command.dR_prime)
         self.T_reference = out.T
         rates = out.steering_rates if applied_rates is None else applied_rates
         # R and phi may be the master-facing input arrays, written in place: copy them;
@@ -170,6 +182,7 @@ class SteeringComponent:
         ``s_p_prime`` is the FMU variable that holds ``progress_ratio``)."""
         return {"R": self.R.copy(), "phi": self.phi.copy(), "s_dot": self.s_dot, "s_p": self.s_p,
                 "s_p_prime": self.progress_ratio,
+                "z": None if self.z is None else self.z.copy(),
                 "T_reference": None if self.T_reference is None else self.T_reference.copy(),
                 "closest_s": self._closest_s,
                 "prediction": None if self._prediction is None else dict(self._prediction)}
@@ -180,6 +193,9 @@ class SteeringComponent:
         self.s_dot = float(state["s_dot"])
         self.s_p = state["s_p"]
         self.progress_ratio = state["s_p_prime"]
+        z = state.get("z")
+        if self.z is not None:  # a paper-loop state restores the integral to 0
+            self.z = np.zeros_like(self.z) if z is None else np.array(z, dtype=float)
         T = state["T_reference"]
         self.T_reference = None if T is None else np.array(T, dtype=float)
         self._closest_s = state["closest_s"]

@@ -5,6 +5,12 @@ the law's state (s_p, s_p') into the feedback-linearising command (kappa N, s_p'
 with an outer loop y'' = nu placed by two poles per unit path length
 (:func:`gains_from_poles`). The derivation, with the closed form of M^-1 and the
 bound on |T . T_p| near the singularity, is in ``docs/core.md``.
+
+Two outer loops (:data:`OUTER_LOOPS`): the paper's nu = -k_p dR - k_d dR', and the
+loop with integral action nu = -k_i z - k_p dR - k_d dR' on the extra state z with
+z' = dR (prime: d/ds, s the travelled path length), placed by three poles
+(:func:`integral_gains_from_poles`); derivation, defaults and anti-windup in
+``docs/integral.md``.
 """
 
 import cmath
@@ -17,6 +23,28 @@ from .errors import ControllerDesignError
 
 #: Relative tolerance below which two poles count as one repeated (or conjugate) pole.
 REPEATED_POLE_TOLERANCE = 1e-9
+
+#: The outer loops a controller can run: the paper's (eq. 40 with nu = -k_p dR - k_d dR')
+#: and the one with integral action on z' = dR (``docs/integral.md``).
+OUTER_LOOPS = ("paper", "integral")
+
+#: Default poles of each outer loop per unit path length (1/m): the paper's double pole
+#: at -2, and a triple pole at -2 for the integral loop (``docs/integral.md``).
+DEFAULT_POLES = {"paper": (-2.0, -2.0), "integral": (-2.0, -2.0, -2.0)}
+
+
+def check_outer_loop(outer_loop):
+    """Return ``outer_loop`` if it names an outer loop of :data:`OUTER_LOOPS`.
+
+    Raises
+    ------
+    ControllerDesignError
+        Naming the value and the choices.
+    """
+    if not isinstance(outer_loop, str) or outer_loop not in OUTER_LOOPS:
+        raise ControllerDesignError(
+            f"outer_loop = {outer_loop!r}; expected one of {list(OUTER_LOOPS)}")
+    return outer_loop
 
 
 def check_pole_pair(poles):
@@ -117,6 +145,95 @@ def gains_from_poles(poles):
     return float((p1 * p2).real), float(-(p1 + p2).real)
 
 
+def check_pole_triple(poles):
+    """Validate the three poles of the integral outer loop and return them canonically.
+
+    Parameters
+    ----------
+    poles : sequence of three numbers
+        Closed-loop poles per unit path length (1/m).
+
+    Returns
+    -------
+    tuple of three complex
+        Three real poles in decreasing order (slowest first), or a complex conjugate
+        pair (positive imaginary part first, exact conjugates) followed by the real pole.
+
+    Raises
+    ------
+    ControllerDesignError
+        If there are not exactly three finite poles in the open left half-plane, or the
+        complex ones are not one conjugate pair.
+    """
+    if isinstance(poles, (str, bytes)):
+        raise ControllerDesignError(f"poles must be three numbers (1/m), got {poles!r}")
+    try:
+        p = [complex(x) for x in poles]
+    except (TypeError, ValueError):
+        raise ControllerDesignError(f"poles must be three numbers (1/m), got {poles!r}") from None
+    if len(p) != 3:
+        raise ControllerDesignError(
+            f"each axis of the integral outer loop (z' = dR, y'' = nu) is third order and needs "
+            f"exactly 3 poles, got {len(p)}: {poles!r} (the same poles are placed on every axis)")
+    if not all(cmath.isfinite(x) for x in p):
+        raise ControllerDesignError(f"poles must be finite, got {poles!r}")
+    unstable = [x for x in p if not x.real < 0.0]
+    if unstable:
+        raise ControllerDesignError(
+            f"poles must lie in the open left half-plane (real part < 0, in 1/m) for the "
+            f"error to decay along the path; got {format_poles(unstable)}")
+    real = [x for x in p if x.imag == 0.0]
+    pair = [x for x in p if x.imag != 0.0]
+    if len(pair) == 0:
+        a, b, c = sorted((x.real for x in real), reverse=True)
+        return complex(a), complex(b), complex(c)
+    if len(pair) != 2:
+        raise ControllerDesignError(
+            f"complex poles must come as a conjugate pair sigma +/- i omega, got {format_poles(p)}")
+    upper, lower = check_pole_pair(pair)
+    return upper, lower, real[0]
+
+
+def integral_gains_from_poles(poles):
+    """Gains (k_i, k_p, k_d) of the integral outer loop nu = -k_i z - k_p dR - k_d dR'.
+
+    With z' = dR each axis has the characteristic polynomial
+    lambda^3 + k_d lambda^2 + k_p lambda + k_i = (lambda - p1)(lambda - p2)(lambda - p3)
+    (``docs/integral.md``; the issue's k0, k1, k2 are k_i, k_p, k_d). This closed form
+    runs inside the controller FMUs; :func:`cobotfmi.design.design_integral_loop` places
+    the same poles with python-control.
+
+    Parameters
+    ----------
+    poles : sequence of three numbers
+        Closed-loop poles per unit path length (1/m), see :func:`check_pole_triple`.
+
+    Returns
+    -------
+    k_i : float
+        Integral gain (1/m^3).
+    k_p : float
+        Position gain (1/m^2).
+    k_d : float
+        Velocity gain (1/m).
+
+    Raises
+    ------
+    ControllerDesignError
+        If the poles are not three, not finite, not in the open left half-plane, or the
+        complex ones not a conjugate pair.
+
+    Examples
+    --------
+    >>> integral_gains_from_poles([-2, -2, -2])
+    (8.0, 12.0, 6.0)
+    """
+    p1, p2, p3 = check_pole_triple(poles)
+    pair = p1 * p2
+    return (float(-(pair * p3).real), float((pair + (p1 + p2) * p3).real),
+            float(-(p1 + p2 + p3).real))
+
+
 class ControlCommand:
     """What the controller computes at one instant.
 
@@ -183,33 +300,60 @@ class PathFollowingLaw:
     Parameters
     ----------
     path : cobotfmi.core.paths.Path
-    poles : sequence of two numbers, optional
-        Closed-loop poles per unit path length (default a double pole at -2).
-    gains : (k_p, k_d), optional
+    poles : sequence of two (paper) or three (integral) numbers, optional
+        Closed-loop poles per unit path length (default :data:`DEFAULT_POLES`).
+    gains : (k_p, k_d) or (k_i, k_p, k_d), optional
         Instead of poles: the outer-loop gains directly.
     singularity_threshold : float
         Smallest |T . T_p| used in M^-1 (default 0.05).
+    outer_loop : {"paper", "integral"}
+        The paper's nu = -k_p dR - k_d dR', or nu = -k_i z - k_p dR - k_d dR' with the
+        integral state z' = dR (``docs/integral.md``).
     """
 
-    def __init__(self, path, poles=(-2.0, -2.0), gains=None, singularity_threshold=0.05):
+    def __init__(self, path, poles=None, gains=None, singularity_threshold=0.05,
+                 outer_loop="paper"):
         self.path = path
-        self.k_p, self.k_d = gains_from_poles(poles) if gains is None else map(float, gains)
-        if not (self.k_p > 0.0 and self.k_d > 0.0):
-            raise ControllerDesignError(
-                f"outer-loop gains must both be positive for a stable loop, got "
-                f"k_p = {self.k_p}, k_d = {self.k_d}")
+        self.outer_loop = check_outer_loop(outer_loop)
+        if poles is None:
+            poles = DEFAULT_POLES[outer_loop]
+        #: integral gain k_i (1/m^3); 0 for the paper's loop
+        self.k_i = 0.0
+        if outer_loop == "paper":
+            self.k_p, self.k_d = gains_from_poles(poles) if gains is None else map(float, gains)
+            if not (self.k_p > 0.0 and self.k_d > 0.0):
+                raise ControllerDesignError(
+                    f"outer-loop gains must both be positive for a stable loop, got "
+                    f"k_p = {self.k_p}, k_d = {self.k_d}")
+        else:
+            self.k_i, self.k_p, self.k_d = (integral_gains_from_poles(poles) if gains is None
+                                            else map(float, gains))
+            if not (self.k_i > 0.0 and self.k_p > 0.0 and self.k_d > 0.0
+                    and self.k_d * self.k_p > self.k_i):
+                raise ControllerDesignError(
+                    f"integral outer-loop gains must be positive with k_d k_p > k_i (Hurwitz) "
+                    f"for a stable loop, got k_i = {self.k_i}, k_p = {self.k_p}, k_d = {self.k_d}")
         if not (0.0 < singularity_threshold < 1.0):
             raise ControllerDesignError(
                 f"singularity_threshold must lie in (0, 1), got {singularity_threshold}")
         self.singularity_threshold = float(singularity_threshold)
 
-    def command(self, R, T, s_p, s_p_prime):
+    @property
+    def integral(self):
+        """True for the outer loop with integral action."""
+        return self.outer_loop == "integral"
+
+    def command(self, R, T, s_p, s_p_prime, z=None):
         """The command for configuration R, direction of motion T, reference path
-        length s_p and s_p' = ds_p/ds along the travelled path length, eqs. (34)-(40)."""
+        length s_p and s_p' = ds_p/ds along the travelled path length, eqs. (34)-(40);
+        with the integral loop also its state z (task units x length unit; None: 0)."""
         ref = self.path.point(s_p)
         dR = R - ref.R
         dR_prime = T - ref.T * s_p_prime
-        nu = -self.k_p * dR - self.k_d * dR_prime
+        if self.outer_loop == "paper" or z is None:
+            nu = -self.k_p * dR - self.k_d * dR_prime
+        else:
+            nu = -self.k_i * z - self.k_p * dR - self.k_d * dR_prime
         kN, s_p_ddot, singularity_margin, limited = linearizing_input(
             T, ref.T, ref.kN, s_p_prime, nu, self.singularity_threshold)
         return ControlCommand(kN, s_p_ddot, ref.R, ref.T, ref.kN, dR, dR_prime,

@@ -34,13 +34,16 @@ class SteeringOutput:
         equations (dynamic extension).
     rate_limited : bool
         True when a steering rate was clipped to the limit.
+    integral_rate : ndarray or None
+        Integral outer loop: dz/dt = |s_dot| dR, or 0 while the command is limited
+        (conditional integration, ``docs/integral.md``); None for the paper's loop.
     """
 
     __slots__ = ("steering_rates", "T", "command", "disagreement", "s_p_rate",
-                 "progress_ratio_rate", "rate_limited")
+                 "progress_ratio_rate", "rate_limited", "integral_rate")
 
     def __init__(self, steering_rates, T, command, disagreement, s_p_rate, progress_ratio_rate,
-                 rate_limited):
+                 rate_limited, integral_rate=None):
         self.steering_rates = steering_rates
         self.T = T
         self.command = command
@@ -48,6 +51,13 @@ class SteeringOutput:
         self.s_p_rate = s_p_rate
         self.progress_ratio_rate = progress_ratio_rate
         self.rate_limited = rate_limited
+        self.integral_rate = integral_rate
+
+    @property
+    def integrating(self):
+        """True when the integral state integrates over the coming step: the integral loop
+        with neither the singularity bound nor the steering-rate limit active."""
+        return self.integral_rate is not None and not (self.command.limited or self.rate_limited)
 
 
 class SteeringLaw:
@@ -82,7 +92,7 @@ class SteeringLaw:
         self.agreement_gain = float(agreement_gain)
         self.steering_rate_limit = float(steering_rate_limit)
 
-    def evaluate(self, R, phi, s_dot, s_p, progress_ratio, T_reference=None):
+    def evaluate(self, R, phi, s_dot, s_p, progress_ratio, T_reference=None, z=None):
         """Steering rates and controller-state derivatives at one instant.
 
         The command is formed along the direction of motion sign(s_dot) T with
@@ -104,19 +114,25 @@ class SteeringLaw:
             v = d s_p / d s_T (1).
         T_reference : ndarray, optional
             Previous allowed direction, for the orientation of T.
+        z : ndarray, shape (n,), optional
+            Integral outer loop: its state z (task units x length unit); None: 0.
         """
         kin = self.kinematics
         estimate = kin.task_tangent(R, phi, T_reference)
         T = estimate.T
         if s_dot < 0.0:  # the direction of motion is -T
-            command = self.path_following.command(R, -T, s_p, -progress_ratio)
+            command = self.path_following.command(R, -T, s_p, -progress_ratio, z)
         else:
-            command = self.path_following.command(R, T, s_p, progress_ratio)
+            command = self.path_following.command(R, T, s_p, progress_ratio, z)
         rates = kin.steering_rates(R, T, command.kN, s_dot, phi)
         rates, limited = finish_steering_rates(kin, rates, R, T, phi, s_dot, self.agreement_gain,
                                                self.steering_rate_limit)
+        integral_rate = None
+        if self.path_following.integral:  # z' = dR along the travelled s: dz/dt = |s_dot| dR
+            integral_rate = (np.zeros_like(command.dR) if command.limited or limited
+                             else abs(s_dot) * command.dR)
         return SteeringOutput(rates, T, command, estimate.disagreement, progress_ratio * s_dot,
-                              command.s_p_ddot * s_dot, limited)
+                              command.s_p_ddot * s_dot, limited, integral_rate)
 
     def agreement_errors(self, R, T, phi):
         """phi_i* - phi_i (rad), with phi_i* the steering angle that makes CVT i agree

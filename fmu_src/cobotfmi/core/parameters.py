@@ -35,7 +35,7 @@ from typing import Mapping
 
 import numpy as np
 
-from .controller import PathFollowingLaw
+from .controller import OUTER_LOOPS, PathFollowingLaw, check_outer_loop
 from .errors import CobotValueError
 from .components import ModeSteeringComponent
 from .force import FreeModeLaw, check_nonnegative, check_positive, task_inertia
@@ -67,6 +67,9 @@ CONTROLLER_OPTIONS = ("pole_1_real", "pole_1_imag", "pole_2_real", "pole_2_imag"
                       "s_p_start_closest", "s_p_start", "s_p_prime_start_from_tangent",
                       "s_p_prime_start", "agreement_gain", "steering_rate_limit",
                       "singularity_threshold")
+#: names of the Controller FMU's outer-loop parameters (written only for the integral loop,
+#: so that a paper-loop controller gets exactly the parameters it always got)
+OUTER_LOOP_PARAMETERS = ("outer_loop", "pole_3_real", "pole_3_imag")
 #: names of the Controller FMU's path parameters
 PATH_PARAMETERS = ("path_type", "path_point", "path_direction", "path_center", "path_radius",
                    "path_rise_per_radian", "path_axis1", "path_axis2", "path_axis3",
@@ -505,8 +508,11 @@ class ControllerSettings:
     ----------
     path : dict
         Path specification for :func:`~cobotfmi.core.paths.make_path`.
-    poles : tuple of two complex or float
-        Outer-loop poles per unit path length (paper eq. 40).
+    poles : tuple of two (paper) or three (integral) complex or float
+        Outer-loop poles per unit path length (paper eq. 40; ``docs/integral.md``).
+    outer_loop : {"paper", "integral"}
+        The paper's nu = -k_p dR - k_d dR', or the loop with integral action
+        nu = -k_i z - k_p dR - k_d dR', z' = dR (mode "path" only).
     s_p0 : float or None
         Initial reference path length s_p(0); None: the path point closest to R(0).
     s_p_prime0 : float or None
@@ -533,6 +539,7 @@ class ControllerSettings:
 
     path: Mapping | None
     poles: tuple = (-2.0, -2.0)
+    outer_loop: str = "paper"
     s_p0: float | None = None
     s_p_prime0: float | None = None
     agreement_gain: float = 10.0
@@ -577,6 +584,8 @@ def controller_parameters(architecture_values, settings, start):
     params["singularity_threshold"] = float(settings.singularity_threshold)
     if settings.mode != "path":  # a path-following controller gets what it always got
         params.update(mode_parameters(settings))
+    if settings.outer_loop != "paper":  # and so does a paper-loop one
+        params["outer_loop"] = str(settings.outer_loop)
     return params
 
 
@@ -593,13 +602,23 @@ def mode_parameters(settings):
 def controller_settings(parameters, dimension):
     """The :class:`ControllerSettings` the Controller FMU's parameters describe
     (``dimension``: the task-space dimension n)."""
-    poles = [complex(parameters["pole_1_real"], parameters["pole_1_imag"]),
-             complex(parameters["pole_2_real"], parameters["pole_2_imag"])]
+    outer_loop = parameters.get("outer_loop", "paper")
+    try:
+        check_outer_loop(outer_loop)
+    except ValueError as error:
+        raise CobotValueError(str(error)) from None
+    count = 3 if outer_loop == "integral" else 2
+    poles = [complex(parameters[f"pole_{i}_real"], parameters[f"pole_{i}_imag"])
+             for i in range(1, count + 1)]
     limit = parameters["steering_rate_limit"]
     mode = mode_settings(parameters, dimension)
+    if outer_loop != "paper" and mode["mode"] != "path":
+        raise CobotValueError(f"outer_loop = {outer_loop!r} is for mode 'path'; mode "
+                              f"{mode['mode']!r} needs outer_loop = 'paper'")
     return ControllerSettings(
         path=path_spec(parameters, dimension) if mode["mode"] == "path" else None,
         poles=tuple(z.real if z.imag == 0.0 else z for z in poles),
+        outer_loop=outer_loop,
         s_p0=None if parameters.get("s_p_start_closest", True) else parameters["s_p_start"],
         s_p_prime0=(None if parameters.get("s_p_prime_start_from_tangent", True)
                     else parameters["s_p_prime_start"]),
@@ -650,7 +669,8 @@ def steering_controller(kinematics, settings):
     """
     path = make_path(settings.path, kinematics.task_dimension)
     controller = PathFollowingLaw(path, poles=settings.poles,
-                                         singularity_threshold=settings.singularity_threshold)
+                                  singularity_threshold=settings.singularity_threshold,
+                                  outer_loop=settings.outer_loop)
     return SteeringLaw(kinematics, controller, settings.agreement_gain,
                               settings.steering_rate_limit)
 

@@ -7,8 +7,9 @@ import numpy as np
 
 from ..core.components import SteeringComponent
 from ..core.errors import CobotValueError
-from ..core.parameters import (CONTROLLER_OPTIONS, MODE_PARAMETERS, PATH_PARAMETERS,
-                               controller_settings, mode_steering, steering_controller)
+from ..core.parameters import (CONTROLLER_OPTIONS, MODE_PARAMETERS, OUTER_LOOP_PARAMETERS,
+                               PATH_PARAMETERS, controller_settings, mode_steering,
+                               steering_controller)
 from ..core.walls import MODE_CONTACT, MODE_PATH
 from .architecture_slave import ArchitectureSlave
 
@@ -44,6 +45,7 @@ class ControllerSlave(ArchitectureSlave):
         inputs = self._register_inputs()
         self._register_outputs(*inputs)
         self._register_modes(*inputs)  # after the path interface: its value references stay
+        self._register_outer_loop()  # after the modes, for the same reason
         self.component = None
         #: mode "free" or "walls": a ModeSteeringComponent (else a SteeringComponent)
         self.mode_driven = False
@@ -212,6 +214,33 @@ class ControllerSlave(ArchitectureSlave):
                 "command_limited"]:
             self.set_dependencies(name, depends_on=inputs)
 
+    def _register_outer_loop(self):
+        """The outer loop's choice (paper or integral), the third pole and the integral
+        state's output (docs/integral.md)."""
+        length = self.MAPS.LENGTH_UNIT
+        self.outer_loop = "paper"
+        self.add_string("outer_loop", "parameter", "fixed",
+                        "'paper': nu = -k_p dR - k_d dR' (poles 1, 2); 'integral': "
+                        "nu = -k_i z - k_p dR - k_d dR' with z' = dR (poles 1, 2, 3)",
+                        start="paper")
+        for name in ("pole_3_real", "pole_3_imag"):
+            value = -2.0 if name.endswith("real") else 0.0
+            setattr(self, name, value)
+            self.add_real(name, "parameter", "fixed", f"1/{length}",
+                          f"outer-loop pole 3 ({name[7:]} part) per unit path length "
+                          f"(outer_loop 'integral' only)", start=value)
+        for k, unit in enumerate(self.task_units):
+            self.add_real(f"z[{k + 1}]", "output", "continuous",
+                          f"{unit}2" if unit == length else f"{unit}.{length}",
+                          f"integral of dR[{k + 1}] along the travelled path length "
+                          f"(outer_loop 'integral'; 0 otherwise)",
+                          getter=lambda k=k: self._integral_value(k), depends_on=())
+
+    def _integral_value(self, k):
+        if self.mode_driven or self.component is None or self.component.z is None:
+            return 0.0
+        return float(self.component.z[k])
+
     # -- inputs ---------------------------------------------------------------------
 
     def _set_input(self, array, index, value):
@@ -314,7 +343,8 @@ class ControllerSlave(ArchitectureSlave):
     def _build(self):
         """The controller component for the current parameter values, initialised with
         the current inputs."""
-        parameters = self.values_of(PATH_PARAMETERS + CONTROLLER_OPTIONS + MODE_PARAMETERS)
+        parameters = self.values_of(PATH_PARAMETERS + CONTROLLER_OPTIONS + MODE_PARAMETERS
+                                    + OUTER_LOOP_PARAMETERS)
         settings = controller_settings(parameters, self.MAPS.TASK_DIMENSION)
         self.mode_driven = settings.mode != "path"
         if self.mode_driven:

@@ -86,6 +86,104 @@ int cobot_gains_from_poles(const double re[2], const double im[2], double *k_p, 
     return 0;
 }
 
+int cobot_check_pole_triple(const double re[3], const double im[3], double out_re[3],
+                            double out_im[3], CobotMessage *m)
+{
+    double bad_re[3], bad_im[3], pair_re[2], pair_im[2];
+    char text[240];
+    int k, bad = 0, complex_count = 0, real_index = -1;
+    for (k = 0; k < 3; k++) {
+        if (!isfinite(re[k]) || !isfinite(im[k])) {
+            format_poles(text, sizeof text, re, im, 3);
+            return cobot_fail(m, "poles must be finite, got %s", text);
+        }
+    }
+    for (k = 0; k < 3; k++) {
+        if (!(re[k] < 0.0)) {
+            bad_re[bad] = re[k];
+            bad_im[bad++] = im[k];
+        }
+    }
+    if (bad) {
+        format_poles(text, sizeof text, bad_re, bad_im, bad);
+        return cobot_fail(m, "poles must lie in the open left half-plane (real part < 0, in 1/m) "
+                          "for the error to decay along the path; got %s", text);
+    }
+    for (k = 0; k < 3; k++) {
+        if (im[k] != 0.0) {
+            if (complex_count < 2) {
+                pair_re[complex_count] = re[k];
+                pair_im[complex_count] = im[k];
+            }
+            complex_count++;
+        } else {
+            real_index = k;
+        }
+    }
+    if (complex_count == 0) {   /* sorted(reverse=True) */
+        double a = re[0], b = re[1], c = re[2], t;
+        if (a < b) { t = a; a = b; b = t; }
+        if (b < c) { t = b; b = c; c = t; }
+        if (a < b) { t = a; a = b; b = t; }
+        out_re[0] = a;
+        out_re[1] = b;
+        out_re[2] = c;
+        out_im[0] = out_im[1] = out_im[2] = 0.0;
+        return 0;
+    }
+    if (complex_count != 2) {
+        format_poles(text, sizeof text, re, im, 3);
+        return cobot_fail(m, "complex poles must come as a conjugate pair sigma +/- i omega, got %s",
+                          text);
+    }
+    if (cobot_check_pole_pair(pair_re, pair_im, out_re, out_im, m)) {
+        return 1;
+    }
+    out_re[2] = re[real_index];
+    out_im[2] = 0.0;
+    return 0;
+}
+
+int cobot_integral_gains_from_poles(const double re[3], const double im[3], double *k_i,
+                                    double *k_p, double *k_d, CobotMessage *m)
+{
+    double r[3], i[3], pair_re, pair_im, sum_re, sum_im;
+    if (cobot_check_pole_triple(re, im, r, i, m)) {
+        return 1;
+    }
+    pair_re = r[0] * r[1] - i[0] * i[1];   /* pair = p1 p2 */
+    pair_im = r[0] * i[1] + i[0] * r[1];
+    sum_re = r[0] + r[1];                  /* p1 + p2 */
+    sum_im = i[0] + i[1];
+    *k_i = -(pair_re * r[2] - pair_im * i[2]);                       /* -(pair p3).real */
+    *k_p = pair_re + (sum_re * r[2] - sum_im * i[2]);                /* (pair + (p1 + p2) p3).real */
+    *k_d = -((r[0] + r[1]) + r[2]);                                  /* -(p1 + p2 + p3).real */
+    return 0;
+}
+
+int cobot_path_controller_init_integral(CobotPathController *c, CobotPath *path, double k_i,
+                                        double k_p, double k_d, double singularity_threshold,
+                                        CobotMessage *m)
+{
+    memset(c, 0, sizeof *c);
+    if (!(k_i > 0.0 && k_p > 0.0 && k_d > 0.0 && k_d * k_p > k_i)) {
+        return cobot_fail(m, "integral outer-loop gains must be positive with k_d k_p > k_i "
+                          "(Hurwitz) for a stable loop, got k_i = %.17g, k_p = %.17g, k_d = %.17g",
+                          k_i, k_p, k_d);
+    }
+    if (!(0.0 < singularity_threshold && singularity_threshold < 1.0)) {
+        return cobot_fail(m, "singularity_threshold must lie in (0, 1), got %.17g",
+                          singularity_threshold);
+    }
+    c->path = path;
+    c->k_p = k_p;
+    c->k_d = k_d;
+    c->k_i = k_i;
+    c->integral = 1;
+    c->singularity_threshold = singularity_threshold;
+    return 0;
+}
+
 int cobot_path_controller_init(CobotPathController *c, CobotPath *path, double k_p, double k_d,
                                double singularity_threshold, CobotMessage *m)
 {
@@ -130,7 +228,8 @@ void cobot_linearizing_input(int n, const double *T, const double *T_p, const do
 }
 
 void cobot_controller_command(const CobotPathController *c, int n, const double *R,
-                              const double *T, double s_p, double s_p_prime, CobotCommand *out)
+                              const double *T, double s_p, double s_p_prime, const double *z,
+                              CobotCommand *out)
 {
     double nu[COBOT_MAX_TASK];
     int j;
@@ -138,7 +237,11 @@ void cobot_controller_command(const CobotPathController *c, int n, const double 
     for (j = 0; j < n; j++) {
         out->dR[j] = R[j] - out->R_p[j];
         out->dR_prime[j] = T[j] - out->T_p[j] * s_p_prime;
-        nu[j] = -c->k_p * out->dR[j] - c->k_d * out->dR_prime[j];
+        if (!c->integral || z == NULL) {
+            nu[j] = -c->k_p * out->dR[j] - c->k_d * out->dR_prime[j];
+        } else {
+            nu[j] = -c->k_i * z[j] - c->k_p * out->dR[j] - c->k_d * out->dR_prime[j];
+        }
     }
     cobot_linearizing_input(n, T, out->T_p, out->kN_p, s_p_prime, nu, c->singularity_threshold,
                             out->kN, &out->s_p_ddot, &out->margin, &out->limited);
@@ -245,6 +348,15 @@ int cobot_steering_evaluate(const CobotSteering *s, const double *R, const doubl
                             double s_dot, double s_p, double s_p_prime,
                             const double *T_reference, CobotSteeringOutput *out, CobotMessage *m)
 {
+    return cobot_steering_evaluate_integral(s, R, phi, s_dot, s_p, s_p_prime, NULL, T_reference,
+                                            out, m);
+}
+
+int cobot_steering_evaluate_integral(const CobotSteering *s, const double *R, const double *phi,
+                                     double s_dot, double s_p, double s_p_prime, const double *z,
+                                     const double *T_reference, CobotSteeringOutput *out,
+                                     CobotMessage *m)
+{
     const CobotKinematics *k = s->kinematics;
     const int n = COBOT_N(k), p = COBOT_P(k);
     CobotTangent estimate;
@@ -263,7 +375,8 @@ int cobot_steering_evaluate(const CobotSteering *s, const double *R, const doubl
     for (j = 0; j < n; j++) {
         sensed_T[j] = sense * out->T[j];
     }
-    cobot_controller_command(&s->controller, n, R, sensed_T, s_p, sense * s_p_prime, &out->command);
+    cobot_controller_command(&s->controller, n, R, sensed_T, s_p, sense * s_p_prime, z,
+                             &out->command);
     cobot_steering_rates_at(k, R, J, &angles, out->T, out->command.kN, s_dot, out->steering_rates,
                             projections);
     if (k->redundant && s->agreement_gain > 0.0) {
@@ -293,6 +406,11 @@ int cobot_steering_evaluate(const CobotSteering *s, const double *R, const doubl
     out->disagreement = estimate.disagreement;
     out->s_p_rate = s_p_prime * s_dot;
     out->s_p_prime_rate = out->command.s_p_ddot * s_dot;
+    /* z' = dR along the travelled s: dz/dt = |s_dot| dR, 0 while limited */
+    out->integrating = s->controller.integral && !(out->command.limited || out->rate_limited);
+    for (j = 0; j < n; j++) {
+        out->integral_rate[j] = out->integrating ? fabs(s_dot) * out->command.dR[j] : 0.0;
+    }
     return 0;
 }
 
@@ -371,8 +489,11 @@ int cobot_controller_component_output(CobotControllerComponent *c,
             return cobot_fail(m, "the controller is not initialised");
         }
         if (cobot_check_configuration(c->steering.kinematics, s->R, m)) return 1;
-        if (cobot_steering_evaluate(&c->steering, s->R, s->phi, s->s_dot, s->s_p, s->s_p_prime,
-                                    s->has_T_reference ? s->T_reference : NULL, &s->output, m)) {
+        if (cobot_steering_evaluate_integral(&c->steering, s->R, s->phi, s->s_dot, s->s_p,
+                                             s->s_p_prime,
+                                             c->steering.controller.integral ? s->z : NULL,
+                                             s->has_T_reference ? s->T_reference : NULL,
+                                             &s->output, m)) {
             return 1;
         }
         s->has_output = 1;
@@ -404,6 +525,14 @@ int cobot_controller_component_advance(CobotControllerComponent *c, double h,
     s_p_ddot = out->command.s_p_ddot;
     s->s_p += s->s_p_prime * ds + 0.5 * s_p_ddot * ds * ds;
     s->s_p_prime += s_p_ddot * ds;
+    if (out->integrating) {   /* z += ds (dR + ds dR' / 2), ds travelled */
+        const double travelled = fabs(ds);
+        int j;
+        for (j = 0; j < COBOT_N(k); j++) {
+            s->z[j] = s->z[j] + travelled * (out->command.dR[j]
+                                             + (0.5 * travelled) * out->command.dR_prime[j]);
+        }
+    }
     memcpy(s->T_reference, out->T, sizeof(double) * COBOT_N(k));
     s->has_T_reference = 1;
     memcpy(s->prediction_R, s->R, sizeof(double) * COBOT_N(k));

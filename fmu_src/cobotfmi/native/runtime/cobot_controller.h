@@ -24,10 +24,23 @@ int cobot_check_pole_pair(const double re[2], const double im[2], double out_re[
 int cobot_gains_from_poles(const double re[2], const double im[2], double *k_p, double *k_d,
                            CobotMessage *m);
 
+/* check_pole_triple: three poles in the open left half-plane, three real or a conjugate
+ * pair and a real one; canonical into out_re, out_im (the pair first, then the real one;
+ * three real ones in decreasing order). */
+int cobot_check_pole_triple(const double re[3], const double im[3], double out_re[3],
+                            double out_im[3], CobotMessage *m);
+
+/* integral_gains_from_poles: k_i (1/m^3), k_p (1/m^2), k_d (1/m) of
+ * nu = -k_i z - k_p dR - k_d dR' (docs/integral.md). */
+int cobot_integral_gains_from_poles(const double re[3], const double im[3], double *k_i,
+                                    double *k_p, double *k_d, CobotMessage *m);
+
 typedef struct CobotPathController {
     CobotPath *path;                 /* not owned */
     double k_p, k_d;
     double singularity_threshold;    /* smallest |T . T_p| used in M^-1 */
+    int integral;                    /* outer_loop "integral" (0: the paper's loop) */
+    double k_i;                      /* integral gain (1/m^3); 0 for the paper's loop */
 } CobotPathController;
 
 /* What the controller computes at one instant (ControlCommand). */
@@ -43,14 +56,20 @@ typedef struct CobotCommand {
 int cobot_path_controller_init(CobotPathController *c, CobotPath *path, double k_p, double k_d,
                                double singularity_threshold, CobotMessage *m);
 
+/* PathFollowingLaw(outer_loop="integral", gains=(k_i, k_p, k_d)). */
+int cobot_path_controller_init_integral(CobotPathController *c, CobotPath *path, double k_i,
+                                        double k_p, double k_d, double singularity_threshold,
+                                        CobotMessage *m);
+
 /* linearizing_input, eqs. (36)-(39). */
 void cobot_linearizing_input(int n, const double *T, const double *T_p, const double *kN_p,
                              double s_p_prime, const double *nu, double singularity_threshold,
                              double *kN, double *s_p_ddot, double *margin, int *limited);
 
-/* PathFollowingController.command, eqs. (34)-(40). */
+/* PathFollowingLaw.command, eqs. (34)-(40); z the integral loop's state (NULL: 0). */
 void cobot_controller_command(const CobotPathController *c, int n, const double *R,
-                              const double *T, double s_p, double s_p_prime, CobotCommand *out);
+                              const double *T, double s_p, double s_p_prime, const double *z,
+                              CobotCommand *out);
 
 /* PathFollowingController.initial_state: s_p (closest point unless given) and
  * s_p' (T . T_p unless given); NULL means "not given". */
@@ -75,16 +94,24 @@ typedef struct CobotSteeringOutput {
     double disagreement;
     double s_p_rate, s_p_prime_rate;
     int rate_limited;
+    int integrating;                     /* SteeringOutput.integrating */
+    double integral_rate[COBOT_MAX_TASK];   /* dz/dt (0 while limited or the paper's loop) */
 } CobotSteeringOutput;
 
 int cobot_steering_init(CobotSteering *s, const CobotKinematics *kinematics,
                         const CobotPathController *controller, double agreement_gain,
                         double steering_rate_limit, CobotMessage *m);
 
-/* SteeringController.evaluate (T_reference may be NULL). */
+/* SteeringController.evaluate (T_reference may be NULL), z = None. */
 int cobot_steering_evaluate(const CobotSteering *s, const double *R, const double *phi,
                             double s_dot, double s_p, double s_p_prime,
                             const double *T_reference, CobotSteeringOutput *out, CobotMessage *m);
+
+/* SteeringLaw.evaluate(..., z) with the integral loop's state z (NULL: 0). */
+int cobot_steering_evaluate_integral(const CobotSteering *s, const double *R, const double *phi,
+                                     double s_dot, double s_p, double s_p_prime, const double *z,
+                                     const double *T_reference, CobotSteeringOutput *out,
+                                     CobotMessage *m);
 
 /* SteeringController.agreement_errors: phi_i* - phi_i (rad). */
 int cobot_agreement_errors(const CobotSteering *s, const double *R, const double *T,
@@ -97,6 +124,7 @@ typedef struct CobotControllerState {
     double R[COBOT_MAX_TASK], phi[COBOT_MAX_CVTS], s_dot;
     int has_s_p, has_s_p_prime;          /* None in Python until initialize() */
     double s_p, s_p_prime;
+    double z[COBOT_MAX_TASK];            /* the integral loop's state (0 for the paper's) */
     int has_T_reference;
     double T_reference[COBOT_MAX_TASK];
     int has_closest;

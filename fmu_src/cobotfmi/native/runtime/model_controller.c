@@ -8,7 +8,9 @@
  * extension). Parameters: the architecture's, the path (path_type, path_point,
  * path_direction, path_center, path_radius, path_rise_per_radian, path_axis1..3,
  * path_waypoints, path_closed), the poles, the initial state options, agreement_gain,
- * steering_rate_limit (0: none) and singularity_threshold.
+ * steering_rate_limit (0: none) and singularity_threshold; outer_loop "paper" or
+ * "integral" (docs/integral.md: nu = -k_i z - k_p dR - k_d dR' with z' = dR, three poles,
+ * the output z).
  *
  * Jacobi masters read the outputs after a step without setting inputs first; as the
  * Python slave, the outputs after a step are those of the cobot state predicted at t + h
@@ -80,7 +82,7 @@ typedef struct ControllerStateRecord {
     CobotModeState mode_state, pending_mode_state;
 } ControllerStateRecord;
 
-static const char STATE_TAG[8] = "cnctrl2";
+static const char STATE_TAG[8] = "cnctrl3";
 
 static void release_path(ControllerModel *m)
 {
@@ -173,6 +175,19 @@ static int build_mode(ModelInstance *mi, ControllerModel *m, int mode, const Cob
                                      r[VI_singularity_threshold], r[VI_wall_release_force], message);
 }
 
+/* parameters.controller_settings: the outer loop, 0 "paper" or 1 "integral". */
+static int outer_loop_setting(ModelInstance *mi, int *integral, CobotMessage *message)
+{
+    const char *name = mi->strings[VI_outer_loop];
+    *integral = strcmp(name, "integral") == 0;
+    if (!*integral && strcmp(name, "paper") != 0) {
+        char quoted[COBOT_MESSAGE_SIZE / 2];
+        cobot_repr_string(quoted, sizeof quoted, name);
+        return cobot_fail(message, "outer_loop = %s; expected one of ['paper', 'integral']", quoted);
+    }
+    return 0;
+}
+
 /* ControllerSlave._path_spec + make_path: the path from its parameters. */
 static int build_path(ModelInstance *mi, ControllerModel *m, CobotMessage *message)
 {
@@ -222,7 +237,7 @@ static int build_path(ModelInstance *mi, ControllerModel *m, CobotMessage *messa
  * initialised from the current inputs. */
 static int build(ModelInstance *mi, ControllerModel *m, CobotMessage *message)
 {
-    double parameters[COBOT_PARAMETER_COUNT + 1], re[2], im[2], k_p, k_d;
+    double parameters[COBOT_PARAMETER_COUNT + 1], re[3], im[3], k_p, k_d;
     double R[COBOT_TASK_DIMENSION + 1], phi[COBOT_CVT_COUNT + 1];
     const double s_p_start = mi->reals[VI_s_p_start];
     const double s_p_prime_start = mi->reals[VI_s_p_prime_start];
@@ -232,9 +247,16 @@ static int build(ModelInstance *mi, ControllerModel *m, CobotMessage *message)
     CobotWallSpec *specs = NULL;
     size_t count = 0;
     int mode;
+    int integral;
     m->built = 0;
     release_path(m);
+    if (outer_loop_setting(mi, &integral, message)) return 1;
     if (mode_settings(mi, &mode, &specs, &count, message)) return 1;
+    if (integral && mode != 0) {
+        cobot_wall_specs_free(specs, count);
+        return cobot_fail(message, "outer_loop = 'integral' is for mode 'path'; mode '%s' needs "
+                          "outer_loop = 'paper'", mi->strings[VI_mode]);
+    }
     model_gather(mi, VI_ARCH_PARAMETERS, COBOT_PARAMETER_COUNT, parameters);
     if (cobot_kinematics_init(&m->kinematics, parameters, message)) {
         cobot_wall_specs_free(specs, count);
@@ -264,12 +286,27 @@ static int build(ModelInstance *mi, ControllerModel *m, CobotMessage *message)
     im[0] = mi->reals[VI_pole_1_imag];
     re[1] = mi->reals[VI_pole_2_real];
     im[1] = mi->reals[VI_pole_2_imag];
-    if (cobot_gains_from_poles(re, im, &k_p, &k_d, message)) {
-        return cobot_fail_prefix(message, "pole_1_real, pole_1_imag, pole_2_real, pole_2_imag: ");
+    re[2] = mi->reals[VI_pole_3_real];
+    im[2] = mi->reals[VI_pole_3_imag];
+    if (integral) {
+        double k_i;
+        if (cobot_integral_gains_from_poles(re, im, &k_i, &k_p, &k_d, message)) {
+            return 1;
+        }
+        if (cobot_path_controller_init_integral(&controller, m->path, k_i, k_p, k_d,
+                                                mi->reals[VI_singularity_threshold], message)) {
+            return 1;
+        }
+    } else {
+        if (cobot_gains_from_poles(re, im, &k_p, &k_d, message)) {
+            return cobot_fail_prefix(message, "pole_1_real, pole_1_imag, pole_2_real, pole_2_imag: ");
+        }
+        if (cobot_path_controller_init(&controller, m->path, k_p, k_d,
+                                       mi->reals[VI_singularity_threshold], message)) {
+            return 1;
+        }
     }
-    if (cobot_path_controller_init(&controller, m->path, k_p, k_d,
-                                      mi->reals[VI_singularity_threshold], message)
-        || cobot_steering_init(&steering, &m->kinematics, &controller, mi->reals[VI_agreement_gain],
+    if (cobot_steering_init(&steering, &m->kinematics, &controller, mi->reals[VI_agreement_gain],
                                limit > 0.0 ? limit : INFINITY, message)) {
         return 1;
     }
@@ -305,6 +342,7 @@ static void write_outputs(ModelInstance *mi, ControllerModel *m, CobotController
     mi->integers[VI_mode_active] = COBOT_MODE_PATH;
     mi->reals[VI_wall_distance] = INFINITY;
     mi->integers[VI_contact_count] = 0;
+    model_scatter(mi, VI_z, COBOT_TASK_DIMENSION, c->state.z);
 }
 
 /* The outputs of the modes "free" and "walls" (the slave's getters with mode_driven). */
@@ -334,6 +372,7 @@ static void write_mode_outputs(ModelInstance *mi, const CobotModeComponent *c, c
     mi->integers[VI_mode_active] = out->mode_active;
     mi->reals[VI_wall_distance] = out->wall_distance;
     mi->integers[VI_contact_count] = out->contact_count;
+    model_scatter(mi, VI_z, COBOT_TASK_DIMENSION, zero);   /* no integral loop in these modes */
 }
 
 /* ControllerSlave._rate: a read of any steering_rate[i] hands the cobot the whole vector
