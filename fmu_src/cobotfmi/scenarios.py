@@ -23,9 +23,10 @@
 (a circular wall r >= 0.3 m about the jib's boom axis).
 
 ``jib-line-slip`` and ``scooter-helix-slip`` are ``jib-line`` and ``scooter-helix``
-with the integral outer loop (triple pole at -2 per unit path length,
-nu = -8 z - 12 dR - 6 dR', ``docs/integral.md``) under a sideslip of 1 mrad (Scooter:
-+1, -1, +1 mrad).
+started on their paths, heading along them (R(0) = R_p(0), T(0) = T_p(0); s_p(0) and
+s_p'(0) = 1 from the defaults), with the integral outer loop (triple pole at -2 per
+unit path length, nu = -8 z - 12 dR - 6 dR', ``docs/integral.md``) under a sideslip of
+1 mrad (Scooter: +1, -1, +1 mrad), about the creep of a traction drive under load.
 
 Every other scenario uses the paper's loop with a double outer-loop pole at -2 per
 unit path length (nu = -4 dR - 4 dR').
@@ -114,15 +115,13 @@ SLIP = 1e-3
 
 _register(Scenario(
     name="jib-line-slip",
-    description="Jib cobot following the line at 45 degrees with integral action while its "
-                "CVT slips by 1 mrad (the paper's loop ends 14 mm off).",
+    description="Jib cobot started on the line at 45 degrees, heading along it, following it "
+                "with integral action while its CVT slips by 1 mrad.",
     architecture=JIB,
     parameters={"rho": 1.0},
-    R0=[1.5, 0.0],
-    T0=[0.0, 1.0],
+    R0=[1.5 * SQRT_HALF, 1.5 * SQRT_HALF],
+    T0=[SQRT_HALF, SQRT_HALF],
     path={"type": "line", "point": [0.0, 0.0], "direction": [1.0, 1.0]},
-    s_p0=1.5 * SQRT_HALF,
-    s_p_prime0=SQRT_HALF,
     outer_loop="integral",
     poles=(-2.0, -2.0, -2.0),
     plant_perturbation={"sideslip": SLIP},
@@ -133,11 +132,11 @@ _register(Scenario(
 
 _register(Scenario(
     name="scooter-helix-slip",
-    description="Scooter following the helix with integral action while its wheels slip by "
-                "+1, -1 and +1 mrad.",
+    description="Scooter started on the helix, heading along it, following it with integral "
+                "action while its wheels slip by +1, -1 and +1 mrad.",
     architecture=SCOOTER,
-    R0=[1.5, 0.0, math.pi / 2],
-    phi0=[math.pi / 2] * 3,
+    R0=[1.0, 0.0, math.pi / 2],
+    T0=[0.0, SQRT_HALF, SQRT_HALF],
     path={"type": "helix", "center": [0.0, 0.0, math.pi / 2], "radius": 1.0,
           "rise_per_radian": 1.0},
     s_p0=0.0,
