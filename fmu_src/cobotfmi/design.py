@@ -18,7 +18,8 @@ import control
 import numpy as np
 from scipy.optimize import brentq
 
-from .core.controller import REPEATED_POLE_TOLERANCE, format_pole, format_poles, check_pole_pair
+from .core.controller import (REPEATED_POLE_TOLERANCE, check_pole_pair, check_pole_triple,
+                              format_pole, format_poles)
 from .core.errors import ControllerDesignError
 
 #: Relative tolerance to which the placed closed-loop poles must equal the desired
@@ -543,3 +544,180 @@ def zoh_transition(path_step):
     """
     d = float(path_step)
     return np.array([[1.0, d], [0.0, 1.0]]), np.array([[0.5 * d * d], [d]])
+
+
+# -- the outer loop with integral action (docs/integral.md) ----------------------------
+
+
+def integrator_chain(n=2):
+    """The augmented error system z' = dR, dR'' = nu per axis as a python-control model.
+
+    Parameters
+    ----------
+    n : int
+        Task-space dimension (number of axes).
+
+    Returns
+    -------
+    control.StateSpace
+        States ``z[k]`` (m^2), ``dR[k]`` (m), ``dR'[k]`` (1), in that order; inputs
+        ``nu[k]`` (1/m); outputs the full state. Independent variable: the path length s.
+    """
+    n = _check_dimension(n)
+    zero, eye = np.zeros((n, n)), np.eye(n)
+    A = np.block([[zero, eye, zero], [zero, zero, eye], [zero, zero, zero]])
+    B = np.vstack([zero, zero, eye])
+    states = ([f"z[{k}]" for k in range(1, n + 1)] + [f"dR[{k}]" for k in range(1, n + 1)]
+              + [f"dR'[{k}]" for k in range(1, n + 1)])
+    return control.ss(A, B, np.eye(3 * n), np.zeros((3 * n, n)), states=states,
+                      inputs=[f"nu[{k}]" for k in range(1, n + 1)], outputs=states,
+                      name=f"integrator_chain_{n}")
+
+
+@dataclass(frozen=True)
+class IntegralLoopDesign:
+    """The outer loop nu = -k_i z - k_p dR - k_d dR' placed with python-control.
+
+    Attributes
+    ----------
+    poles : tuple of three complex
+        Desired poles per axis (1/m), canonical form of :func:`check_pole_triple`.
+    n : int
+        Task-space dimension.
+    K : ndarray, shape (n, 3n)
+        [k_i I, k_p I, k_d I].
+    k_i, k_p, k_d : float
+        Gains (1/m^3, 1/m^2, 1/m).
+    axis_gain : ndarray, shape (1, 3)
+        [k_i, k_p, k_d] of one axis (``control.acker``).
+    plant : control.StateSpace
+        :func:`integrator_chain`.
+    closed_loop : control.StateSpace
+        x' = (A - B K) x + E d, y = dR: input d an additive error of the direction the
+        plant moves along (dR' = q + d, docs/integral.md eq. I5), output dR (m).
+    closed_loop_poles : ndarray of complex, shape (3n,)
+    pole_error : float
+        Largest relative distance between a placed and a desired pole (1).
+    """
+
+    poles: tuple
+    n: int
+    K: np.ndarray
+    k_i: float
+    k_p: float
+    k_d: float
+    axis_gain: np.ndarray
+    plant: object
+    closed_loop: object
+    closed_loop_poles: np.ndarray
+    pole_error: float
+
+    @property
+    def decay_rate(self):
+        """Slowest designed decay rate (1/m, < 0)."""
+        return max(p.real for p in self.poles)
+
+    def describe(self):
+        """One line: poles and gains."""
+        return (f"poles {format_poles(self.poles)} 1/m per axis, k_i = {self.k_i:.6g} 1/m^3, "
+                f"k_p = {self.k_p:.6g} 1/m^2, k_d = {self.k_d:.6g} 1/m (python-control acker, "
+                f"n = {self.n})")
+
+
+#: A triple pole per axis makes A - B K a 3 x 3 Jordan block, whose eigenvalues an
+#: eigensolver returns only to about the cube root of machine epsilon (6e-6).
+INTEGRAL_POLE_TOLERANCE = 1e-4
+
+
+def design_integral_loop(poles=(-2.0, -2.0, -2.0), n=2):
+    """Place the three poles per axis of the chain z' = dR, dR'' = nu (docs/integral.md).
+
+    Parameters
+    ----------
+    poles : sequence of three numbers
+        Closed-loop poles per axis (1/m).
+    n : int
+        Task-space dimension.
+
+    Returns
+    -------
+    IntegralLoopDesign
+
+    Raises
+    ------
+    ControllerDesignError
+        For poles :func:`check_pole_triple` refuses, or placed poles that miss the desired
+        ones by more than :data:`INTEGRAL_POLE_TOLERANCE`.
+
+    Examples
+    --------
+    >>> design = design_integral_loop((-2, -2, -2))
+    >>> round(design.k_i, 9), round(design.k_p, 9), round(design.k_d, 9)
+    (8.0, 12.0, 6.0)
+    """
+    n = _check_dimension(n)
+    triple = check_pole_triple(poles)
+    axis = integrator_chain(1)
+    axis_gain = np.real(np.asarray(control.acker(axis.A, axis.B, list(triple)), dtype=complex))
+    axis_gain = np.asarray(axis_gain, dtype=float).reshape(1, 3)
+    K = np.kron(axis_gain, np.eye(n))
+    plant = integrator_chain(n)
+    A_cl = plant.A - plant.B @ K
+    zero, eye = np.zeros((n, n)), np.eye(n)
+    # d enters dR' = q + d: dR row gets d, and q' = nu = ... - k_d (dR' - d)
+    E = np.vstack([zero, eye, axis_gain[0, 2] * eye])
+    C_y = np.hstack([zero, eye, zero])
+    closed_loop = control.ss(A_cl, E, C_y, np.zeros((n, n)),
+                             inputs=[f"d[{k}]" for k in range(1, n + 1)],
+                             outputs=[f"dR[{k}]" for k in range(1, n + 1)],
+                             name=f"integral_loop_{n}")
+    placed = np.linalg.eigvals(A_cl).astype(complex)
+    error = float(relative_pole_errors(placed, list(triple) * n).max())
+    if error > INTEGRAL_POLE_TOLERANCE:
+        raise ControllerDesignError(
+            f"python-control placed the poles {format_poles(placed)}, which miss the desired "
+            f"{format_poles(triple)} (x {n}) by {error:.3g} (relative), more than "
+            f"{INTEGRAL_POLE_TOLERANCE}")
+    k_i, k_p, k_d = (float(x) for x in axis_gain[0])
+    return IntegralLoopDesign(triple, n, K, k_i, k_p, k_d, axis_gain, plant, closed_loop, placed,
+                              error)
+
+
+def integral_zoh_transition(path_step):
+    """Phi, Gamma of one axis of the chain as the controller components run it.
+
+    nu (the command) is held over Delta s = d (zero-order hold, ``control.c2d``), and z
+    is advanced by z + d (dR + d dR' / 2), the rule of
+    :meth:`~cobotfmi.core.components.SteeringComponent.advance`: the c2d model with the
+    d^3/6 nu term of z's row dropped.
+    """
+    d = _check_path_step(path_step)
+    discrete = control.c2d(integrator_chain(1), d, "zoh")
+    Phi = np.asarray(discrete.A, dtype=float)
+    Gamma = np.asarray(discrete.B, dtype=float).copy()
+    Gamma[0, 0] = 0.0
+    return Phi, Gamma
+
+
+def integral_sampled_poles(design, path_step):
+    """Eigenvalues of Phi - Gamma K for one axis of the integral loop (1)."""
+    Phi, Gamma = integral_zoh_transition(path_step)
+    return np.linalg.eigvals(Phi - Gamma @ design.axis_gain).astype(complex)
+
+
+def integral_spectral_radius(design, path_step):
+    """max |z| of the sampled integral loop at ``path_step`` (1); < 1 is stable."""
+    return float(np.max(np.abs(integral_sampled_poles(design, path_step))))
+
+
+def predict_integral_stability_limit(design):
+    """The largest path step Delta s (m) below which the sampled integral loop is stable.
+
+    Returns
+    -------
+    float
+        The first Delta s at which :func:`integral_spectral_radius` reaches 1.
+    """
+    scale = 1.0 / max(abs(p) for p in design.poles)
+    return _first_crossing(lambda d: integral_spectral_radius(design, d), 1.0, scale,
+                           "the spectral radius")
