@@ -17,12 +17,15 @@ from cobotfmi.simulate import simulate_reference
 
 from conftest import ALL_SCENARIOS
 
+#: The scenarios of the paper's loop (those of the integral loop start on their paths
+#: under sideslip: tests/test_integral.py).
+PAPER_LOOP = sorted(name for name, scenario in ALL_SCENARIOS.items()
+                    if scenario.outer_loop == "paper")
 #: Scenarios of redundant cobots, whose CVTs could disagree.
-REDUNDANT = sorted(name for name, scenario in ALL_SCENARIOS.items()
-                   if scenario.build().kinematics.redundant)
+REDUNDANT = sorted(name for name in PAPER_LOOP if ALL_SCENARIOS[name].build().kinematics.redundant)
 
 
-@pytest.fixture(params=sorted(ALL_SCENARIOS))
+@pytest.fixture(params=PAPER_LOOP)
 def run(request, reference_runs):
     return ALL_SCENARIOS[request.param], reference_runs[request.param]
 

@@ -593,8 +593,10 @@ class IntegralLoopDesign:
     plant : control.StateSpace
         :func:`integrator_chain`.
     closed_loop : control.StateSpace
-        x' = (A - B K) x + E d, y = dR: input d an additive error of the direction the
-        plant moves along (dR' = q + d, docs/integral.md eq. I5), output dR (m).
+        x' = (A - B K) x + E d, y = dR: input d a constant additive error of the
+        direction the plant moves along (dR' = q + d with q the controller's dR',
+        docs/integral.md eq. I5, whose d' term a constant d does not have), E = k_d on
+        dR''; output dR (m).
     closed_loop_poles : ndarray of complex, shape (3n,)
     pole_error : float
         Largest relative distance between a placed and a desired pole (1).
@@ -664,8 +666,9 @@ def design_integral_loop(poles=(-2.0, -2.0, -2.0), n=2):
     plant = integrator_chain(n)
     A_cl = plant.A - plant.B @ K
     zero, eye = np.zeros((n, n)), np.eye(n)
-    # d enters dR' = q + d: dR row gets d, and q' = nu = ... - k_d (dR' - d)
-    E = np.vstack([zero, eye, axis_gain[0, 2] * eye])
+    # d enters dR' = q + d (q the controller's dR'): dR'' = nu + d' with
+    # nu = -k_i z - k_p dR - k_d (dR' - d); for a constant d the input is k_d d on dR''
+    E = np.vstack([zero, zero, axis_gain[0, 2] * eye])
     C_y = np.hstack([zero, eye, zero])
     closed_loop = control.ss(A_cl, E, C_y, np.zeros((n, n)),
                              inputs=[f"d[{k}]" for k in range(1, n + 1)],

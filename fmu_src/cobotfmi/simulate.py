@@ -179,9 +179,13 @@ def _simulate_perturbed(built, rtol, atol, output_interval, noise_step):
         at_high = np.abs(inside - high) <= eps
         dense = bool(np.any(~at_low & ~at_high))
         # first try the whole interval in one step (no initial-step search; the solver
-        # shrinks the step if the tolerances ask for it)
+        # shrinks the step if the tolerances ask for it). Not for the integral loop
+        # without noise (one interval, the whole run): a first trial step of seconds
+        # throws its trial points so far that T's carried orientation flips, and the
+        # solver never recovers; it searches its first step instead.
+        first = None if integral and not noisy else high - low
         solution = solve_ivp(rhs, (low, high), y, method="DOP853", rtol=rtol, atol=atol,
-                             dense_output=dense, first_step=high - low)
+                             dense_output=dense, first_step=first)
         if not solution.success:
             raise CobotValueError(f"{scenario.name}: the reference integration failed at "
                                   f"t = {low:g} s: {solution.message}")
