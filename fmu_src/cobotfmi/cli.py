@@ -246,6 +246,10 @@ def command_analyze(args):
         build.build_all(models, progress=None)
     progress = (lambda message: print(message, file=sys.stderr)) if args.verbose else None
     for scenario in scenarios:
+        if scenario.outer_loop == "integral":
+            if _analyze_integral(scenario, models, args, progress):
+                return 1
+            continue
         try:
             analysis = analyze_scenario(scenario, models, step_size=args.step, progress=progress)
         except SimulationError as error:
@@ -320,6 +324,27 @@ def _add_ssp(sub):
     p.add_argument("--output-interval", type=seconds, default=0.01, help="recording interval in s (default 0.01)")
     p.add_argument("--out", default="results", help="output directory (default: results)")
     p.set_defaults(func=command_run_ssp)
+
+
+def _analyze_integral(scenario, models, args, progress):
+    """``analyze`` of a scenario with the integral outer loop (docs/integral.md): the
+    python-control design, the decay-rate check and the ZOH stability limit predicted and
+    bisected. Writes DIR/SCENARIO-analysis.md; returns 1 on a simulation error."""
+    from .analysis.integral import analyze_integral_loop
+    try:
+        analysis = analyze_integral_loop(scenario, models, say=progress or (lambda text: None))
+    except SimulationError as error:
+        print(f"cobot-fmi: error: {scenario.name}: {error}", file=sys.stderr)
+        return 1
+    report = Path(args.out) / f"{scenario.name}-analysis.md"
+    report.write_text("\n".join([f"# {scenario.name}: outer-loop analysis", ""] + analysis.lines())
+                      + "\n", encoding="utf-8")
+    bounds = analysis.measured_boundary
+    measured = "not bracketed" if bounds is None else f"measured {bounds[0]:.4g} - {bounds[1]:.4g} m"
+    print(f"{scenario.name}: wrote {report}; integral loop, decay rate {analysis.fitted_rate:.4g} "
+          f"vs {analysis.design_rate:.4g} 1/m designed; stable for Delta s < "
+          f"{analysis.predicted_limit:.4g} m predicted, {measured}")
+    return 0
 
 
 def _add_analyze(sub):
