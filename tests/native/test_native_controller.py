@@ -334,6 +334,10 @@ def run_native(fmu_path, directory, parameters=(), inputs=(), steps=0):
     ([("path_type", "zigzag")], [], r"path parameters: path_type = 'zigzag'; expected one of"),
     ([("path_type", "spline"), ("path_waypoints", "1 2; 3")], [], r"path_waypoints: point\(s\) \[2\]"),
     ([], [("R[1]", 0.0), ("R[2]", 0.0)], r"inputs R, phi at initialisation: Jib: configuration R = \[0, 0\] is singular"),
+    ([("outer_loop", "pid")], [], r"outer_loop = 'pid'; expected one of \['paper', 'integral'\]"),
+    ([("outer_loop", "integral"), ("pole_3_real", 0.5)], [], r"poles must lie in the open left half-plane .* got \[0.5\]"),
+    ([("outer_loop", "integral"), ("pole_3_imag", 1.0)], [], "complex poles must come as a conjugate pair"),
+    ([("outer_loop", "integral"), ("mode", "free")], [], "outer_loop = 'integral' is for mode 'path'"),
 ])
 def test_controller_model_reports_bad_set_up_by_name(jib_native_fmus, tmp_path, parameters, inputs, message):
     failed, errors = run_native(jib_native_fmus["controller"], tmp_path, parameters, inputs)
