@@ -247,3 +247,29 @@ def test_analysis_confirms_the_predicted_zoh_limit_and_the_decay_rate(models):
     assert analysis.fitted_rate == pytest.approx(-2.0, rel=1e-2)
     assert analysis.gain_error < 1e-12
     assert any("stability limit" in line for line in analysis.lines())
+
+
+def test_component_state_carries_z():
+    """get_state / set_state restore the integral state: the run after a restore repeats."""
+    scenario = _unicycle_line("integral", sideslip=3e-3, offset=0.02, duration=2.0)
+    controller, plant, operator = scenario.build().components()
+    h = 0.01
+
+    def step():
+        controller.set_inputs(plant.R, plant.phi, operator.speed)
+        out = controller.output
+        plant.set_inputs(out.steering_rates, operator.speed)
+        controller.advance(h)
+        plant.advance(h)
+    for _ in range(50):
+        step()
+    saved = controller.get_state(), plant.get_state()
+    for _ in range(20):
+        step()
+    first = controller.z.copy()
+    controller.set_state(saved[0])
+    plant.set_state(saved[1])
+    for _ in range(20):
+        step()
+    assert np.any(first != 0.0)
+    np.testing.assert_array_equal(controller.z, first)
