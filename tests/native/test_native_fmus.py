@@ -25,6 +25,8 @@ import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
+from cobotfmi.cobots import ARCHITECTURES
+from cobotfmi.native.model_description import with_model_exchange
 from cobotfmi.cosim import RECORDED, run_system, scenario_system, simulate_fmi
 from cobotfmi.scenarios import PAPER_SCENARIOS, SCENARIOS
 from cobotfmi.simulate import simulate_reference
@@ -32,6 +34,9 @@ from native_fmi_support import native_models  # noqa: F401  (session fixture)
 from native_fmi_support import CART_FILE, NATIVE_FMUS, ROOT, load_cart
 
 CART, CART_MODULE = load_cart()
+#: FMU file name -> its architecture (the Cobot and Controller FMUs)
+ARCHITECTURE_OF = {f"{a.name}{role}.fmu": a for a in [*ARCHITECTURES.values(), CART]
+                   for role in ("Cobot", "Controller")}
 #: every built-in scenario and the cart example's
 ALL_SCENARIOS = {**SCENARIOS, **{f"cart:{k}": v for k, v in CART_MODULE.SCENARIOS.items()}}
 #: the columns that must agree with the pythonfmu FMUs' to 1e-9
@@ -72,10 +77,16 @@ def test_model_description_differs_from_the_pythonfmu_one_only_where_it_must(nat
         assert native_cosim.get(attribute) == value, attribute
     assert native.get("guid") != python.get("guid")
     assert "native" in native.get("generationTool")
+    if native.find("ModelExchange") is not None:   # the pythonfmu one's, with model exchange added
+        python = with_model_exchange(python, "cobot", ARCHITECTURE_OF[name])
     for root in (native, python):
-        root.find("CoSimulation").attrib.update(NATIVE_COSIMULATION)
-        for files in root.find("CoSimulation").findall("SourceFiles"):
-            root.find("CoSimulation").remove(files)
+        for kind in ("CoSimulation", "ModelExchange"):
+            element = root.find(kind)
+            if element is None:
+                continue
+            element.attrib.update(NATIVE_COSIMULATION)
+            for files in element.findall("SourceFiles"):
+                element.remove(files)
     assert canonical(native, DIFFERING_ROOT_ATTRIBUTES) == canonical(python, DIFFERING_ROOT_ATTRIBUTES)
 
 

@@ -244,6 +244,37 @@ def integrate_motion(kinematics, R, phi, T, steering_rates, s_dot, h, substeps=1
     return R, phi, estimate
 
 
+def motion_rates(kinematics, R, phi, T_reference, steering_rates, s_dot):
+    """The right-hand side of the cobot's motion, as the stages of :func:`integrate_motion`
+    evaluate it: R_dot = T(R, phi) s_dot (eq. 2), phi_dot = the steering rates.
+
+    For a variable-step integrator (the model-exchange plant FMU integrates exactly this).
+
+    Parameters
+    ----------
+    kinematics : CobotKinematics
+    R, phi : ndarray
+        Configuration and steering angles (rad).
+    T_reference : ndarray or None
+        The allowed direction T is oriented along it (continuity along the motion).
+    steering_rates : ndarray
+        phi_dot (rad/s).
+    s_dot : float
+        Path speed (length unit/s).
+
+    Returns
+    -------
+    R_dot : ndarray
+        Task velocity (length unit/s).
+    phi_dot : ndarray
+        Steering rates (rad/s).
+    estimate : AllowedDirection
+        T, disagreement and margin at (R, phi).
+    """
+    estimate = kinematics.task_tangent(R, phi, T_reference)
+    return s_dot * estimate.T, np.array(steering_rates, dtype=float), estimate
+
+
 #: substep bounds of :class:`CobotMotion`
 MAX_TURN_PER_SUBSTEP = 0.01  # rad of steering
 MAX_TRAVEL_PER_SUBSTEP = 0.01  # length units of the architecture

@@ -207,7 +207,8 @@ def expected_guid(role, architecture=None):
 
 def _prepare(role, architecture, tmp):
     """Stage sources and description; return (guid, description root, source files)."""
-    pythonfmu_root = md.pythonfmu_description(role, architecture)
+    pythonfmu_root = md.with_model_exchange(md.pythonfmu_description(role, architecture), role,
+                                            architecture)
     variables = md.variables_of(pythonfmu_root)
     stage = tmp / "sources"
     files = stage_sources(stage, role, architecture, variables=variables)

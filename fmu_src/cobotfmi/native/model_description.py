@@ -167,12 +167,110 @@ def native_description(root, guid, source_files, date=None):
     for name in source_files:
         ET.SubElement(files, "File", {"name": name})
     cosim.insert(0, files)
+    me = root.find("ModelExchange")
+    if me is not None:
+        for old in me.findall("SourceFiles"):
+            me.remove(old)
+        me.insert(0, ET.fromstring(ET.tostring(files)))
+        for key in ("needsExecutionTool", "canBeInstantiatedOnlyOncePerProcess"):
+            me.set(key, cosim.get(key))
+    return root
+
+
+#: The roles whose FMUs also declare ModelExchange (runtime/fmi2_model_exchange.h).
+MODEL_EXCHANGE_ROLES = ("cobot",)
+
+
+def model_exchange_states(role, architecture, variables):
+    """The continuous states of a role's model-exchange FMU as (state, derivative, unit).
+
+    The cobot: R[k] with its R_dot[k], phi[i] with der(phi[i]) and path_length with
+    der(path_length) (runtime/model_plant.c). Empty for a role without model exchange.
+    """
+    if role not in MODEL_EXCHANGE_ROLES:
+        return []
+    names = {v.name for v in variables}
+    maps = architecture.maps()
+    n, p = maps.TASK_DIMENSION, len(maps.CVTS)
+    states = [(f"R[{k}]", f"R_dot[{k}]", None) for k in range(1, n + 1)]
+    states += [(f"phi[{i}]", f"der(phi[{i}])", "rad/s") for i in range(1, p + 1)]
+    speed_unit = next(v.unit for v in variables if v.name == "R_dot[1]")
+    states += [("path_length", "der(path_length)", speed_unit)]
+    missing = [s for s, _, _ in states if s not in names]
+    if missing:
+        raise ValueError(f"the {role} FMU lacks the state variables {missing}")
+    return states
+
+
+def event_indicator_count(role, architecture):
+    """numberOfEventIndicators: the cobot's domain margins (at least one)."""
+    if role not in MODEL_EXCHANGE_ROLES:
+        return 0
+    return max(len(architecture.domain), 1)
+
+
+def with_model_exchange(root, role, architecture=None):
+    """A copy of the description ``root`` that also declares model exchange.
+
+    Adds ``<ModelExchange>`` (the CoSimulation element's capabilities, no
+    co-simulation-only ones), ``numberOfEventIndicators``, a local Real
+    ``der(x)`` for every state x whose derivative is not already a variable (appended
+    after every existing variable: the value references stay), the ``derivative``
+    attributes, and ``ModelStructure/Derivatives`` and the new InitialUnknowns. The
+    root of a role without model exchange is returned unchanged (copied).
+    """
+    root = ET.fromstring(ET.tostring(root))
+    if role not in MODEL_EXCHANGE_ROLES:
+        return root
+    model_variables = root.find("ModelVariables")
+    variables = variables_of(root)
+    states = model_exchange_states(role, architecture, variables)
+    elements = list(model_variables)
+    index = {sv.get("name"): position + 1 for position, sv in enumerate(elements)}
+    added = []
+    for state, derivative, unit in states:
+        if derivative not in index:
+            vr = len(elements)
+            sv = ET.SubElement(model_variables, "ScalarVariable", {
+                "name": derivative, "valueReference": str(vr),
+                "description": f"time derivative of {state} (model exchange; in co-simulation "
+                               "its value over the last step)",
+                "causality": "local", "variability": "continuous", "initial": "calculated"})
+            ET.SubElement(sv, "Real", {"unit": unit})
+            elements.append(sv)
+            index[derivative] = len(elements)
+            added.append(index[derivative])
+        typed = next(iter(elements[index[derivative] - 1]))
+        typed.set("derivative", str(index[state]))
+    cosim = root.find("CoSimulation")
+    me = ET.Element("ModelExchange", {
+        key: cosim.get(key) for key in ("modelIdentifier", "needsExecutionTool",
+                                        "canBeInstantiatedOnlyOncePerProcess",
+                                        "canNotUseMemoryManagementFunctions",
+                                        "canGetAndSetFMUstate", "canSerializeFMUstate")
+        if cosim.get(key) is not None})
+    root.insert(list(root).index(cosim), me)
+    root.set("numberOfEventIndicators", str(event_indicator_count(role, architecture)))
+    structure = root.find("ModelStructure")
+    derivatives = ET.Element("Derivatives")
+    for _, derivative, _ in states:
+        ET.SubElement(derivatives, "Unknown", {"index": str(index[derivative])})
+    outputs = structure.find("Outputs")
+    structure.insert(list(structure).index(outputs) + 1 if outputs is not None else 0, derivatives)
+    initial = structure.find("InitialUnknowns")
+    if initial is None:
+        initial = ET.SubElement(structure, "InitialUnknowns")
+    unknowns = list(initial) + [ET.Element("Unknown", {"index": str(i)}) for i in added]
+    for child in list(initial):
+        initial.remove(child)
+    for child in sorted(unknowns, key=lambda u: int(u.get("index"))):
+        initial.append(child)
     return root
 
 
 def c_name(name):
-    """The C identifier of a variable: ``R[1]`` -> ``R_1``."""
-    ident = re.sub(r"\[(\d+)\]", r"_\1", name)
+    """The C identifier of a variable: ``R[1]`` -> ``R_1``, ``der(phi[1])`` -> ``der_phi_1``."""
+    ident = re.sub(r"\[(\d+)\]", r"_\1", re.sub(r"^der\((.+)\)$", r"der_\1", name))
     if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", ident):
         raise ValueError(f"variable {name!r} gives no C identifier ({ident!r}); use letters, "
                          "digits, '_' and [k] subscripts")
@@ -227,6 +325,14 @@ def config_header(variables, identifier, guid, role, architecture=None):
         angles = "".join(f"{int(unit in ANGLE_UNITS)}, " for _, unit, _ in architecture.maps().TASK_COORDINATES)
         lines.append("static const int COBOT_TASK_IS_ANGLE[COBOT_TASK_DIMENSION + 1] = "
                      f"{{{angles}-1}};")
+    states = model_exchange_states(role, architecture, variables) if architecture is not None else []
+    if states:
+        derivatives = "".join(f"VI_{c_name(d)}, " for _, d, _ in states)
+        lines += ["", "/* model exchange (fmi2_model_exchange.h): the continuous states' derivatives */",
+                  "#define COBOT_MODEL_EXCHANGE 1",
+                  f"#define COBOT_NUMBER_OF_STATES {len(states)}",
+                  f"#define COBOT_NUMBER_OF_EVENT_INDICATORS {event_indicator_count(role, architecture)}",
+                  f"static const int COBOT_ME_DERIVATIVES[COBOT_NUMBER_OF_STATES + 1] = {{{derivatives}-1}};"]
     lines += ["", "#endif", ""]
     return "\n".join(lines)
 

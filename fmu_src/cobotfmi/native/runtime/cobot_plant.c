@@ -183,6 +183,18 @@ int cobot_integrate_motion(const CobotKinematics *k, const double *R, const doub
                             estimate, NULL, NULL, NULL, m);
 }
 
+int cobot_motion_rates(const CobotKinematics *k, const double *R, const double *phi,
+                       const double *reference, const double *steering_rates, double s_dot,
+                       double *R_dot, double *phi_dot, CobotTangent *tangent, CobotMessage *m)
+{
+    const int n = COBOT_N(k), p = COBOT_P(k);
+    int j;
+    if (cobot_task_tangent(k, R, phi, reference, tangent, m)) return 1;
+    for (j = 0; j < n; j++) R_dot[j] = s_dot * tangent->T[j];
+    for (j = 0; j < p; j++) phi_dot[j] = steering_rates[j];
+    return 0;
+}
+
 void cobot_plant_component_update_outputs(CobotPlantComponent *c, double s_dot)
 {
     CobotPlantState *s = &c->state;

@@ -17,6 +17,15 @@ int cobot_integrate_motion(const CobotKinematics *k, const double *R, const doub
                            int substeps, double *R_out, double *phi_out, CobotTangent *estimate,
                            CobotMessage *m);
 
+/* core/loop.py motion_rates: the right-hand side of the cobot's motion (eq. 2) that
+ * integrate_motion's Runge-Kutta stages evaluate, for a variable-step integrator (model
+ * exchange): R_dot = T(R, phi) s_dot with T the task tangent of cobot_task_tangent
+ * oriented along `reference`, phi_dot = the steering rates. Also the tangent estimate
+ * (T, disagreement, margin) at (R, phi); 1 (and *m) where T has no value. */
+int cobot_motion_rates(const CobotKinematics *k, const double *R, const double *phi,
+                       const double *reference, const double *steering_rates, double s_dot,
+                       double *R_dot, double *phi_dot, CobotTangent *tangent, CobotMessage *m);
+
 /* core/loop.py substeps_for: the Runge-Kutta substeps for a step of h s with these
  * steering rates (p of them) and a speed bound; 0 with the message when refused. */
 int cobot_substeps_for(double h, const double *rates, int p, double speed, int least, CobotMessage *m);

@@ -78,22 +78,27 @@ typedef enum {
     PHASE_STEP_COMPLETE = 1 << 2,
     PHASE_STEP_FAILED = 1 << 3,
     PHASE_TERMINATED = 1 << 4,
-    PHASE_ERROR = 1 << 5
+    PHASE_ERROR = 1 << 5,
+    PHASE_EVENT_MODE = 1 << 6,          /* model exchange (fmi2_model_exchange.h) */
+    PHASE_CONTINUOUS_TIME = 1 << 7      /* model exchange */
 } Phase;
 
+/* the phases of a model-exchange instance after initialisation, where the co-simulation
+ * one is in 'step complete' */
+#define ME_RUNNING (PHASE_EVENT_MODE | PHASE_CONTINUOUS_TIME)
 #define ANY_PHASE (PHASE_INSTANTIATED | PHASE_INITIALIZATION | PHASE_STEP_COMPLETE | \
-                   PHASE_STEP_FAILED | PHASE_TERMINATED | PHASE_ERROR)
+                   PHASE_STEP_FAILED | PHASE_TERMINATED | PHASE_ERROR | ME_RUNNING)
 #define MASK_SetDebugLogging ANY_PHASE
 #define MASK_SetupExperiment PHASE_INSTANTIATED
 #define MASK_EnterInitializationMode PHASE_INSTANTIATED
 #define MASK_ExitInitializationMode PHASE_INITIALIZATION
-#define MASK_Terminate (PHASE_STEP_COMPLETE | PHASE_STEP_FAILED)
+#define MASK_Terminate (PHASE_STEP_COMPLETE | PHASE_STEP_FAILED | ME_RUNNING)
 #define MASK_Reset ANY_PHASE
 #define MASK_Get (PHASE_INITIALIZATION | PHASE_STEP_COMPLETE | PHASE_STEP_FAILED | \
-                  PHASE_TERMINATED | PHASE_ERROR)
-#define MASK_Set (PHASE_INSTANTIATED | PHASE_INITIALIZATION | PHASE_STEP_COMPLETE)
+                  PHASE_TERMINATED | PHASE_ERROR | ME_RUNNING)
+#define MASK_Set (PHASE_INSTANTIATED | PHASE_INITIALIZATION | PHASE_STEP_COMPLETE | ME_RUNNING)
 #define MASK_GetFMUstate (PHASE_INSTANTIATED | PHASE_INITIALIZATION | PHASE_STEP_COMPLETE | \
-                          PHASE_STEP_FAILED | PHASE_TERMINATED)
+                          PHASE_STEP_FAILED | PHASE_TERMINATED | ME_RUNNING)
 #define MASK_SetFMUstate ANY_PHASE
 #define MASK_FreeFMUstate ANY_PHASE
 #define MASK_Serialize ANY_PHASE
@@ -110,6 +115,8 @@ static const char *phase_name(int phase) {
     case PHASE_STEP_FAILED: return "step failed";
     case PHASE_TERMINATED: return "terminated";
     case PHASE_ERROR: return "error";
+    case PHASE_EVENT_MODE: return "event mode";
+    case PHASE_CONTINUOUS_TIME: return "continuous-time mode";
     default: return "unknown";
     }
 }
@@ -130,6 +137,7 @@ typedef struct {
     double stop_time;
     int stop_time_defined;
     int model_terminated;       /* the model discarded a step: fmi2Terminated status */
+    int model_exchange;         /* instantiated as fmi2ModelExchange */
     char message[1024];
     char escaped[2100];
 } Layer;
@@ -285,8 +293,9 @@ static const CobotVariable *variable(ModelInstance *mi, fmi2ValueReference vr,
 static int settable(ModelInstance *mi, const CobotVariable *v, const char *function) {
     int phase = layer_of(mi)->phase;
     if (v->causality == CV_INPUT && v->variability != CV_CONSTANT) return 1;
-    if (phase == PHASE_STEP_COMPLETE) {
-        if (v->causality == CV_PARAMETER && v->variability == CV_TUNABLE) return 1;
+    if (phase == PHASE_STEP_COMPLETE || (phase & ME_RUNNING)) {
+        if (v->causality == CV_PARAMETER && v->variability == CV_TUNABLE
+            && phase != PHASE_CONTINUOUS_TIME) return 1;
         model_log(mi, MODEL_ERROR, "%s: '%s' (causality %s, variability %s) cannot be set in "
                   "phase '%s': only inputs and tunable parameters can; value ignored", function,
                   v->name, v->causality == CV_PARAMETER ? "parameter" : "output or local",
@@ -347,7 +356,7 @@ static fmi2Status refresh_outputs(ModelInstance *mi) {
     Layer *L = layer_of(mi);
     ModelStatus status;
     if (!mi->outputs_dirty || !(L->phase & (PHASE_INITIALIZATION | PHASE_STEP_COMPLETE |
-                                            PHASE_STEP_FAILED | PHASE_TERMINATED))) {
+                                            PHASE_STEP_FAILED | PHASE_TERMINATED | ME_RUNNING))) {
         return fmi2OK;
     }
     status = model_calculate_outputs(mi);
@@ -430,11 +439,19 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         early_log(NULL, functions, "fmi2Instantiate: instanceName is NULL; expected a string");
         return NULL;
     }
+#ifdef COBOT_MODEL_EXCHANGE
+    if (fmuType != fmi2CoSimulation && fmuType != fmi2ModelExchange) {
+        early_log(instanceName, functions, "fmi2Instantiate: fmuType must be fmi2ModelExchange = 0 "
+                  "or fmi2CoSimulation = 1, got %d", (int)fmuType);
+        return NULL;
+    }
+#else
     if (fmuType != fmi2CoSimulation) {
         early_log(instanceName, functions, "fmi2Instantiate: %s supports co-simulation only "
                   "(fmuType must be fmi2CoSimulation = 1, got %d)", STR(MODEL_IDENTIFIER), (int)fmuType);
         return NULL;
     }
+#endif
     if (fmuGUID == NULL || strcmp(fmuGUID, INSTANTIATION_TOKEN) != 0) {
         early_log(instanceName, functions, "fmi2Instantiate: GUID %s does not match this FMU's %s "
                   "(is the modelDescription.xml from another FMU?)",
@@ -455,6 +472,8 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     L->logging_on = loggingOn ? 1 : 0;
     L->categories = (1u << N_CATEGORIES) - 1u;
     L->phase = PHASE_INSTANTIATED;
+    L->model_exchange = fmuType == fmi2ModelExchange;
+    mi->model_exchange = L->model_exchange;
     L->instance_name = copy_string(instanceName);
     mi->reals = (double *)calloc(NUMBER_OF_REALS + 1, sizeof(double));
     mi->integers = (int *)calloc(NUMBER_OF_INTEGERS + 1, sizeof(int));
@@ -511,7 +530,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
         layer_of(mi)->phase = PHASE_ERROR;
         return fmi2Error;
     }
-    layer_of(mi)->phase = PHASE_STEP_COMPLETE;
+    layer_of(mi)->phase = layer_of(mi)->model_exchange ? PHASE_EVENT_MODE : PHASE_STEP_COMPLETE;
     mi->outputs_dirty = 0;
     return (fmi2Status)status;
 }
@@ -1131,3 +1150,7 @@ fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2Stri
     (void)s; (void)value;
     return refuse(mi, "fmi2GetStringStatus: fmi2DoStep never returns fmi2Pending here; no status");
 }
+
+#ifdef COBOT_MODEL_EXCHANGE
+#include "fmi2_model_exchange.h"   /* the model-exchange functions, over this layer */
+#endif

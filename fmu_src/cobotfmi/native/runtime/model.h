@@ -1,5 +1,8 @@
-/* model.h - contract between the generic FMI 2.0 layer (fmi2_functions.c) and one role
- * model (model_controller.c, model_plant.c or model_operator.c). */
+/* model.h - contract between the generic FMI 2.0 layer (fmi2_functions.c, with
+ * fmi2_model_exchange.h) and one role model (model_controller.c, model_plant.c or
+ * model_operator.c). One model serves both kinds: co-simulation through model_do_step,
+ * model exchange (where config.h defines COBOT_MODEL_EXCHANGE) through the model_me_*
+ * functions below, as the Modelica Reference-FMUs' model.h serves both. */
 #ifndef COBOT_MODEL_H
 #define COBOT_MODEL_H
 
@@ -17,6 +20,7 @@ typedef struct ModelInstance {
     void   *model;        /* the role model's own state (from model_instantiate) */
     int     outputs_dirty;/* the layer sets it when an input changed */
     void   *fmi;          /* private to the generic layer */
+    int     model_exchange;/* 1: instantiated as a model-exchange FMU (the layer sets it) */
 } ModelInstance;
 
 /* Vectors among the dense Real values: values[k] = reals[indices[k]] and back, for the
@@ -69,5 +73,34 @@ void        model_state_write(const ModelInstance *mi, void *buffer);
 ModelStatus model_state_read(ModelInstance *mi, const void *buffer, size_t size);
             /* the layer has already restored the variable values (parameters included);
                rebuild derived objects (paths) if needed; wrong size -> MODEL_ERROR */
+
+#ifdef COBOT_MODEL_EXCHANGE
+/* Model exchange (FMI 2.0, section 3). config.h gives COBOT_NUMBER_OF_STATES (nx) and
+ * COBOT_NUMBER_OF_EVENT_INDICATORS (nz, at least 1: the layer's arrays are never empty).
+ * mi->time is the time the importer set; the layer marks the outputs dirty whenever
+ * time, states or inputs change, and model_calculate_outputs then computes them from
+ * the continuous states (mi->model_exchange). */
+typedef struct ModelEventInfo {
+    int values_of_states_changed;   /* the event update changed x */
+    int next_event_time_defined;
+    double next_event_time;         /* s */
+    int terminate;                  /* the model asks to end the simulation */
+} ModelEventInfo;
+
+void        model_me_get_states(ModelInstance *mi, double *x);
+void        model_me_set_states(ModelInstance *mi, const double *x);
+void        model_me_nominals(ModelInstance *mi, double *nominals);
+ModelStatus model_me_derivatives(ModelInstance *mi, double *dx);
+            /* dx/dt at mi->time, the states and the inputs as set; MODEL_ERROR with a
+               message where the model equations have no value there */
+ModelStatus model_me_event_indicators(ModelInstance *mi, double *z);
+ModelStatus model_me_completed_step(ModelInstance *mi, int *enter_event_mode);
+            /* an integrator step was accepted at mi->time: the model may note its state
+               (a continuation reference) and ask for an event */
+ModelStatus model_me_event_update(ModelInstance *mi, ModelEventInfo *info);
+            /* event mode (the initial one after initialisation included): handle the
+               event at mi->time, say when the next time event is; MODEL_ERROR when the
+               event ends the model's validity (the CS model's error at the same place) */
+#endif
 
 #endif

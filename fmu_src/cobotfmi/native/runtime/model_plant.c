@@ -120,9 +120,8 @@ static int build_perturbation(ModelInstance *mi, PlantModel *m, CobotMessage *me
 }
 
 /* CobotComponent._disturb: the reported phi and the measured outputs. */
-static void publish_perturbed(ModelInstance *mi, const PlantModel *m)
+static void publish_perturbed(ModelInstance *mi, const PlantModel *m, const CobotPlantState *s)
 {
-    const CobotPlantState *s = m->force_driven ? &m->force.state.base : &m->component.state;
     double phi[COBOT_CVT_COUNT + 1], R_measured[COBOT_TASK_DIMENSION + 1];
     double phi_measured[COBOT_CVT_COUNT + 1];
     cobot_perturbation_report(&m->perturbation, s->phi, phi);
@@ -132,17 +131,16 @@ static void publish_perturbed(ModelInstance *mi, const PlantModel *m)
     model_scatter(mi, VI_phi_measured, COBOT_CVT_COUNT, phi_measured);
 }
 
-/* CobotPlantSlave._publish */
-static void publish(ModelInstance *mi, const PlantModel *m)
+/* CobotPlantSlave._publish, of the plant state s */
+static void publish_state(ModelInstance *mi, const PlantModel *m, const CobotPlantState *s)
 {
-    const CobotPlantState *s = m->force_driven ? &m->force.state.base : &m->component.state;
     double R_dot[COBOT_TASK_DIMENSION + 1];
     int j;
     model_scatter(mi, VI_R, COBOT_TASK_DIMENSION, s->R);
     model_scatter(mi, VI_phi, COBOT_CVT_COUNT, s->phi);
     model_scatter(mi, VI_R_measured, COBOT_TASK_DIMENSION, s->R);
     model_scatter(mi, VI_phi_measured, COBOT_CVT_COUNT, s->phi);
-    if (m->perturbation.has_sideslip || m->perturbation.has_noise) publish_perturbed(mi, m);
+    if (m->perturbation.has_sideslip || m->perturbation.has_noise) publish_perturbed(mi, m, s);
     model_scatter(mi, VI_T, COBOT_TASK_DIMENSION, s->T);
     model_scatter(mi, VI_q, COBOT_JOINT_DIMENSION, s->q);
     model_scatter(mi, VI_u, COBOT_CVT_COUNT, s->u);
@@ -158,7 +156,24 @@ static void publish(ModelInstance *mi, const PlantModel *m)
     }
     for (j = 0; j < COBOT_TASK_DIMENSION; j++) R_dot[j] = mi->reals[VI_v] * s->T[j];
     model_scatter(mi, VI_R_dot, COBOT_TASK_DIMENSION, R_dot);
+#ifdef COBOT_MODEL_EXCHANGE
+    /* the derivatives of the other states: der(phi[i]), der(path_length) */
+    for (j = 0; j < COBOT_CVT_COUNT; j++)
+        mi->reals[COBOT_ME_DERIVATIVES[COBOT_TASK_DIMENSION + j]] = s->steering_rates[j];
+    mi->reals[COBOT_ME_DERIVATIVES[COBOT_TASK_DIMENSION + COBOT_CVT_COUNT]] = fabs(mi->reals[VI_v]);
+#endif
 }
+
+/* CobotPlantSlave._publish */
+static void publish(ModelInstance *mi, const PlantModel *m)
+{
+    publish_state(mi, m, m->force_driven ? &m->force.state.base : &m->component.state);
+}
+
+#ifdef COBOT_MODEL_EXCHANGE
+static ModelStatus me_outputs(ModelInstance *mi, PlantModel *m);
+static int me_check_setup(ModelInstance *mi, PlantModel *m, CobotMessage *message);
+#endif
 
 /* CobotPlantSlave._build: a PlantComponent from the parameters; publishes its outputs. */
 static int build(ModelInstance *mi, PlantModel *m, CobotMessage *message)
@@ -218,6 +233,12 @@ ModelStatus model_exit_initialization(ModelInstance *mi)
         model_log(mi, MODEL_ERROR, "%s: %s", NAME, message.text);
         return MODEL_ERROR;
     }
+#ifdef COBOT_MODEL_EXCHANGE
+    if (mi->model_exchange && me_check_setup(mi, m, &message)) {
+        model_log(mi, MODEL_ERROR, "%s: %s", NAME, message.text);
+        return MODEL_ERROR;
+    }
+#endif
     return MODEL_OK;
 }
 
@@ -231,7 +252,11 @@ ModelStatus model_calculate_outputs(ModelInstance *mi)
         if (build(mi, m, &message)) {
             m->built = 0;
         }
+        return MODEL_OK;
     }
+#ifdef COBOT_MODEL_EXCHANGE
+    if (mi->model_exchange) return me_outputs(mi, m);   /* of the states at mi->time */
+#endif
     return MODEL_OK;   /* no output depends directly on an input */
 }
 
@@ -339,3 +364,186 @@ ModelStatus model_state_read(ModelInstance *mi, const void *buffer, size_t size)
     publish(mi, m);
     return MODEL_OK;
 }
+
+
+#ifdef COBOT_MODEL_EXCHANGE
+/* ---------------------------------------------------------------------------------- */
+/* Model exchange: the same plant, integrated by the importer's solver                 */
+/* ---------------------------------------------------------------------------------- */
+/* Continuous states x = (R[1..n], phi[1..p] as reported, path_length); derivatives
+ * (R_dot = T(R, phi) s_dot, phi_dot = steering_rate, |s_dot|) from cobot_motion_rates,
+ * the right-hand side the co-simulation plant's Runge-Kutta stages evaluate. T is
+ * oriented along the T of the last accepted point (an accepted integrator step or an
+ * event), kept in the component's state as the co-simulation plant keeps the T of the
+ * step's start. Event indicators: the architecture's domain margins less
+ * COBOT_DOMAIN_TOLERANCE (the jib's r^2 - 1e-12 for its boom axis): crossing zero is a
+ * state event, where the plant stops with the co-simulation plant's error. */
+
+#define ME_N COBOT_TASK_DIMENSION
+#define ME_P COBOT_CVT_COUNT
+
+#if COBOT_NUMBER_OF_STATES != COBOT_TASK_DIMENSION + COBOT_CVT_COUNT + 1
+#error "the plant's model-exchange states are R, phi and path_length"
+#endif
+
+/* What co-simulation offers and model exchange does not (yet): said on leaving
+ * initialisation. */
+static int me_check_setup(ModelInstance *mi, PlantModel *m, CobotMessage *message)
+{
+    (void)mi;
+    if (m->force_driven)
+        return cobot_fail(message, "drive = 'force' is available in co-simulation only; as a "
+                          "model-exchange FMU this plant is speed-driven (drive = 'speed')");
+    if (m->perturbation.has_noise)
+        return cobot_fail(message, "noise_R, noise_phi: the sensor noise is drawn per "
+                          "communication step, which model exchange does not have; expected 0 "
+                          "(or instantiate the FMU for co-simulation)");
+    return 0;
+}
+
+void model_me_get_states(ModelInstance *mi, double *x)
+{
+    const PlantModel *m = (const PlantModel *)mi->model;
+    const CobotPlantState *s = &m->component.state;
+    memcpy(x, s->R, sizeof(double) * ME_N);
+    cobot_perturbation_report(&m->perturbation, s->phi, x + ME_N);
+    x[ME_N + ME_P] = mi->reals[VI_path_length];
+}
+
+void model_me_set_states(ModelInstance *mi, const double *x)
+{
+    PlantModel *m = (PlantModel *)mi->model;
+    CobotPlantState *s = &m->component.state;
+    memcpy(s->R, x, sizeof(double) * ME_N);
+    memcpy(s->phi, x + ME_N, sizeof(double) * ME_P);
+    cobot_perturbation_realise(&m->perturbation, s->phi);
+    mi->reals[VI_path_length] = x[ME_N + ME_P];
+}
+
+void model_me_nominals(ModelInstance *mi, double *nominals)
+{
+    int i;
+    (void)mi;
+    for (i = 0; i < COBOT_NUMBER_OF_STATES; i++) nominals[i] = 1.0;
+}
+
+/* The rates at the current state and inputs, and the tangent estimate there. */
+static int me_rates(ModelInstance *mi, PlantModel *m, double *dx, CobotTangent *tangent,
+                    CobotMessage *message)
+{
+    const CobotPlantState *s = &m->component.state;
+    double rates[ME_P + 1];
+    const double s_dot = mi->reals[VI_operator_speed];
+    model_gather(mi, VI_steering_rate, ME_P, rates);
+    if (cobot_motion_rates(&m->kinematics, s->R, s->phi, s->T, rates, s_dot, dx, dx + ME_N, tangent,
+                           message))
+        return 1;
+    dx[ME_N + ME_P] = fabs(s_dot);
+    return 0;
+}
+
+static ModelStatus me_failed(ModelInstance *mi, const CobotMessage *message)
+{
+    model_log(mi, MODEL_ERROR, "%s at t = %.9g s: %s", NAME, mi->time, message->text);
+    return MODEL_ERROR;
+}
+
+ModelStatus model_me_derivatives(ModelInstance *mi, double *dx)
+{
+    PlantModel *m = (PlantModel *)mi->model;
+    CobotTangent tangent;
+    CobotMessage message;
+    if (!m->built) {
+        model_log(mi, MODEL_ERROR, "%s: not initialised", NAME);
+        return MODEL_ERROR;
+    }
+    if (me_rates(mi, m, dx, &tangent, &message)) return me_failed(mi, &message);
+    return MODEL_OK;
+}
+
+/* Every output at the current states, time and inputs (the state's T, the reference,
+ * unchanged: only an accepted point moves it). */
+static ModelStatus me_outputs(ModelInstance *mi, PlantModel *m)
+{
+    CobotPlantComponent now = m->component;
+    CobotTangent tangent;
+    CobotMessage message;
+    double dx[COBOT_NUMBER_OF_STATES + 1];
+    if (me_rates(mi, m, dx, &tangent, &message)) return me_failed(mi, &message);
+    memcpy(now.state.T, tangent.T, sizeof(double) * ME_N);
+    now.state.disagreement = tangent.disagreement;
+    now.state.s_dot = mi->reals[VI_operator_speed];
+    model_gather(mi, VI_steering_rate, ME_P, now.state.steering_rates);
+    cobot_plant_component_update_outputs(&now, now.state.s_dot);
+    publish_state(mi, m, &now.state);
+    return MODEL_OK;
+}
+
+ModelStatus model_me_event_indicators(ModelInstance *mi, double *z)
+{
+    PlantModel *m = (PlantModel *)mi->model;
+    double margins[COBOT_NUMBER_OF_EVENT_INDICATORS + 1];
+    int i;
+    cobot_arch_domain_margins(m->component.state.R, m->kinematics.parameters, margins);
+    for (i = 0; i < COBOT_NUMBER_OF_EVENT_INDICATORS; i++) z[i] = margins[i] - COBOT_DOMAIN_TOLERANCE;
+    return MODEL_OK;
+}
+
+/* An accepted point: the configuration inside the domain (else the co-simulation
+ * plant's error), and its T the new orientation reference. */
+static ModelStatus me_accept(ModelInstance *mi, PlantModel *m)
+{
+    CobotPlantState *s = &m->component.state;
+    CobotTangent tangent;
+    CobotMessage message;
+    double dx[COBOT_NUMBER_OF_STATES + 1];
+    if (!m->built) {
+        model_log(mi, MODEL_ERROR, "%s: not initialised", NAME);
+        return MODEL_ERROR;
+    }
+    if (cobot_check_configuration(&m->kinematics, s->R, &message)) return me_failed(mi, &message);
+    if (me_rates(mi, m, dx, &tangent, &message)) return me_failed(mi, &message);
+    memcpy(s->T, tangent.T, sizeof(double) * ME_N);
+    s->disagreement = tangent.disagreement;
+    return MODEL_OK;
+}
+
+ModelStatus model_me_completed_step(ModelInstance *mi, int *enter_event_mode)
+{
+    *enter_event_mode = 0;
+    return me_accept(mi, (PlantModel *)mi->model);
+}
+
+/* The state event of a domain margin: the importer's root finder stops where the margin
+ * is COBOT_DOMAIN_TOLERANCE to within its time tolerance times the margin's rate (far
+ * below the tolerance itself), so a margin within twice the tolerance is the edge. */
+#define ME_EDGE_MARGIN (2.0 * COBOT_DOMAIN_TOLERANCE)
+
+ModelStatus model_me_event_update(ModelInstance *mi, ModelEventInfo *info)
+{
+    PlantModel *m = (PlantModel *)mi->model;
+    double margins[COBOT_NUMBER_OF_EVENT_INDICATORS + 1];
+    int i;
+    info->values_of_states_changed = 0;
+    info->next_event_time_defined = 0;
+    info->terminate = 0;
+    if (!m->built) {
+        model_log(mi, MODEL_ERROR, "%s: not initialised", NAME);
+        return MODEL_ERROR;
+    }
+    /* no discrete states and no time events: the plant's only events are its domain
+       margins reaching the edge, where it stops as the co-simulation plant does */
+    cobot_arch_domain_margins(m->component.state.R, m->kinematics.parameters, margins);
+    for (i = 0; i < COBOT_NUMBER_OF_EVENT_INDICATORS; i++) {
+        if (!(margins[i] > ME_EDGE_MARGIN)) {
+            char text[COBOT_MESSAGE_SIZE / 2];
+            cobot_format_vector(text, sizeof text, m->component.state.R, ME_N);
+            model_log(mi, MODEL_ERROR, "%s at t = %.9g s: %s: the motion reached the edge of the "
+                      "domain at R = %s (margin %.3g): %s", NAME, mi->time, cobot_arch_name, text,
+                      margins[i], cobot_arch_domain_messages[i]);
+            return MODEL_ERROR;
+        }
+    }
+    return me_accept(mi, m);
+}
+#endif
