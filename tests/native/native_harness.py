@@ -15,7 +15,9 @@ import sys
 
 import fmpy
 from fmpy import read_model_description
-from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+from pathlib import Path
+
+from fmpy.fmi2 import (FMU2Slave, fmi2EventInfo, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2FMUstate)
 
 spec = json.loads(sys.argv[1])
@@ -86,8 +88,64 @@ def mutate(blob, how):
     raise ValueError(f"unknown mutation {how!r}")
 
 
+class MECallError(Exception):
+    """A model-exchange call that did not return fmi2OK (its status, as fmpy's exception)."""
+
+    def __init__(self, function, status):
+        super().__init__(f"{function} returned {status}")
+        self.status = status
+
+
+def me_call(function, *arguments):
+    """Call the model-exchange function ``function`` of the FMU's library directly."""
+    status = getattr(fmu.dll, function)(ctypes.c_void_p(fmu.component), *arguments)
+    if status != 0:
+        raise MECallError(function, status)
+
+
+def doubles(values):
+    return (ctypes.c_double * len(values))(*[float(number(v)) for v in values])
+
+
+def act_model_exchange(kind, args):
+    """The model-exchange actions (FMI 2.0 section 3), on the same library."""
+    if kind == "instantiate_me":
+        location = Path(unzipped).joinpath("resources").as_uri()
+        fmu.component = fmu.fmi2Instantiate(b"misuse", 0, model.guid.encode(), location.encode(),
+                                            ctypes.byref(callbacks), 0, 1)
+        return bool(fmu.component)
+    if kind == "enter_event_mode":
+        return me_call("fmi2EnterEventMode")
+    if kind == "new_discrete_states":
+        info = fmi2EventInfo()
+        return me_call("fmi2NewDiscreteStates", ctypes.byref(info))
+    if kind == "enter_continuous":
+        return me_call("fmi2EnterContinuousTimeMode")
+    if kind == "completed_step":
+        event, terminate = ctypes.c_int(), ctypes.c_int()
+        return me_call("fmi2CompletedIntegratorStep", 1, ctypes.byref(event), ctypes.byref(terminate))
+    if kind == "set_time":
+        return me_call("fmi2SetTime", ctypes.c_double(number(args[0])))
+    if kind == "set_states":
+        return me_call("fmi2SetContinuousStates", doubles(args[0]), ctypes.c_size_t(len(args[0])))
+    if kind in ("get_states", "derivatives", "event_indicators"):
+        count = model.numberOfEventIndicators if kind == "event_indicators" else len(model.derivatives)
+        values = (ctypes.c_double * max(count, 1))()
+        function = {"get_states": "fmi2GetContinuousStates", "derivatives": "fmi2GetDerivatives",
+                    "event_indicators": "fmi2GetEventIndicators"}[kind]
+        me_call(function, values, ctypes.c_size_t(count))
+        return [v if v == v else "nan" for v in values[:count]]
+    raise ValueError(f"unknown action {kind!r}")
+
+
+ME_ACTIONS = ("instantiate_me", "enter_event_mode", "new_discrete_states", "enter_continuous",
+              "completed_step", "set_time", "set_states", "get_states", "derivatives",
+              "event_indicators")
+
+
 def act(kind, args):
-    """Run one action; return the value read (or None)."""
+    if kind in ME_ACTIONS:
+        return act_model_exchange(kind, args)
     if kind == "instantiate":
         fmu.instantiate(visible=False, callbacks=callbacks, loggingOn=True)
     elif kind == "instantiate_raw":

@@ -178,18 +178,23 @@ def native_description(root, guid, source_files, date=None):
 
 
 #: The roles whose FMUs also declare ModelExchange (runtime/fmi2_model_exchange.h).
-MODEL_EXCHANGE_ROLES = ("cobot",)
+MODEL_EXCHANGE_ROLES = ("cobot", "controller", "operator")
 
 
 def model_exchange_states(role, architecture, variables):
     """The continuous states of a role's model-exchange FMU as (state, derivative, unit).
 
     The cobot: R[k] with its R_dot[k], phi[i] with der(phi[i]) and path_length with
-    der(path_length) (runtime/model_plant.c). Empty for a role without model exchange.
+    der(path_length) (runtime/model_plant.c). The controller: the dynamic extension's
+    s_p and s_p' with der(s_p), der(s_p_prime) (runtime/model_controller.c). Empty for
+    a role without model exchange.
     """
-    if role not in MODEL_EXCHANGE_ROLES:
-        return []
+    if role not in MODEL_EXCHANGE_ROLES or role == "operator":
+        return []   # the Operator: outputs of time alone, time events at its breakpoints
     names = {v.name for v in variables}
+    if role == "controller":
+        length = next(v.unit for v in variables if v.name == "s_p")
+        return [("s_p", "der(s_p)", f"{length}/s"), ("s_p_prime", "der(s_p_prime)", "1/s")]
     maps = architecture.maps()
     n, p = maps.TASK_DIMENSION, len(maps.CVTS)
     states = [(f"R[{k}]", f"R_dot[{k}]", None) for k in range(1, n + 1)]
@@ -203,10 +208,30 @@ def model_exchange_states(role, architecture, variables):
 
 
 def event_indicator_count(role, architecture):
-    """numberOfEventIndicators: the cobot's domain margins (at least one)."""
-    if role not in MODEL_EXCHANGE_ROLES:
-        return 0
-    return max(len(architecture.domain), 1)
+    """numberOfEventIndicators: per domain margin of the cobot (at least one) the margin
+    and its rate near the edge (runtime/model_plant.c, model_me_event_indicators)."""
+    if role not in MODEL_EXCHANGE_ROLES or role in ("controller", "operator"):
+        return 0   # the controller's path mode has no state events, the Operator time events only
+    return 2 * max(len(architecture.domain), 1)
+
+
+#: SI base-unit exponents of the units the model-exchange derivatives may add
+_BASE_UNITS = {"1/s": {"s": "-1"}, "m/s": {"m": "1", "s": "-1"}, "rad/s": {"rad": "1", "s": "-1"}}
+
+
+def _define_units(root, units):
+    """Add a UnitDefinitions entry for each of ``units`` the description lacks."""
+    definitions = root.find("UnitDefinitions")
+    if definitions is None:
+        definitions = ET.Element("UnitDefinitions")
+        root.insert(list(root).index(root.find("LogCategories")) if root.find("LogCategories")
+                    is not None else 1, definitions)
+    known = {u.get("name") for u in definitions}
+    for unit in units:
+        if unit not in known and unit in _BASE_UNITS:
+            element = ET.SubElement(definitions, "Unit", {"name": unit})
+            ET.SubElement(element, "BaseUnit", _BASE_UNITS[unit])
+            known.add(unit)
 
 
 def with_model_exchange(root, role, architecture=None):
@@ -242,6 +267,7 @@ def with_model_exchange(root, role, architecture=None):
             added.append(index[derivative])
         typed = next(iter(elements[index[derivative] - 1]))
         typed.set("derivative", str(index[state]))
+    _define_units(root, [unit for _, _, unit in states if unit])
     cosim = root.find("CoSimulation")
     me = ET.Element("ModelExchange", {
         key: cosim.get(key) for key in ("modelIdentifier", "needsExecutionTool",
@@ -252,11 +278,12 @@ def with_model_exchange(root, role, architecture=None):
     root.insert(list(root).index(cosim), me)
     root.set("numberOfEventIndicators", str(event_indicator_count(role, architecture)))
     structure = root.find("ModelStructure")
-    derivatives = ET.Element("Derivatives")
-    for _, derivative, _ in states:
-        ET.SubElement(derivatives, "Unknown", {"index": str(index[derivative])})
-    outputs = structure.find("Outputs")
-    structure.insert(list(structure).index(outputs) + 1 if outputs is not None else 0, derivatives)
+    if states:
+        derivatives = ET.Element("Derivatives")
+        for _, derivative, _ in states:
+            ET.SubElement(derivatives, "Unknown", {"index": str(index[derivative])})
+        outputs = structure.find("Outputs")
+        structure.insert(list(structure).index(outputs) + 1 if outputs is not None else 0, derivatives)
     initial = structure.find("InitialUnknowns")
     if initial is None:
         initial = ET.SubElement(structure, "InitialUnknowns")
@@ -325,8 +352,8 @@ def config_header(variables, identifier, guid, role, architecture=None):
         angles = "".join(f"{int(unit in ANGLE_UNITS)}, " for _, unit, _ in architecture.maps().TASK_COORDINATES)
         lines.append("static const int COBOT_TASK_IS_ANGLE[COBOT_TASK_DIMENSION + 1] = "
                      f"{{{angles}-1}};")
-    states = model_exchange_states(role, architecture, variables) if architecture is not None else []
-    if states:
+    states = model_exchange_states(role, architecture, variables)
+    if role in MODEL_EXCHANGE_ROLES:
         derivatives = "".join(f"VI_{c_name(d)}, " for _, d, _ in states)
         lines += ["", "/* model exchange (fmi2_model_exchange.h): the continuous states' derivatives */",
                   "#define COBOT_MODEL_EXCHANGE 1",

@@ -23,10 +23,12 @@
 
 /* BEGIN, and the instance must be a model-exchange one. */
 #define BEGIN_ME(function, mask)                                                          \
-    BEGIN(function, mask);                                                                \
+    ModelInstance *mi = (ModelInstance *)c;                                               \
+    if (mi == NULL) return fmi2Error;                                                     \
     if (!layer_of(mi)->model_exchange)                                                    \
         return refuse(mi, "%s is a model-exchange function; this instance was instantiated " \
-                      "for co-simulation (fmi2Instantiate with fmuType fmi2CoSimulation)", function)
+                      "for co-simulation (fmi2Instantiate with fmuType fmi2CoSimulation)", function); \
+    if (!allowed(mi, (mask), (function))) return fmi2Error
 
 /* An array argument of the expected length, or fmi2Error naming what was wrong. */
 static int me_array(ModelInstance *mi, const char *function, const char *what, const void *array,

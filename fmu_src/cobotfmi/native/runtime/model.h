@@ -76,7 +76,7 @@ ModelStatus model_state_read(ModelInstance *mi, const void *buffer, size_t size)
 
 #ifdef COBOT_MODEL_EXCHANGE
 /* Model exchange (FMI 2.0, section 3). config.h gives COBOT_NUMBER_OF_STATES (nx) and
- * COBOT_NUMBER_OF_EVENT_INDICATORS (nz, at least 1: the layer's arrays are never empty).
+ * COBOT_NUMBER_OF_EVENT_INDICATORS (nz, may be 0; arrays are sized nz + 1).
  * mi->time is the time the importer set; the layer marks the outputs dirty whenever
  * time, states or inputs change, and model_calculate_outputs then computes them from
  * the continuous states (mi->model_exchange). */

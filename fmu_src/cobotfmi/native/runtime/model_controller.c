@@ -299,6 +299,10 @@ static void write_outputs(ModelInstance *mi, ControllerModel *m, CobotController
     model_scatter(mi, VI_T, COBOT_TASK_DIMENSION, out->T);
     mi->reals[VI_s_p] = c->state.s_p;
     mi->reals[VI_s_p_prime] = c->state.s_p_prime;
+#ifdef COBOT_MODEL_EXCHANGE
+    mi->reals[COBOT_ME_DERIVATIVES[0]] = out->s_p_rate;   /* der(s_p), der(s_p_prime) */
+    mi->reals[COBOT_ME_DERIVATIVES[1]] = out->s_p_prime_rate;
+#endif
     mi->reals[VI_path_distance] = cobot_controller_component_path_distance(c);
     mi->reals[VI_singularity_margin] = out->command.margin;
     mi->booleans[VI_command_limited] = out->command.limited || out->rate_limited;
@@ -412,6 +416,14 @@ ModelStatus model_exit_initialization(ModelInstance *mi)
         model_log(mi, MODEL_ERROR, "%s: invalid set-up: %s", NAME, message.text);
         return MODEL_ERROR;
     }
+#ifdef COBOT_MODEL_EXCHANGE
+    if (mi->model_exchange && m->mode_driven) {
+        model_log(mi, MODEL_ERROR, "%s: invalid set-up: mode = '%s' is available in co-simulation "
+                  "only; as a model-exchange FMU this controller follows its path (mode = 'path')",
+                  NAME, mi->strings[VI_mode]);
+        return MODEL_ERROR;
+    }
+#endif
     m->was_limited = 0;
     m->has_delivered = 0;
     if (outputs_for_inputs(mi, m, &message)) {
@@ -627,3 +639,130 @@ ModelStatus model_state_read(ModelInstance *mi, const void *buffer, size_t size)
     m->pending_state = record.pending_state;
     return MODEL_OK;
 }
+
+
+#ifdef COBOT_MODEL_EXCHANGE
+/* ---------------------------------------------------------------------------------- */
+/* Model exchange: the dynamic extension integrated by the importer's solver           */
+/* ---------------------------------------------------------------------------------- */
+/* Continuous states x = (s_p, s_p'), the extension of components.ControllerComponent,
+ * with d s_p/dt = s_p' s_dot and d s_p'/dt = s_p'' s_dot (eq. 36), the rates the
+ * steering law computes (cobot_steering_evaluate: s_p_rate, s_p_prime_rate) and the
+ * co-simulation component integrates over a step with s_p'' held. The steering rates
+ * are the law at the inputs and states of the moment: continuous, with no hold and no
+ * Jacobi prediction. The orientation reference of T is the T of the last accepted point,
+ * as the co-simulation component keeps the T of the last step. Path mode only: no
+ * event indicators, no time events. */
+
+#if COBOT_NUMBER_OF_STATES != 2
+#error "the controller's model-exchange states are s_p and s_p_prime"
+#endif
+
+void model_me_get_states(ModelInstance *mi, double *x)
+{
+    ControllerModel *m = (ControllerModel *)mi->model;
+    if (!m->built) {   /* initialisation mode: the start state of the values set so far */
+        CobotMessage message;
+        if (build(mi, m, &message)) m->built = 0;
+        if (!m->built) {
+            x[0] = x[1] = 0.0;
+            return;
+        }
+        m->built = 0;   /* built for real on leaving initialisation mode */
+    }
+    x[0] = m->component.state.s_p;
+    x[1] = m->component.state.s_p_prime;
+}
+
+void model_me_set_states(ModelInstance *mi, const double *x)
+{
+    ControllerModel *m = (ControllerModel *)mi->model;
+    m->component.state.s_p = x[0];
+    m->component.state.s_p_prime = x[1];
+    m->component.state.has_output = 0;
+}
+
+void model_me_nominals(ModelInstance *mi, double *nominals)
+{
+    (void)mi;
+    nominals[0] = 1.0;
+    nominals[1] = 1.0;
+}
+
+/* The steering law's output at the inputs, time and states of the moment (also writes
+ * every output). */
+static ModelStatus me_output(ModelInstance *mi, ControllerModel *m, const CobotSteeringOutput **out)
+{
+    CobotMessage message;
+    if (!m->built) {
+        model_log(mi, MODEL_ERROR, "%s: not initialised", NAME);
+        return MODEL_ERROR;
+    }
+    if (mi->outputs_dirty && outputs_for_inputs(mi, m, &message)) {
+        model_log(mi, MODEL_ERROR, "%s at t = %.9g s: %s", NAME, mi->time, message.text);
+        return MODEL_ERROR;
+    }
+    mi->outputs_dirty = 0;
+    if (cobot_controller_component_output(&m->component, out, &message)) {
+        model_log(mi, MODEL_ERROR, "%s at t = %.9g s: %s", NAME, mi->time, message.text);
+        return MODEL_ERROR;
+    }
+    return MODEL_OK;
+}
+
+ModelStatus model_me_derivatives(ModelInstance *mi, double *dx)
+{
+    ControllerModel *m = (ControllerModel *)mi->model;
+    const CobotSteeringOutput *out;
+    const ModelStatus status = me_output(mi, m, &out);
+    if (status != MODEL_OK) return status;
+    dx[0] = out->s_p_rate;
+    dx[1] = out->s_p_prime_rate;
+    mi->reals[COBOT_ME_DERIVATIVES[0]] = dx[0];
+    mi->reals[COBOT_ME_DERIVATIVES[1]] = dx[1];
+    return MODEL_OK;
+}
+
+ModelStatus model_me_event_indicators(ModelInstance *mi, double *z)
+{
+    (void)mi;
+    (void)z;   /* none */
+    return MODEL_OK;
+}
+
+/* An accepted point: T the new orientation reference; the singularity bound's
+ * warning as model_do_step gives it. */
+static ModelStatus me_accept(ModelInstance *mi, ControllerModel *m)
+{
+    const CobotSteeringOutput *out;
+    const ModelStatus status = me_output(mi, m, &out);
+    if (status != MODEL_OK) return status;
+    if (out->command.limited != m->was_limited) {
+        m->was_limited = out->command.limited;
+        if (out->command.limited) {
+            model_log(mi, MODEL_WARNING, "t = %.6g s: T . T_p = %.3g is below the singularity "
+                      "threshold %g; the command is bounded", mi->time, out->command.margin,
+                      m->component.steering.controller.singularity_threshold);
+        } else {
+            model_log(mi, MODEL_OK, "t = %.6g s: the singularity margin has recovered", mi->time);
+        }
+    }
+    memcpy(m->component.state.T_reference, out->T, sizeof(double) * COBOT_TASK_DIMENSION);
+    m->component.state.has_T_reference = 1;
+    return MODEL_OK;
+}
+
+ModelStatus model_me_completed_step(ModelInstance *mi, int *enter_event_mode)
+{
+    *enter_event_mode = 0;
+    return me_accept(mi, (ControllerModel *)mi->model);
+}
+
+ModelStatus model_me_event_update(ModelInstance *mi, ModelEventInfo *info)
+{
+    info->values_of_states_changed = 0;
+    info->next_event_time_defined = 0;
+    info->terminate = 0;
+    return me_accept(mi, (ControllerModel *)mi->model);
+}
+#endif

@@ -257,6 +257,9 @@ ModelStatus model_calculate_outputs(ModelInstance *mi)
     OperatorModel *m = (OperatorModel *)mi->model;
     OperatorProfile profile;
     if (m->built) {
+#ifdef COBOT_MODEL_EXCHANGE
+        if (mi->model_exchange) m->time = mi->time;   /* the time the importer set */
+#endif
         write_outputs(mi, &m->profile, m->time);
         return MODEL_OK;
     }
@@ -316,3 +319,65 @@ ModelStatus model_state_read(ModelInstance *mi, const void *buffer, size_t size)
     if (values[0] == 0.0) return MODEL_OK;  /* Python: time None leaves the instance as it is */
     return build(mi, values[1]);            /* from the restored parameters */
 }
+
+
+#ifdef COBOT_MODEL_EXCHANGE
+/* ---------------------------------------------------------------------------------- */
+/* Model exchange: outputs of time (and of the hand's inputs), time events             */
+/* ---------------------------------------------------------------------------------- */
+/* No continuous states and no event indicators: operator_speed and operator_force are
+ * functions of the time the importer sets (and, for the hand, of the inputs R, R_dot).
+ * The profiles are piecewise (linear tables, the ramp's corners, the hand's
+ * minimum-jerk segments): each breakpoint is a time event, so that a variable-step
+ * solver steps onto it instead of across a kink. */
+
+#if COBOT_NUMBER_OF_STATES != 0
+#error "the Operator has no continuous states"
+#endif
+
+void model_me_get_states(ModelInstance *mi, double *x) { (void)mi; (void)x; }
+void model_me_set_states(ModelInstance *mi, const double *x) { (void)mi; (void)x; }
+void model_me_nominals(ModelInstance *mi, double *nominals) { (void)mi; (void)nominals; }
+ModelStatus model_me_derivatives(ModelInstance *mi, double *dx) { (void)mi; (void)dx; return MODEL_OK; }
+ModelStatus model_me_event_indicators(ModelInstance *mi, double *z) { (void)mi; (void)z; return MODEL_OK; }
+
+ModelStatus model_me_completed_step(ModelInstance *mi, int *enter_event_mode)
+{
+    (void)mi;
+    *enter_event_mode = 0;
+    return MODEL_OK;
+}
+
+/* The first breakpoint of the profile after t (s); 0 when there is none. */
+static int next_breakpoint(const OperatorProfile *profile, double t, double *next)
+{
+    const double *times = profile->forced ? profile->force.times : profile->speed.times;
+    const size_t count = profile->forced ? profile->force.count : profile->speed.count;
+    size_t k;
+    /* a breakpoint within the layer's time tolerance of t is the event being handled */
+    const double tolerance = 1e-10 * (fabs(t) > 1.0 ? fabs(t) : 1.0);
+    if (times == NULL) return 0;
+    for (k = 0; k < count; k++) {
+        if (times[k] > t + tolerance) {
+            *next = times[k];
+            return 1;
+        }
+    }
+    return 0;
+}
+
+ModelStatus model_me_event_update(ModelInstance *mi, ModelEventInfo *info)
+{
+    OperatorModel *m = (OperatorModel *)mi->model;
+    if (!m->built) {
+        model_log(mi, MODEL_ERROR, "Operator: not initialised");
+        return MODEL_ERROR;
+    }
+    m->time = mi->time;
+    info->values_of_states_changed = 0;
+    info->terminate = 0;
+    info->next_event_time_defined = next_breakpoint(&m->profile, mi->time, &info->next_event_time);
+    write_outputs(mi, &m->profile, m->time);
+    return MODEL_OK;
+}
+#endif

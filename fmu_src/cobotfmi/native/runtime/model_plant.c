@@ -376,8 +376,9 @@ ModelStatus model_state_read(ModelInstance *mi, const void *buffer, size_t size)
  * oriented along the T of the last accepted point (an accepted integrator step or an
  * event), kept in the component's state as the co-simulation plant keeps the T of the
  * step's start. Event indicators: the architecture's domain margins less
- * COBOT_DOMAIN_TOLERANCE (the jib's r^2 - 1e-12 for its boom axis): crossing zero is a
- * state event, where the plant stops with the co-simulation plant's error. */
+ * COBOT_DOMAIN_TOLERANCE (the jib's r^2 - 1e-12 for its boom axis) and their rates near
+ * the edge (model_me_event_indicators): a margin reaching the edge is a state event,
+ * where the plant stops with the co-simulation plant's error. */
 
 #define ME_N COBOT_TASK_DIMENSION
 #define ME_P COBOT_CVT_COUNT
@@ -479,29 +480,73 @@ static ModelStatus me_outputs(ModelInstance *mi, PlantModel *m)
     return MODEL_OK;
 }
 
+/* Event indicators, two per domain margin m (COBOT_NUMBER_OF_EVENT_INDICATORS =
+ * 2 cobot_arch_domain_count): m - COBOT_DOMAIN_TOLERANCE, which changes sign where the
+ * motion crosses the edge, and, near the edge (m < ME_NEAR_MARGIN), the rate dm/dt =
+ * (dm/dR . T) s_dot by a central difference along T, which changes sign at the margin's
+ * least value along the motion: a motion that only touches the edge (the jib's r^2 as
+ * the cart passes through the boom axis, where m - tolerance is positive on both sides
+ * of a step) is caught there too, as the co-simulation plant's chord check looks for
+ * the least margin along each substep. Away from the edge the second one is 1. */
+#define ME_NEAR_MARGIN 1e-6
+#define ME_MARGIN_DIFFERENCE 1e-7   /* length units along T */
+
 ModelStatus model_me_event_indicators(ModelInstance *mi, double *z)
 {
     PlantModel *m = (PlantModel *)mi->model;
-    double margins[COBOT_NUMBER_OF_EVENT_INDICATORS + 1];
-    int i;
-    cobot_arch_domain_margins(m->component.state.R, m->kinematics.parameters, margins);
-    for (i = 0; i < COBOT_NUMBER_OF_EVENT_INDICATORS; i++) z[i] = margins[i] - COBOT_DOMAIN_TOLERANCE;
+    const CobotPlantState *s = &m->component.state;
+    const int count = COBOT_NUMBER_OF_EVENT_INDICATORS / 2;
+    double margins[COBOT_NUMBER_OF_EVENT_INDICATORS + 1], ahead[COBOT_NUMBER_OF_EVENT_INDICATORS + 1];
+    double behind[COBOT_NUMBER_OF_EVENT_INDICATORS + 1], point[ME_N + 1];
+    int i, j, near = 0;
+    cobot_arch_domain_margins(s->R, m->kinematics.parameters, margins);
+    for (i = 0; i < count; i++) near |= margins[i] < ME_NEAR_MARGIN;
+    if (near) {
+        CobotTangent tangent;
+        CobotMessage message;
+        double dx[COBOT_NUMBER_OF_STATES + 1];
+        if (me_rates(mi, m, dx, &tangent, &message)) return me_failed(mi, &message);
+        for (j = 0; j < ME_N; j++) point[j] = s->R[j] + ME_MARGIN_DIFFERENCE * tangent.T[j];
+        cobot_arch_domain_margins(point, m->kinematics.parameters, ahead);
+        for (j = 0; j < ME_N; j++) point[j] = s->R[j] - ME_MARGIN_DIFFERENCE * tangent.T[j];
+        cobot_arch_domain_margins(point, m->kinematics.parameters, behind);
+        for (i = 0; i < count; i++) {
+            z[count + i] = margins[i] < ME_NEAR_MARGIN
+                ? (ahead[i] - behind[i]) / (2.0 * ME_MARGIN_DIFFERENCE) * mi->reals[VI_operator_speed]
+                : 1.0;
+        }
+    } else {
+        for (i = 0; i < count; i++) z[count + i] = 1.0;
+    }
+    for (i = 0; i < count; i++) z[i] = margins[i] - COBOT_DOMAIN_TOLERANCE;
     return MODEL_OK;
 }
 
-/* An accepted point: the configuration inside the domain (else the co-simulation
- * plant's error), and its T the new orientation reference. */
+/* An accepted point: its T the new orientation reference. The edge of the domain is
+ * the event indicators' business (model_me_event_update), so that the root the importer
+ * locates, a hair beyond the tolerance, ends the run as a state event; here only a
+ * configuration that is not finite or really outside (a margin <= 0, an importer that
+ * ignores the events) is refused. */
 static ModelStatus me_accept(ModelInstance *mi, PlantModel *m)
 {
     CobotPlantState *s = &m->component.state;
     CobotTangent tangent;
     CobotMessage message;
-    double dx[COBOT_NUMBER_OF_STATES + 1];
+    double dx[COBOT_NUMBER_OF_STATES + 1], margins[COBOT_NUMBER_OF_EVENT_INDICATORS + 1];
+    int i;
     if (!m->built) {
         model_log(mi, MODEL_ERROR, "%s: not initialised", NAME);
         return MODEL_ERROR;
     }
-    if (cobot_check_configuration(&m->kinematics, s->R, &message)) return me_failed(mi, &message);
+    cobot_arch_domain_margins(s->R, m->kinematics.parameters, margins);
+    for (i = 0; i < COBOT_NUMBER_OF_EVENT_INDICATORS / 2; i++) {
+        if (!(margins[i] > 0.0) && cobot_check_configuration(&m->kinematics, s->R, &message))
+            return me_failed(mi, &message);
+    }
+    for (i = 0; i < ME_N; i++) {
+        if (!isfinite(s->R[i]) && cobot_check_configuration(&m->kinematics, s->R, &message))
+            return me_failed(mi, &message);
+    }
     if (me_rates(mi, m, dx, &tangent, &message)) return me_failed(mi, &message);
     memcpy(s->T, tangent.T, sizeof(double) * ME_N);
     s->disagreement = tangent.disagreement;
@@ -534,7 +579,7 @@ ModelStatus model_me_event_update(ModelInstance *mi, ModelEventInfo *info)
     /* no discrete states and no time events: the plant's only events are its domain
        margins reaching the edge, where it stops as the co-simulation plant does */
     cobot_arch_domain_margins(m->component.state.R, m->kinematics.parameters, margins);
-    for (i = 0; i < COBOT_NUMBER_OF_EVENT_INDICATORS; i++) {
+    for (i = 0; i < COBOT_NUMBER_OF_EVENT_INDICATORS / 2; i++) {
         if (!(margins[i] > ME_EDGE_MARGIN)) {
             char text[COBOT_MESSAGE_SIZE / 2];
             cobot_format_vector(text, sizeof text, m->component.state.R, ME_N);
