@@ -49,6 +49,9 @@ class SystemDescriptionError(ValueError):
 
 
 
+#: The FMI kinds a component may be instantiated as.
+COMPONENT_KINDS = ("cs", "me")
+
 _REQUIRED = object()
 #: Timing keys of the [system] table and their defaults.
 _SYSTEM_TIMING_DEFAULTS: dict[str, Any] = {
@@ -75,12 +78,17 @@ class ComponentDescription:
         sets the elements ``NAME[1]``, ``NAME[2]``, ...
     inputs : dict
         Input name -> constant value for inputs that are not connected.
+    kind : {"cs", "me"}
+        Which FMI kind of the FMU to instantiate: co-simulation (the default, stepped by
+        the engine) or model exchange (integrated with the system's other model-exchange
+        components by one solver, :mod:`.model_exchange`).
     """
 
     name: str
     fmu: str | Path
     parameters: dict[str, ParameterValue] = dataclasses.field(default_factory=dict)
     inputs: dict[str, ParameterValue] = dataclasses.field(default_factory=dict)
+    kind: str = "cs"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -279,7 +287,12 @@ def _read_components(data: Mapping, problems: list[str]) -> dict[str, ComponentD
             problems.append(problem)
             continue
         comp_table = _table(comp_table, where, problems)
-        _check_keys(comp_table, {"fmu", "parameters", "inputs"}, where, problems)
+        _check_keys(comp_table, {"fmu", "parameters", "inputs", "kind"}, where, problems)
+        kind = comp_table.get("kind", "cs")
+        if kind not in COMPONENT_KINDS:
+            problems.append(f"{where} kind = {kind!r}; expected one of {list(COMPONENT_KINDS)} "
+                            "(co-simulation or model exchange)")
+            kind = "cs"
         fmu = comp_table.get("fmu")
         if not isinstance(fmu, str) or not fmu:
             problems.append(f"{where} fmu must be the path of an .fmu file, got {fmu!r}")
@@ -289,7 +302,7 @@ def _read_components(data: Mapping, problems: list[str]) -> dict[str, ComponentD
             values[sub] = _table(comp_table.get(sub, {}), f"{where[:-1]}.{sub}]", problems)
         components[comp_name] = ComponentDescription(
             name=comp_name, fmu=fmu, parameters=dict(values["parameters"]),
-            inputs=dict(values["inputs"]),
+            inputs=dict(values["inputs"]), kind=kind,
         )
     return components
 

@@ -741,7 +741,8 @@ class _FailureGuard:
 def run_system(description: SystemDescription | System | str | os.PathLike, out_csv=None,
                quiet: bool = False, progress: bool | TextIO | None = None, models_dir=None,
                fmu_logging: bool = True, scheme: str = "gauss-seidel",
-               column_names: Mapping[str, str] | None = None) -> SimulationResult:
+               column_names: Mapping[str, str] | None = None,
+               tolerance: float = 1e-10) -> SimulationResult:
     """Check and simulate a system from start to stop time.
 
     Parameters
@@ -753,6 +754,9 @@ def run_system(description: SystemDescription | System | str | os.PathLike, out_
         CSV file written while running; None keeps the results in memory.
     quiet, progress, fmu_logging, scheme, column_names
         See :class:`Engine`.
+    tolerance : float
+        Relative tolerance of the solver of the model-exchange components (absolute:
+        tolerance / 100); unused by a system of co-simulation components.
     models_dir : path-like, optional
         Directory searched first for relative FMU paths.
 
@@ -775,6 +779,23 @@ def run_system(description: SystemDescription | System | str | os.PathLike, out_
     if isinstance(description, (str, os.PathLike)):
         description = load_system(description, models_dir=models_dir)
         models_dir = None
+    spec = description.description if isinstance(description, System) else description
+    kinds = {c.kind for c in spec.components.values()}
+    if "me" in kinds:
+        if kinds != {"me"}:
+            raise SystemDescriptionError(
+                [f"components {sorted(n for n, c in spec.components.items() if c.kind == 'me')} "
+                 "are model exchange and the others co-simulation; a system of both kinds is "
+                 "not supported yet: make every component kind = \"me\" or none"],
+                str(spec.source) if spec.source else None)
+        from .model_exchange import simulate_model_exchange
+        system = description if isinstance(description, System) else System.from_description(
+            description, models_dir=models_dir)
+        if out_csv is not None:
+            raise SystemDescriptionError(["a model-exchange system keeps its results in memory; "
+                                          "out_csv is not supported for it yet"])
+        return simulate_model_exchange(system, rtol=tolerance, atol=tolerance / 100.0,
+                                       column_names=column_names)
     engine = Engine(description, scheme=scheme, out_csv=out_csv, quiet=quiet, progress=progress,
                     fmu_logging=fmu_logging, column_names=column_names, models_dir=models_dir)
     return engine.run()

@@ -81,6 +81,27 @@ class _MEComponent:
         return np.array(self._z[:self.nz])
 
 
+def _feedthrough_order(system):
+    """The components so that every link whose source output depends directly on its
+    component's inputs comes after that component's inputs are set (a topological order
+    of those links; the wiring check has ruled out loops). In model exchange every output
+    is evaluated at the same instant, so a target must see the source's output for the
+    inputs of this evaluation, not of the last one."""
+    after = {name: set() for name in system.order}
+    for link in system.links:
+        source = system.components[link.source_component]
+        if source.feedthrough.get(link.source.name) and link.source_component != link.target_component:
+            after[link.target_component].add(link.source_component)
+    order, placed = [], set()
+    while len(order) < len(after):
+        ready = [name for name in system.order if name not in placed and after[name] <= placed]
+        if not ready:   # not reached: System.from_description refuses algebraic loops
+            ready = [name for name in system.order if name not in placed][:1]
+        order.append(ready[0])
+        placed.add(ready[0])
+    return order
+
+
 def _failure(message, component, time, function, status, log=()):
     return SimulationError(message, component=component, time=time, function=function,
                            status=status, log_messages=log)
@@ -133,7 +154,7 @@ def simulate_model_exchange(system, rtol=1e-10, atol=1e-12, column_names=None, q
     try:
         for name in system.order:
             components[name] = _MEComponent(system.components[name], directory, messages)
-        ordered = [components[name] for name in system.order]
+        ordered = [components[name] for name in _feedthrough_order(system)]
         # the links into each component, as (source instance, source vr, target vr) arrays
         incoming = {name: [] for name in system.order}
         for link in system.links:
