@@ -56,3 +56,20 @@ def test_a_system_of_both_kinds_is_refused_with_a_message(native_models):
     with pytest.raises(SystemDescriptionError, match="a system of both kinds is not supported yet"):
         simulate_fmi(SCENARIOS["jib-line"], models_dir=native_models,
                      kind={"plant": "me", "controller": "cs", "operator": "cs"})
+
+
+def test_export_ssp_marks_model_exchange_components_and_validates(native_models, tmp_path):
+    import re
+    import zipfile
+
+    from cobotfmi.cosim import scenario_system
+    from cobotfmi.ssp.export import write_ssp
+    from cobotfmi.ssp.validation import validate_ssp
+    description = scenario_system(SCENARIOS["jib-line"], models_dir=native_models,
+                                  kind={"plant": "me", "controller": "me", "operator": "cs"})
+    path = write_ssp(description, tmp_path / "jib-line.ssp", native_models)
+    ssd = zipfile.ZipFile(path).read("SystemStructure.ssd").decode()
+    components = re.findall(r"<ssd:Component [^>]*>", ssd)
+    assert sum('implementation="ModelExchange"' in c for c in components) == 2
+    assert not any('implementation' in c for c in components if 'name="operator"' in c)
+    assert validate_ssp(path) == []

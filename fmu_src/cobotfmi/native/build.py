@@ -1,4 +1,5 @@
-"""Build the native FMUs: plain C99 FMI 2.0 co-simulation FMUs, no Python at run time.
+"""Build the native FMUs: plain C99 FMI 2.0 FMUs (co-simulation and model exchange from one
+binary), no Python at run time.
 
 For each role (``cobot``, ``controller``, ``operator``) and architecture this writes
 into a staging directory ``sources/`` with
@@ -162,8 +163,8 @@ def documentation(role, architecture, identifier, root):
     parts = [f"<h1>{identifier}</h1>",
              f"<p>The {html.escape(md.ROLES[role][2])} of the cobotfmi project, after Gillespie, "
              "Colgate and Peshkin, <i>A General Framework for Cobot Control</i> (2001), as a "
-             "native FMI 2.0 co-simulation FMU: plain C99 that needs only the C library and "
-             "libm, no Python.</p>", f"<pre>{doc}</pre>"]
+             "native FMI 2.0 FMU for co-simulation and model exchange (one binary, one model "
+             "behind both): plain C99 that needs only the C library and libm, no Python.</p>", f"<pre>{doc}</pre>"]
     if architecture is not None:
         parts.append(f"<h2>Architecture {html.escape(architecture.name)}</h2>"
                      f"<p>{html.escape(architecture.description)}</p><p>Its kinematic maps, "

@@ -234,6 +234,34 @@ def _define_units(root, units):
             known.add(unit)
 
 
+#: The plant's outputs that, as model exchange, follow operator_speed directly (v = s_dot,
+#: R_dot = s_dot T, u = t^T J T s_dot); in co-simulation they are those held over the step.
+_SPEED_FEEDTHROUGH = re.compile(r"^(v|R_dot\[\d+\]|u\[\d+\])$")
+
+
+def _model_exchange_dependencies(root, role, states, index):
+    """``ModelStructure/Outputs`` dependencies true in both kinds: the knowns of a
+    model-exchange output are the inputs and the continuous states (FMI 2.0, 2.2.8), so
+    each output that had none (``dependencies=""``: no direct feedthrough in
+    co-simulation) lists the states, and the plant's v, R_dot, u also operator_speed.
+    The inputs listed are unchanged for co-simulation except those three, whose input is
+    not connected in any scenario that reads them (the engine's order stays)."""
+    outputs = root.find("ModelStructure/Outputs")
+    if outputs is None or not states:
+        return
+    names = {position: name for name, position in index.items()}
+    state_indices = [index[state] for state, _, _ in states]
+    for unknown in outputs:
+        name = names.get(int(unknown.get("index")))
+        declared = unknown.get("dependencies")
+        if declared is None:
+            continue
+        known = [int(i) for i in declared.split()] + state_indices
+        if role == "cobot" and _SPEED_FEEDTHROUGH.match(name or ""):
+            known.append(index["operator_speed"])
+        unknown.set("dependencies", " ".join(str(i) for i in sorted(set(known))))
+
+
 def with_model_exchange(root, role, architecture=None):
     """A copy of the description ``root`` that also declares model exchange.
 
@@ -268,6 +296,7 @@ def with_model_exchange(root, role, architecture=None):
         typed = next(iter(elements[index[derivative] - 1]))
         typed.set("derivative", str(index[state]))
     _define_units(root, [unit for _, _, unit in states if unit])
+    _model_exchange_dependencies(root, role, states, index)
     cosim = root.find("CoSimulation")
     me = ET.Element("ModelExchange", {
         key: cosim.get(key) for key in ("modelIdentifier", "needsExecutionTool",

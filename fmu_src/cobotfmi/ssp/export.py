@@ -180,9 +180,15 @@ def system_ssd(description, models_dir=None, connectors="all", input_start_value
     used_units = []
     for name in description.components:
         model = models[name]
-        component = ET.SubElement(elements, _SSD + "Component", {
-            "name": name, "type": "application/x-fmu-sharedlibrary",
-            "source": fmu_members[fmu_paths[name]]})
+        attributes = {"name": name, "type": "application/x-fmu-sharedlibrary",
+                      "source": fmu_members[fmu_paths[name]]}
+        if description.components[name].kind == "me":   # SSP 1.0: which FMI kind to use
+            if model.modelExchange is None:
+                raise ValueError(f"component '{name}' is kind = \"me\", but "
+                                 f"{fmu_paths[name].name} declares no ModelExchange (build the "
+                                 "native FMUs: cobot-fmi build --backend native)")
+            attributes["implementation"] = "ModelExchange"
+        component = ET.SubElement(elements, _SSD + "Component", attributes)
         used_units += _connectors(component, name, model, None if connectors == "all" else used,
                                   used)
         spec = description.components[name]
@@ -302,7 +308,7 @@ def write_ssp(description, path, models_dir=None, connectors="all", input_start_
 
 
 def export_ssp(scenario, out_dir, models_dir=None, step_size=0.001, connectors="all", input_start_values=True,
-               name=None) -> Path:
+               name=None, kind="cs") -> Path:
     """Write ``OUT_DIR/SCENARIO.ssp`` for a scenario.
 
     Parameters
@@ -321,6 +327,9 @@ def export_ssp(scenario, out_dir, models_dir=None, step_size=0.001, connectors="
         See :func:`system_ssd`.
     name : str, optional
         File name without ``.ssp``; default the scenario name.
+    kind : {"cs", "me"} or dict
+        FMI kind of the components (:func:`~cobotfmi.cosim.scenario_system`); a
+        model-exchange one is marked ``implementation="ModelExchange"`` in the SSD.
 
     Returns
     -------
@@ -335,5 +344,5 @@ def export_ssp(scenario, out_dir, models_dir=None, step_size=0.001, connectors="
         if models_dir is None:
             models_dir = stack.enter_context(tempfile.TemporaryDirectory(prefix="cobotfmi-ssp-"))
         ensure_fmus([scenario.architecture], models_dir)
-        description = scenario_system(scenario, step_size, None, models_dir)
+        description = scenario_system(scenario, step_size, None, models_dir, kind=kind)
         return write_ssp(description, target, models_dir, connectors, input_start_values)
