@@ -78,7 +78,8 @@ def test_model_description_differs_from_the_pythonfmu_one_only_where_it_must(nat
     assert native.get("guid") != python.get("guid")
     assert "native" in native.get("generationTool")
     if native.find("ModelExchange") is not None:   # the pythonfmu one's, with model exchange added
-        python = with_model_exchange(python, "cobot", ARCHITECTURE_OF[name])
+        role = "operator" if name == "Operator.fmu" else "cobot" if name.endswith("Cobot.fmu") else "controller"
+        python = with_model_exchange(python, role, ARCHITECTURE_OF.get(name))
     for root in (native, python):
         for kind in ("CoSimulation", "ModelExchange"):
             element = root.find(kind)
