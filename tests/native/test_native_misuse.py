@@ -200,9 +200,9 @@ def test_any_resource_location_is_accepted_because_none_is_needed(native_models,
 
 @pytest.mark.parametrize("options, fragment", [
     ({"guid": "{00000000-0000-0000-0000-000000000000}"}, "does not match this FMU's"),
-    ({"type": 0}, "co-simulation only"),
+    ({"type": 7}, "fmuType must be fmi2ModelExchange = 0 or fmi2CoSimulation = 1, got 7"),
     ({"name": None}, "instanceName is NULL"),
-], ids=["wrong-guid", "model-exchange", "null-instance-name"])
+], ids=["wrong-guid", "unknown-fmu-type", "null-instance-name"])
 def test_unusable_instantiation_returns_null_with_a_message(native_models, tmp_path, options, fragment):
     reports = drive(native_models / "Operator.fmu", tmp_path, [["instantiate_raw", options]])
     assert reports[0]["value"] is False
