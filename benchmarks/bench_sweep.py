@@ -4,7 +4,7 @@ per backend, and the scaling efficiency from 1 to 2 workers.
 A case is jib-line as the paper runs it (10 s at h = 1 ms, the speed ramp), with the
 outer-loop natural rate varied so that no two cases are alike. Each cluster first runs
 one warm-up case per worker (process start, imports, FMU unzip and load), which the
-figures leave out; "serial" is ``--workers 1`` (in this process, FMUs already loaded).
+figures leave out; "serial" is ``--serial`` (in this process, FMUs already loaded).
 
     python benchmarks/bench_sweep.py [--cases-native 40] [--cases-pythonfmu 8]
 

@@ -102,7 +102,7 @@ def test_bad_spec_is_refused_naming_the_entry(tmp_path, text, message):
 def test_bad_spec_from_the_command_line_is_a_message_and_runs_nothing(tmp_path, capsys):
     path = write(tmp_path, BAD_SPECS["empty axis"][0])
     out = tmp_path / "out"
-    assert cli.main(["sweep", str(path), "--out", str(out), "--workers", "1", "--quiet"]) == 2
+    assert cli.main(["sweep", str(path), "--out", str(out), "--serial", "--quiet"]) == 2
     assert "grid axis 'step_size' is empty" in capsys.readouterr().err
     assert not (out / "cases").exists()
 
@@ -219,7 +219,7 @@ def test_settle_length_and_verdicts_on_made_up_distances():
 def test_serial_study_rows_streamed_exported_and_resumed(tmp_path, models):
     spec = load_spec(write(tmp_path, TINY))
     out = tmp_path / "out"
-    first = run_study(spec, out, workers=1, models=models, progress=False, report=False)
+    first = run_study(spec, out, serial=True, models=models, progress=False, report=False)
     assert (first.ran, first.skipped, first.failed) == (4, 0, 0)
     table = pq.read_table(out / "results.parquet")
     assert table.num_rows == 4 and set(table.column("verdict").to_pylist()) <= {"converged", "bounded"}
@@ -227,7 +227,7 @@ def test_serial_study_rows_streamed_exported_and_resumed(tmp_path, models):
     assert (out / "results.csv").read_text().splitlines()[0].startswith("case_id,index,group")
     parts = sorted((out / "cases").glob("part-*.parquet"))
     assert parts and sum(pq.read_table(p).num_rows for p in parts) == 4
-    again = run_study(spec, out, workers=1, models=models, progress=False, report=False)
+    again = run_study(spec, out, serial=True, models=models, progress=False, report=False)
     assert (again.ran, again.skipped) == (0, 4)
     assert sorted((out / "cases").glob("part-*.parquet")) == parts  # nothing run, nothing written
     assert columns_without_wall_time(again.table) == columns_without_wall_time(first.table)
@@ -235,9 +235,9 @@ def test_serial_study_rows_streamed_exported_and_resumed(tmp_path, models):
 
 def test_resume_runs_only_the_new_cases(tmp_path, models):
     out = tmp_path / "out"
-    run_study(load_spec(write(tmp_path, TINY)), out, workers=1, models=models, progress=False, report=False)
+    run_study(load_spec(write(tmp_path, TINY)), out, serial=True, models=models, progress=False, report=False)
     bigger = load_spec(write(tmp_path, TINY.replace("[0.05, 0.1]", "[0.05, 0.1, 0.2]"), "bigger.toml"))
-    outcome = run_study(bigger, out, workers=1, models=models, progress=False, report=False)
+    outcome = run_study(bigger, out, serial=True, models=models, progress=False, report=False)
     assert (outcome.ran, outcome.skipped) == (2, 4)
     assert outcome.table.num_rows == 6
 
@@ -254,7 +254,7 @@ fault = ["raise", "nan"]
 def test_a_case_that_raises_and_one_with_nan_fail_while_the_others_complete(tmp_path, models, monkeypatch):
     monkeypatch.setenv(study_settings.FAULTS_VARIABLE, "1")
     spec = load_spec(write(tmp_path, FAULTY))
-    outcome = run_study(spec, tmp_path / "out", workers=1, models=models, progress=False, report=False)
+    outcome = run_study(spec, tmp_path / "out", serial=True, models=models, progress=False, report=False)
     rows = {r["settings"]: r for r in outcome.table.to_pylist()}
     faulty = [r for r in rows.values() if r["group"] == "faulty"]
     assert [r["verdict"] for r in faulty] == ["failed", "failed"]
@@ -276,7 +276,7 @@ def test_sweep_command_writes_tables_and_report(tmp_path, models, capsys):
     spec = write(tmp_path, TINY.replace('"operator.speed" = [0.5, 1.0]', "natural_rate = [1.0, 2.0]\n"
                                         "damping = [1.0]"))
     out = tmp_path / "out"
-    status = cli.main(["sweep", str(spec), "--out", str(out), "--workers", "1", "--models", str(models),
+    status = cli.main(["sweep", str(spec), "--out", str(out), "--serial", "--models", str(models),
                        "--quiet"])
     assert status == 0
     printed = capsys.readouterr().out
@@ -332,12 +332,12 @@ def test_an_interrupted_study_says_what_is_on_disk_and_resumes(tmp_path, models,
     spec = load_spec(write(tmp_path, TINY))
     out = tmp_path / "out"
     with pytest.raises(KeyboardInterrupt):
-        run_study(spec, out, workers=1, models=models, progress=False, report=False)
+        run_study(spec, out, serial=True, models=models, progress=False, report=False)
     message = capsys.readouterr().err
     on_disk = sum(pq.read_table(p).num_rows for p in (out / "cases").glob("part-*.parquet"))
-    assert on_disk == 2 and "stopped; 2 of 4 cases (0 failed) are kept" in message
+    assert on_disk == 2 and "stopped; 2 of 4 cases (0 failed or timed out) are kept" in message
     monkeypatch.setattr(runner, "run_case", real)
-    outcome = run_study(spec, out, workers=1, models=models, progress=False, report=False)
+    outcome = run_study(spec, out, serial=True, models=models, progress=False, report=False)
     assert (outcome.ran, outcome.skipped) == (2, 2) and outcome.table.num_rows == 4
 
 
@@ -354,7 +354,7 @@ def test_report_plots_each_model_error_axis_with_its_unit(tmp_path, models):
         '[[group]]\nname = "off"\nscenario = "jib-line"\n[group.set]\noffset = 0.01\nduration = 2.0\n'
         'step_size = 0.1\n[group.grid]\n"R0[0]" = [0.0, 0.01]\n')
     spec = load_spec(write(tmp_path, text.replace('offset = 0.01\nduration = 2.0\nstep_size', 'step_size')))
-    run_study(spec, tmp_path / "out", workers=1, models=models, progress=False)
+    run_study(spec, tmp_path / "out", serial=True, models=models, progress=False)
     report = (tmp_path / "out" / "REPORT.md").read_text()
     assert "## off: R0[0]" in report and (tmp_path / "out" / "figures" / "off-R0_0.png").is_file()
     assert "Tolerated:" in report and "## Worst cases (of 3)" in report
@@ -363,7 +363,7 @@ def test_report_plots_each_model_error_axis_with_its_unit(tmp_path, models):
 def test_reference_engine_cases_agree_with_the_fmus_to_first_order_in_h(tmp_path, models):
     spec = load_spec(write(tmp_path, TINY.replace('"operator.speed" = [0.5, 1.0]', 'engine = ["fmi", "reference"]')
                            .replace("[0.05, 0.1]", "[0.01]")))
-    rows = run_study(spec, tmp_path / "out", workers=1, models=models, progress=False, report=False).table.to_pylist()
+    rows = run_study(spec, tmp_path / "out", serial=True, models=models, progress=False, report=False).table.to_pylist()
     fmi, reference = (next(r for r in rows if r["engine"] == e) for e in ("fmi", "reference"))
     assert reference["backend"] is None and math.isnan(reference["step_size"]) and reference["error"] is None
     # the held steering rates of the co-simulation: a difference of order h x (decay rate) x d

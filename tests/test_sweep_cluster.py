@@ -81,7 +81,7 @@ def check_faults(table):
 
 def test_local_cluster_gives_the_serial_rows_bit_for_bit(tmp_path, models):
     spec = load_spec(write(tmp_path, GRID))
-    serial = run_study(spec, tmp_path / "serial", workers=1, models=models, progress=False, report=False)
+    serial = run_study(spec, tmp_path / "serial", serial=True, models=models, progress=False, report=False)
     cluster = run_study(spec, tmp_path / "cluster", workers=2, models=models, progress=False, report=False)
     assert serial.table.num_rows == 8 and serial.failed == 0
     assert rows_without_wall_time(cluster.table) == rows_without_wall_time(serial.table)

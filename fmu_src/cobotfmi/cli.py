@@ -340,22 +340,56 @@ def _add_analyze(sub):
 
 
 def command_sweep(args):
-    """``cobot-fmi sweep``: run or resume a study; failed cases are rows, not errors."""
+    """``cobot-fmi sweep``: run or resume a study (failed cases are rows, not errors), or
+    with ``--status DIR`` summarise one. Exit status: 0; 1 with ``--fail-on-failed`` when
+    a case failed or timed out; 3 when cases were lost to the cluster (a rerun resumes)."""
     from .study import load_spec, run_study
+    from .study.runner import EXIT_LOST
+    if args.status is not None:
+        from .study.storage import study_status
+        if args.spec is not None or args.out is not None:
+            raise CobotValueError("--status DIR summarises a study; give it without SPEC.toml and --out")
+        print(study_status(args.status))
+        return 0
+    if args.spec is None or args.out is None:
+        raise CobotValueError("sweep: expected SPEC.toml and --out DIR (or --status DIR)")
+    if args.workers is not None and args.scheduler is not None:
+        raise CobotValueError(f"--workers {args.workers} with --scheduler {args.scheduler}: the scheduler's "
+                              f"cluster has its own workers; give one of them")
+    if args.serial and (args.workers is not None or args.scheduler is not None):
+        raise CobotValueError("--serial runs every case in this process; it takes neither --workers nor --scheduler")
+    if args.workers is not None and args.workers < 1:
+        raise CobotValueError(f"--workers {args.workers}: expected a number of local worker processes >= 1 "
+                              f"(--serial runs without Dask)")
     spec = load_spec(args.spec)
     out = output_directory(args.out)
-    if args.workers is not None and args.workers < 1:
-        raise CobotValueError(f"--workers {args.workers}: expected at least 1")
     outcome = run_study(spec, out, workers=args.workers, scheduler=args.scheduler, models=args.models,
-                        retry_failed=args.retry_failed, progress=not args.quiet, report=not args.no_report)
+                        retry_failed=args.retry_failed, progress=not args.quiet, report=not args.no_report,
+                        serial=args.serial)
     counts = {}
     for verdict in outcome.table.column("verdict").to_pylist():
         counts[verdict] = counts.get(verdict, 0) + 1
-    summary = ", ".join(f"{counts.get(v, 0)} {v}" for v in ("converged", "bounded", "diverged", "failed"))
+    summary = ", ".join(f"{counts.get(v, 0)} {v}" for v in ("converged", "bounded", "diverged", "failed",
+                                                            "timed out"))
     print(f"{spec.name}: {outcome.total} cases ({outcome.ran} run now, {outcome.skipped} resumed from "
           f"{out}) in {outcome.wall_time:.1f} s: {summary}; wrote {outcome.parquet}, {outcome.csv}"
           + ("" if args.no_report else f" and {out / 'REPORT.md'}"))
+    if outcome.lost:
+        print(f"cobot-fmi: sweep: {len(outcome.lost)} cases were lost (their worker died every time they "
+              f"were sent out) and are not written; run the same command again to retry them", file=sys.stderr)
+        return EXIT_LOST
+    unfinished = counts.get("failed", 0) + counts.get("timed out", 0)
+    if args.fail_on_failed and unfinished:
+        print(f"cobot-fmi: sweep: {unfinished} cases failed or timed out (--fail-on-failed)", file=sys.stderr)
+        return 1
     return 0
+
+
+def _positive_count(text):
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number of workers, got {text!r}") from None
 
 
 def _add_sweep(sub):
@@ -363,21 +397,30 @@ def _add_sweep(sub):
         "sweep", help="run a study: many co-simulations over scenario settings (Dask)",
         description="Run the cases of a study (a TOML file: base scenarios, grid and random axes "
                     "over their settings) on a local Dask cluster, an existing one (--scheduler) or "
-                    "serially (--workers 1); stream one row per case to DIR/cases/*.parquet, export "
+                    "serially (--serial); stream one row per case to DIR/cases/*.parquet, export "
                     "DIR/results.parquet and DIR/results.csv, write DIR/REPORT.md. Rerunning the "
-                    "same command resumes: finished cases are not run again.")
-    p.add_argument("spec", metavar="SPEC.toml", help="the study (see studies/ and docs/sweeps.md)")
-    p.add_argument("--out", required=True, metavar="DIR", help="output directory")
-    p.add_argument("--workers", type=int, default=None,
-                   help="worker processes of the local cluster (default: one per core); 1: serially "
-                        "in this process")
+                    "same command resumes: finished cases are not run again. Exit status 0; 1 with "
+                    "--fail-on-failed when a case failed or timed out; 2 on bad input; 3 when cases "
+                    "were lost to the cluster (the scheduler, or a worker dying every time): rerun "
+                    "to resume.")
+    p.add_argument("spec", metavar="SPEC.toml", nargs="?", help="the study (see studies/ and docs/sweeps.md)")
+    p.add_argument("--out", default=None, metavar="DIR", help="output directory")
+    p.add_argument("--status", default=None, metavar="DIR",
+                   help="summarise the study in DIR (running or finished) and exit")
+    p.add_argument("--workers", type=_positive_count, default=None, metavar="N",
+                   help="a local cluster of N single-threaded worker processes (default: one per core)")
+    p.add_argument("--serial", action="store_true", help="run every case in this process, one after the "
+                                                           "other, without Dask (for debugging)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                   help="send the cases to the Dask scheduler at ADDRESS (e.g. tcp://host:8786) "
-                        "instead of starting a local cluster")
+                   help="send the cases to the Dask scheduler at ADDRESS (tcp://HOST:PORT) instead of "
+                        "starting a local cluster; its settings are left as they are")
     p.add_argument("--models", default=None, metavar="DIR",
                    help="FMU directory, built there before the cases are sent out if missing or "
                         "stale (default: OUT/models; native FMUs in its native/)")
-    p.add_argument("--retry-failed", action="store_true", help="run the failed cases again when resuming")
+    p.add_argument("--retry-failed", action="store_true",
+                   help="run the failed and timed-out cases again when resuming")
+    p.add_argument("--fail-on-failed", action="store_true",
+                   help="exit with status 1 when any case failed or timed out (for CI)")
     p.add_argument("--no-report", action="store_true", help="write the tables only, no REPORT.md")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=command_sweep)
@@ -425,8 +468,9 @@ def main(argv=None):
         except (CobotValueError, KeyError, FileNotFoundError, ValueError, RuntimeError, ImportError,
                 OSError) as error:
             message = error.args[0] if isinstance(error, KeyError) and error.args else error
-            print(f"cobot-fmi: error: {message}", file=sys.stderr)
-            return 2
+            status = getattr(error, "exit_status", 2)  # a lost cluster: 3 (study.runner.ClusterLost)
+            print(f"cobot-fmi: {'error' if status == 2 else args.command}: {message}", file=sys.stderr)
+            return status
 
 
 if __name__ == "__main__":

@@ -20,14 +20,15 @@ the travelled path length s (m) and its steering rates (rad/s), with the toleran
     ``"diverged"``: the run ends farther from its path than it started and than 10 tol
     (d_end > max(d_0, 10 tol)); ``"bounded"``: neither (still approaching, or held at a
     distance by a disturbance); ``"failed"``: the run raised, or produced a NaN or
-    infinite value (the row's ``error`` says what and where).
+    infinite value (the row's ``error`` says what and where); ``"timed out"``: it ran
+    longer than its time limit (set by the runner, :mod:`.runner`).
 """
 
 import math
 
 import numpy as np
 
-VERDICTS = ("converged", "bounded", "diverged", "failed")
+VERDICTS = ("converged", "bounded", "diverged", "failed", "timed out")
 #: A run "diverged" when it ends farther than this many tolerances (and than it started).
 DIVERGED_TOLERANCES = 10.0
 

@@ -15,7 +15,8 @@ Scenario fields, with a path into their value
 Run settings (how the case is simulated, not what)
     ``step_size`` (communication step h, s), ``backend`` (``"pythonfmu"`` or
     ``"native"``), ``engine`` (``"fmi"``: the FMUs through the project's engine,
-    ``"reference"``: the reference simulator).
+    ``"reference"``: the reference simulator), ``time_limit`` (s of wall time a case may
+    run before it is recorded as ``timed out``; default :func:`default_time_limit`).
 Derived settings (mapped onto scenario fields)
     ``damping`` and ``natural_rate`` (zeta, 1, and omega, 1/m; always together): the
     poles of lambda^2 + 2 zeta omega lambda + omega^2 (:func:`cobotfmi.design.poles_from_damping`);
@@ -53,17 +54,25 @@ from ..core.errors import CobotValueError
 #: Scenario fields that are not settings (identity and presentation, not behaviour).
 NOT_SETTINGS = ("name", "architecture", "description", "figures")
 #: Run settings and their allowed values (None: a number, checked where it is used).
-RUN_SETTINGS = {"step_size": None, "backend": ("pythonfmu", "native"), "engine": ("fmi", "reference")}
+RUN_SETTINGS = {"step_size": None, "backend": ("pythonfmu", "native"), "engine": ("fmi", "reference"),
+                "time_limit": None}
 #: Settings mapped onto scenario fields.
 DERIVED_SETTINGS = ("damping", "natural_rate", "offset", "heading")
 #: The derived family of plant parameter offsets (model error).
 PLANT_OFFSET = "plant_offset"
 #: Environment variable that enables the fault-injection setting ``fault`` (tests only).
 FAULTS_VARIABLE = "COBOTFMI_SWEEP_FAULTS"
-#: Values of ``fault``: raise in the case, NaN in its result, or kill its process.
-FAULTS = ("raise", "nan", "exit")
-#: Defaults of the run settings.
-RUN_DEFAULTS = {"step_size": 0.001, "backend": "pythonfmu", "engine": "fmi"}
+#: Values of ``fault``: raise in the case, NaN in its result, kill its process, or
+#: ``"sleep:SECONDS"``: sleep that long (wall time) inside the run, then run normally.
+FAULTS = ("raise", "nan", "exit", "sleep:SECONDS")
+#: Defaults of the run settings (``time_limit`` None: :func:`default_time_limit`).
+RUN_DEFAULTS = {"step_size": 0.001, "backend": "pythonfmu", "engine": "fmi", "time_limit": None}
+#: The default time limit of a case: this many s ...
+TIME_LIMIT_BASE = 60.0
+#: ... plus this many s of wall time per s of simulated time (a native jib-line case runs
+#: 10 s in 0.2 s, a pythonfmu one in 3.4 s; a case refused by its FMU after 10^4
+#: Runge-Kutta substeps per step in a few s).
+TIME_LIMIT_PER_SIMULATED_SECOND = 30.0
 
 _TOKEN = re.compile(r"\.([A-Za-z_][A-Za-z0-9_]*)|\[(\d+)\]")
 _HEAD = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
@@ -71,6 +80,25 @@ _HEAD = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 
 class SettingError(CobotValueError):
     """A setting name or value that a study cannot use."""
+
+
+def default_time_limit(duration):
+    """The time limit (s of wall time) of a case that simulates ``duration`` s and sets no
+    ``time_limit``: :data:`TIME_LIMIT_BASE` + :data:`TIME_LIMIT_PER_SIMULATED_SECOND` x duration."""
+    return TIME_LIMIT_BASE + TIME_LIMIT_PER_SIMULATED_SECOND * float(duration)
+
+
+def fault_sleep(fault):
+    """The seconds of a ``"sleep:SECONDS"`` fault, or None for the other faults."""
+    if isinstance(fault, str) and fault.startswith("sleep:"):
+        try:
+            seconds = float(fault.partition(":")[2])
+        except ValueError:
+            seconds = math.nan
+        if not (math.isfinite(seconds) and seconds >= 0):
+            raise SettingError(f"fault = {fault!r}: expected 'sleep:SECONDS' with SECONDS a number >= 0")
+        return seconds
+    return None
 
 
 def faults_enabled():
@@ -205,12 +233,17 @@ def split(settings):
     for name, allowed in RUN_SETTINGS.items():
         if allowed is not None and run[name] not in allowed:
             raise SettingError(f"{name} = {run[name]!r}: expected one of {', '.join(allowed)}")
-    if "fault" in run and run["fault"] not in FAULTS:
+    if "fault" in run and run["fault"] not in FAULTS and fault_sleep(run["fault"]) is None:
         raise SettingError(f"fault = {run['fault']!r}: expected one of {', '.join(FAULTS)}")
     h = run["step_size"]
     if isinstance(h, bool) or not isinstance(h, (int, float)) or not (math.isfinite(h) and h > 0):
         raise SettingError(f"step_size = {h!r}: expected a communication step in s, finite and > 0")
     run["step_size"] = float(h)
+    limit = run["time_limit"]
+    if limit is not None:
+        if isinstance(limit, bool) or not isinstance(limit, (int, float)) or not (math.isfinite(limit) and limit > 0):
+            raise SettingError(f"time_limit = {limit!r}: expected a wall time in s, finite and > 0")
+        run["time_limit"] = float(limit)
     return run, scenario
 
 
@@ -277,6 +310,7 @@ def _constant_speed(scenario):
 def _with(old, path, value, name, field=None):
     """A copy of ``old`` with the element at ``path`` replaced by ``value``."""
     if not path:
+        _same_kind(old, value, name)
         return value
     key, rest = path[0], path[1:]
     if old is None and field is not None and field.default_factory is not dataclasses.MISSING:
@@ -294,8 +328,38 @@ def _with(old, path, value, name, field=None):
     raise SettingError(f"setting {name!r}: cannot set {key!r} in {old!r}")
 
 
+def _kind(value):
+    """The kind of a setting value: number, text, truth value, list, table or None."""
+    if isinstance(value, bool):
+        return "a truth value"
+    if isinstance(value, (int, float, np.integer, np.floating)):
+        return "a number"
+    if isinstance(value, str):
+        return "a string"
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return "a list"
+    if isinstance(value, dict) or (dataclasses.is_dataclass(value) and not isinstance(value, type)):
+        return "a table"
+    return None if value is None else type(value).__name__
+
+
+def _same_kind(old, value, name):
+    """Refuse a value of another kind than the scenario's own (``duration = "ten"``): a
+    number for a number, a string for a string; a field the scenario leaves unset
+    (None) takes any value, checked when the scenario is built."""
+    expected = _kind(old)
+    if expected is None or name == "poles":
+        return
+    got = _kind(value)
+    if got != expected:
+        raise SettingError(f"{name} = {value!r}: expected {expected}, like the scenario's {old!r}")
+    if got == "a number" and not math.isfinite(float(value)):
+        raise SettingError(f"{name} = {value!r}: expected a finite number")
+
+
 #: Units of settings that have one unit whatever the scenario.
-_UNITS = {"step_size": "s", "duration": "s", "output_interval": "s", "offset": "m", "heading": "rad",
+_UNITS = {"step_size": "s", "time_limit": "s", "duration": "s", "output_interval": "s", "offset": "m",
+          "heading": "rad",
           "damping": "1", "natural_rate": "1/m", "poles": "1/m", "operator.speed": "m/s",
           "agreement_gain": "1/m", "steering_rate_limit": "rad/s", "singularity_threshold": "1",
           "s_p0": "m", "s_p_prime0": "1", "plant_perturbation.sideslip": "rad",

@@ -27,6 +27,7 @@ Schema (``studies/*.toml``)::
     "parameters.rho" = { distribution = "uniform", low = 0.9, high = 1.1 }
     "plant_perturbation.sensor_noise_R" = { distribution = "loguniform", low = 1e-5, high = 1e-2 }
     "heading" = { distribution = "normal", mean = 1.57, std = 0.1 }
+    "step_size" = { distribution = "normal", mean = 1e-3, std = 1e-4, low = 5e-4 }  # clipped
     "plant_perturbation.sideslip" = { distribution = "signed_loguniform", low = 1e-5, high = 0.035 }
 
 Setting names are those of :mod:`cobotfmi.study.settings`. A group's cases are the grid's
@@ -36,10 +37,14 @@ Everything is checked by :func:`load_spec` before any case runs: unknown keys an
 setting names, empty or non-list grid axes, a setting given twice in a group, bad
 distributions (unknown name, missing or extra parameters, low >= high, std <= 0,
 loguniform bounds <= 0, non-finite numbers), ``samples`` missing, < 1 or without random
-axes, and every axis value on its own applied to the base scenario and built
-(:meth:`~cobotfmi.scenario.Scenario.build`). Each error names the offending entry.
+axes, a grid axis whose values are of different kinds (``["1.3", 1.3]``) or that lists a
+value twice, and every axis value on its own applied to the base scenario and built
+(:meth:`~cobotfmi.scenario.Scenario.build`); a random axis at the ends of its support
+(:meth:`Distribution.support_ends`: a normal one, unbounded, at mean +- 10 std unless
+it is clipped with ``low`` and/or ``high``). Each error names the offending entry.
 """
 
+import hashlib
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -55,7 +60,12 @@ DISTRIBUTIONS = {"uniform": ("low", "high"), "normal": ("mean", "std"), "logunif
                  "signed_loguniform": ("low", "high")}
 STUDY_KEYS = ("name", "description", "seed", "tolerance", "set")
 GROUP_KEYS = ("name", "scenario", "samples", "set", "grid", "random")
-#: Default tolerance of "converged" (m): the issue's 1 mm.
+#: Optional parameters of a distribution: a normal axis may be clipped into [low, high].
+OPTIONAL_PARAMETERS = {"normal": ("low", "high")}
+#: An unclipped normal axis is checked at mean +- this many standard deviations (a draw
+#: beyond has a probability below 2e-23).
+NORMAL_CHECK_STDS = 10.0
+#: Default tolerance of "converged" (m): 1 mm.
 DEFAULT_TOLERANCE = 1e-3
 
 
@@ -65,10 +75,12 @@ class SpecError(CobotValueError):
 
 @dataclass(frozen=True)
 class Distribution:
-    """A random axis: ``kind`` in :data:`DISTRIBUTIONS` with its parameters."""
+    """A random axis: ``kind`` in :data:`DISTRIBUTIONS` with its parameters; a normal
+    axis may be clipped into ``clip`` = (low, high) (either may be None: unbounded)."""
 
     kind: str
     parameters: tuple
+    clip: tuple = (None, None)
 
     def draw(self, rng):
         """One value (float) drawn with the numpy Generator ``rng``."""
@@ -76,7 +88,10 @@ class Distribution:
         if self.kind == "uniform":
             return float(rng.uniform(a, b))
         if self.kind == "normal":
-            return float(rng.normal(a, b))
+            low, high = self.clip
+            value = float(rng.normal(a, b))
+            value = value if low is None else max(low, value)
+            return value if high is None else min(high, value)
         magnitude = float(math.exp(rng.uniform(math.log(a), math.log(b))))
         if self.kind == "signed_loguniform":
             return magnitude if rng.uniform() < 0.5 else -magnitude
@@ -86,6 +101,21 @@ class Distribution:
         """A value inside the distribution (for checking it before the study runs)."""
         a, b = self.parameters
         return a if self.kind == "normal" else (a + b) / 2 if self.kind == "uniform" else math.sqrt(a * b)
+
+    def support_ends(self):
+        """(label, value) of the ends of the values this axis can draw, checked before the
+        study runs: low and high (and -low, -high with a random sign); for a normal axis
+        its clip bounds, or mean -+ :data:`NORMAL_CHECK_STDS` std where it is not clipped."""
+        a, b = self.parameters
+        if self.kind == "normal":
+            low, high = self.clip
+            k = NORMAL_CHECK_STDS
+            return [("low" if low is not None else f"mean - {k:g} std", low if low is not None else a - k * b),
+                    ("high" if high is not None else f"mean + {k:g} std", high if high is not None else a + k * b)]
+        ends = [("low", a), ("high", b)]
+        if self.kind == "signed_loguniform":
+            ends += [("-low", -a), ("-high", -b)]
+        return ends
 
 
 @dataclass
@@ -131,6 +161,7 @@ class StudySpec:
     tolerance: float = DEFAULT_TOLERANCE
     description: str = ""
     source: Path | None = None
+    digest: str = ""
 
     @property
     def size(self):
@@ -197,7 +228,14 @@ def parse_spec(data, name="study", base_dir=None, source=None):
             raise SpecError(f"{where}: two groups are called {group.name!r}; give each a unique name")
         groups.append(group)
     return StudySpec(name=str(study.get("name", name)), groups=groups, seed=seed, tolerance=float(tolerance),
-                     description=str(study.get("description", "")), source=source)
+                     description=str(study.get("description", "")), source=source, digest=spec_digest(data))
+
+
+def spec_digest(data):
+    """16 hex digits of SHA-256 over the study's data as canonical JSON (the TOML's content,
+    not its layout or comments): the ``spec_hash`` of every row it produced."""
+    from .cases import canonical_json
+    return hashlib.sha256(canonical_json(data).encode()).hexdigest()[:16]
 
 
 def _no_unknown(table, allowed, where):
@@ -243,6 +281,14 @@ def _group(entry, index, common, where, base_dir):
             raise SpecError(f"{here}: grid axis {axis!r} = {values!r}: expected a list of values")
         if not values:
             raise SpecError(f"{here}: grid axis {axis!r} is empty; expected at least one value")
+        kinds = list(dict.fromkeys(study_settings._kind(v) for v in values))
+        if len(kinds) > 1:
+            raise SpecError(f"{here}: grid axis {axis!r} = {values!r} mixes {' and '.join(map(str, kinds))}; "
+                            f"expected values of one kind (a number written as text is another case "
+                            f"id for the same simulation)")
+        twice = [v for k, v in enumerate(values) if v in values[:k]]
+        if twice:
+            raise SpecError(f"{here}: grid axis {axis!r} lists {twice[0]!r} twice; expected each value once")
     distributions = {axis: _distribution(spec, f"{here}: random axis {axis!r}") for axis, spec in random.items()}
     samples = entry.get("samples")
     if distributions:
@@ -290,21 +336,26 @@ def _distribution(spec, where):
     if kind not in DISTRIBUTIONS:
         raise SpecError(f"{where}: distribution = {kind!r}: expected one of {', '.join(DISTRIBUTIONS)}")
     names = DISTRIBUTIONS[kind]
-    _no_unknown(spec, ("distribution",) + names, f"{where} ({kind})")
+    optional = OPTIONAL_PARAMETERS.get(kind, ())
+    _no_unknown(spec, ("distribution",) + names + optional, f"{where} ({kind})")
     values = []
-    for key in names:
+    for key in names + tuple(k for k in optional if k in spec):
         value = spec.get(key)
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
             raise SpecError(f"{where} ({kind}): {key} = {value!r}: expected a finite number")
         values.append(float(value))
-    a, b = values
+    a, b = values[:2]
+    clip = (float(spec["low"]) if "low" in spec else None, float(spec["high"]) if "high" in spec else None) \
+        if optional else (None, None)
+    if clip[0] is not None and clip[1] is not None and not clip[0] < clip[1]:
+        raise SpecError(f"{where} ({kind}): low = {clip[0]!r} must be below high = {clip[1]!r}")
     if kind in ("uniform", "loguniform", "signed_loguniform") and not a < b:
         raise SpecError(f"{where} ({kind}): low = {a!r} must be below high = {b!r}")
     if kind in ("loguniform", "signed_loguniform") and not a > 0:
         raise SpecError(f"{where} ({kind}): low = {a!r} must be > 0")
     if kind == "normal" and not b > 0:
         raise SpecError(f"{where} (normal): std = {b!r} must be > 0")
-    return Distribution(kind, (a, b))
+    return Distribution(kind, (a, b), clip)
 
 
 def _trial_builds(group, base, here):
@@ -315,7 +366,12 @@ def _trial_builds(group, base, here):
                for value in values]
     trials += [(f"random axis {axis!r} ({d.kind} {d.parameters})", {axis: d.typical()})
                for axis, d in group.random.items()]
-    for label, extra in trials:
+    trials += [(f"random axis {axis!r} ({d.kind} {d.parameters}) can draw {value!r} ({label})", {axis: value},
+                "; clip the draws with low = ... and high = ... (a draw outside is set to the bound)"
+                if d.kind == "normal" else "; give low and high inside the valid range")
+               for axis, d in group.random.items() for label, value in d.support_ends()]
+    for trial in trials:
+        label, extra, hint = trial if len(trial) == 3 else (*trial, "")
         settings = {**group.fixed, **extra}
         names = set(settings)
         if "damping" in names or "natural_rate" in names:  # checked as a pair
@@ -330,4 +386,4 @@ def _trial_builds(group, base, here):
                 scenario.build()
         except (CobotValueError, ValueError, TypeError, KeyError) as error:
             message = error.args[0] if isinstance(error, KeyError) and error.args else error
-            raise SpecError(f"{here}: {label}: {message}") from None
+            raise SpecError(f"{here}: {label}: {message}{hint}") from None

@@ -11,6 +11,9 @@ Layout of the output directory ``DIR``::
                                        each run (rows of cases a changed spec no longer
                                        has stay in the parts only)
     DIR/.sweep.lock                    held while a run writes DIR (a second run is refused)
+    DIR/sweep.json                     the study's state for ``cobot-fmi sweep --status``:
+                                       name, spec hash, cases, running / finished /
+                                       stopped / incomplete, the coordinator's pid, lost cases
 
 Resuming: :meth:`CaseStore.finished` reads the case ids from the parts; the runner skips
 them (failed cases too, unless asked to retry them). What a message says was kept is
@@ -19,6 +22,7 @@ counted from the files (:meth:`CaseStore.count_on_disk`), not from memory.
 
 import csv as csv_module
 import fcntl
+import json
 import os
 import time
 from pathlib import Path
@@ -40,8 +44,16 @@ FIXED_COLUMNS = [
     ("pole_2_real", pa.float64()), ("pole_2_imag", pa.float64()), ("verdict", pa.string()),
     ("initial_distance", pa.float64()), ("final_distance", pa.float64()), ("max_distance", pa.float64()),
     ("settle_length", pa.float64()), ("path_length", pa.float64()), ("max_steering_rate", pa.float64()),
-    ("wall_time", pa.float64()), ("error", pa.string()), ("settings", pa.string()),
+    ("wall_time", pa.float64()), ("error", pa.string()), ("time_limit", pa.float64()),
+    ("worker", pa.string()), ("started", pa.string()), ("finished", pa.string()),
+    ("cobotfmi_version", pa.string()), ("cobotfmi_commit", pa.string()), ("spec_hash", pa.string()),
+    ("fmu_guids", pa.string()), ("settings", pa.string()),
 ]
+#: Columns that say where, when and with what a row was made (not what it measured).
+PROVENANCE_COLUMNS = ("wall_time", "worker", "started", "finished", "cobotfmi_version", "cobotfmi_commit",
+                      "spec_hash", "fmu_guids")
+#: Verdicts of rows that did not run to their end (``--retry-failed`` runs them again).
+UNFINISHED_VERDICTS = ("failed", "timed out")
 
 
 class StorageError(CobotValueError):
@@ -152,9 +164,9 @@ class CaseStore:
         return dict(zip(table.column("case_id").to_pylist(), table.column("verdict").to_pylist()))
 
     def count_on_disk(self):
-        """(cases, failed cases) counted from the part files."""
+        """(cases, failed or timed-out cases) counted from the part files."""
         verdicts = self.finished()
-        return len(verdicts), sum(1 for v in verdicts.values() if v == "failed")
+        return len(verdicts), sum(1 for v in verdicts.values() if v in UNFINISHED_VERDICTS)
 
     # -- writing -------------------------------------------------------------------------
 
@@ -210,6 +222,95 @@ class CaseStore:
             writer(table, temporary)
             os.replace(temporary, path)
         return parquet, csv, table
+
+
+class StudyState:
+    """DIR/sweep.json: what ``cobot-fmi sweep --status`` reads besides the rows."""
+
+    def __init__(self, directory, spec, total):
+        self.path = Path(directory) / "sweep.json"
+        self.data = {"study": spec.name, "spec": str(spec.source) if spec.source else None,
+                     "spec_hash": spec.digest, "cases": total, "pid": os.getpid(),
+                     "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+
+    def write(self, state, message="", lost=()):
+        self.data.update(state=state, message=message, lost=list(lost),
+                         updated=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()))
+        temporary = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
+        temporary.write_text(json.dumps(self.data, indent=1) + "\n")
+        os.replace(temporary, self.path)
+
+
+def study_status(directory):
+    """A few lines on the study in ``directory``, running or finished: its state, the
+    cases on disk by verdict and group, their time span, workers and provenance.
+
+    Raises
+    ------
+    StorageError
+        When ``directory`` holds no study.
+    """
+    from collections import Counter
+    directory = Path(directory)
+    state_file = directory / "sweep.json"
+    parts = sorted((directory / "cases").glob("part-*.parquet"))
+    if not parts and not state_file.is_file():
+        raise StorageError(f"--status {directory}: no study there (no sweep.json, no cases/part-*.parquet); "
+                           f"expected the --out directory of a sweep")
+    state = json.loads(state_file.read_text()) if state_file.is_file() else {}
+    running = _locked_by(directory / ".sweep.lock")
+    tables = [pq.read_table(p) for p in parts]
+    table = pa.concat_tables(tables, promote_options="permissive") if tables else None
+    rows = {}
+    if table is not None:
+        for row in table.to_pylist():
+            rows[row["case_id"]] = row  # the newest row of a case wins
+    total = state.get("cases")
+    verdicts = Counter(r["verdict"] for r in rows.values())
+    name = state.get("study", directory.name)
+    if running:
+        headline = f"running (coordinator process {running})"
+    else:
+        headline = state.get("state", "unknown")
+        if headline == "running":
+            headline = "stopped without a word (the coordinator is gone: killed?)"
+    lines = [f"{name} in {directory}: {headline}",
+             f"  cases: {len(rows)} of {total if total is not None else '?'} on disk: "
+             + ", ".join(f"{verdicts.get(v, 0)} {v}" for v in ("converged", "bounded", "diverged", "failed",
+                                                                "timed out"))]
+    groups = Counter(r["group"] for r in rows.values())
+    if groups:
+        lines.append("  by group: " + ", ".join(f"{g} {n}" for g, n in groups.items()))
+    times = sorted(t for r in rows.values() for t in [r.get("finished")] if t)
+    if times:
+        lines.append(f"  finished between {times[0]} and {times[-1]}")
+    workers = Counter(r.get("worker") for r in rows.values() if r.get("worker"))
+    if workers:
+        lines.append(f"  workers: {len(workers)} (" + ", ".join(f"{w} {n}" for w, n in workers.most_common(4))
+                     + (", ..." if len(workers) > 4 else "") + ")")
+    for column, label in (("spec_hash", "spec hash"), ("cobotfmi_commit", "cobotfmi commit")):
+        values = Counter(r.get(column) for r in rows.values() if r.get(column))
+        if values:
+            lines.append(f"  {label}: " + ", ".join(f"{v} ({n} rows)" for v, n in values.items()))
+    if state.get("lost"):
+        lines.append(f"  lost (not written): {len(state['lost'])} cases: {', '.join(state['lost'][:8])}")
+    if state.get("message"):
+        lines.append(f"  last word: {state['message']}")
+    return "\n".join(lines)
+
+
+def _locked_by(path):
+    """The pid written in a held lock file, or None when no sweep holds it."""
+    if not path.is_file():
+        return None
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return os.pread(fd, 32, 0).decode("ascii", "replace").strip() or "unknown"
+    finally:
+        os.close(fd)
+    return None
 
 
 def write_csv(table, path):
