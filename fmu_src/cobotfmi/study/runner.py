@@ -167,9 +167,9 @@ def run_case(case, models):
         The row's columns (see :mod:`.storage`), without the setting columns and the
         spec's hash (the coordinator's).
     """
-    started = time.perf_counter()
     row = _blank_row(case)
-    row.update(worker=_worker_address(), started=_now(), cobotfmi_version=_version(), cobotfmi_commit=_commit())
+    row.update(worker=_worker_address(), cobotfmi_version=_version(), cobotfmi_commit=_commit(), started=_now())
+    started = time.perf_counter()
     try:
         run, _ = study_settings.split(case["settings"])
         fault = run.get("fault")
@@ -646,10 +646,18 @@ def run_study(spec, out, workers=None, scheduler=None, models=None, retry_failed
 
 
 def _dashboard(client, info):
-    """The dashboard's address when the scheduler serves one (its ``dashboard`` service),
-    else None."""
+    """The dashboard's address when the scheduler serves one, else None: its HTTP
+    service (which a scheduler runs for its health and metrics routes, dashboard or not)
+    must answer ``/status`` (only with bokeh installed on the scheduler's machine)."""
+    import urllib.error
+    import urllib.request
     port = (info.get("services") or {}).get("dashboard")
     if not port:
         return None
     host = re.sub(r"^[a-z]+://", "", info.get("address", "")).rpartition(":")[0] or "127.0.0.1"
-    return f"http://{host}:{port}/status"
+    link = f"http://{host}:{port}/status"
+    try:
+        with urllib.request.urlopen(link, timeout=3) as answer:
+            return link if answer.status == 200 else None
+    except (OSError, urllib.error.URLError, ValueError):
+        return None
