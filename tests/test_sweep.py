@@ -89,6 +89,23 @@ BAD_SPECS = {
     "twice": ('[[group]]\nscenario = "jib-line"\nsamples = 1\n[group.grid]\nheading = [1.0]\n'
               '[group.random]\nheading = { distribution = "uniform", low = 0, high = 1 }\n',
               r"setting 'heading' is given twice"),
+    "duration as text": ('[[group]]\nscenario = "jib-line"\n[group.set]\nduration = "ten"\n',
+                         r"duration = 'ten': expected a number, like the scenario's 10.0"),
+    "mixed kinds": ('[[group]]\nscenario = "jib-line"\n[group.grid]\n"parameters.rho" = ["1.3", 1.3]\n',
+                    r"grid axis 'parameters.rho' = \['1.3', 1.3\] mixes a string and a number; expected values "
+                    r"of one kind"),
+    "value twice": ('[[group]]\nscenario = "jib-line"\n[group.grid]\nstep_size = [0.1, 0.2, 0.1]\n',
+                    r"grid axis 'step_size' lists 0.1 twice"),
+    "random step below zero": ('[[group]]\nscenario = "jib-line"\nsamples = 2\n[group.random]\n'
+                               'step_size = { distribution = "normal", mean = 1e-3, std = 1e-2 }\n',
+                               r"random axis 'step_size' \(normal \(0.001, 0.01\)\) can draw -0.099 \(mean - 10 "
+                               r"std\): step_size = -0.099: expected a communication step in s, finite and > 0; "
+                               r"clip the draws with low"),
+    "uniform reaching zero": ('[[group]]\nscenario = "jib-line"\nsamples = 2\n[group.random]\n'
+                              'step_size = { distribution = "uniform", low = 0.0, high = 0.01 }\n',
+                              r"random axis 'step_size' \(uniform.*can draw 0.0 \(low\): step_size = 0.0"),
+    "time limit": ('[[group]]\nscenario = "jib-line"\n[group.set]\ntime_limit = -1\n',
+                   r"time_limit = -1: expected a wall time in s, finite and > 0"),
 }
 
 
@@ -105,6 +122,77 @@ def test_bad_spec_from_the_command_line_is_a_message_and_runs_nothing(tmp_path, 
     assert cli.main(["sweep", str(path), "--out", str(out), "--serial", "--quiet"]) == 2
     assert "grid axis 'step_size' is empty" in capsys.readouterr().err
     assert not (out / "cases").exists()
+
+
+def test_a_clipped_normal_axis_is_accepted_and_draws_within_its_bounds(tmp_path):
+    spec = load_spec(write(tmp_path, '[[group]]\nscenario = "jib-line"\nsamples = 200\n[group.random]\n'
+                                     'step_size = { distribution = "normal", mean = 1e-3, std = 1e-3, low = 2e-4 }\n'))
+    steps = [c.settings["step_size"] for c in expand(spec)]
+    assert min(steps) == 2e-4 and max(steps) > 2e-3  # the tail below the bound is set to it
+
+
+def test_one_value_written_as_text_and_as_a_number_cannot_make_two_cases(tmp_path):
+    with pytest.raises(SpecError, match="mixes a string and a number"):
+        load_spec(write(tmp_path, '[[group]]\nscenario = "jib-line"\n[group.grid]\nduration = ["2", 2.0]\n'))
+
+
+@pytest.mark.parametrize("address, message", [
+    ("localhost:notaport", r"--scheduler 'localhost:notaport': port 'notaport': expected tcp://HOST:PORT"),
+    ("tcp://127.0.0.1:0", r"port '0': expected"),
+    ("udp://127.0.0.1:8786", r"expected tcp://HOST:PORT"),
+    ("127.0.0.1", r"expected tcp://HOST:PORT"),
+], ids=["not a port", "port 0", "protocol", "no port"])
+def test_a_bad_scheduler_address_is_one_line_before_anything_is_built(tmp_path, capsys, address, message):
+    import re
+    path = write(tmp_path, TINY)
+    models = tmp_path / "models"
+    status = cli.main(["sweep", str(path), "--out", str(tmp_path / "out"), "--scheduler", address,
+                       "--models", str(models), "--quiet"])
+    err = capsys.readouterr().err
+    assert status == 2 and len(err.strip().splitlines()) == 1 and re.search(message, err), err
+    assert not models.exists()
+
+
+def test_a_scheduler_that_does_not_answer_is_refused_before_anything_is_built(tmp_path, capsys):
+    import socket
+    with socket.socket() as probe:  # a port nothing listens on
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    models = tmp_path / "models"
+    status = cli.main(["sweep", str(write(tmp_path, TINY)), "--out", str(tmp_path / "out"), "--scheduler",
+                       f"127.0.0.1:{port}", "--models", str(models), "--quiet"])
+    err = capsys.readouterr().err
+    assert status == 2 and f"nothing answers at 127.0.0.1:{port}" in err and len(err.strip().splitlines()) == 1
+    assert not models.exists()
+
+
+@pytest.mark.parametrize("arguments, message", [
+    (["--workers", "0"], "--workers 0: expected a number of local worker processes >= 1"),
+    (["--workers", "2", "--scheduler", "tcp://127.0.0.1:8786"], "--workers 2 with --scheduler"),
+    (["--serial", "--workers", "2"], "--serial runs every case in this process"),
+    (["--workers", "two"], None),
+], ids=["zero", "with scheduler", "serial with workers", "not a number"])
+def test_workers_serial_and_scheduler_options_are_checked(tmp_path, capsys, arguments, message):
+    argv = ["sweep", str(write(tmp_path, TINY)), "--out", str(tmp_path / "out"), "--quiet", *arguments]
+    if message is None:
+        with pytest.raises(SystemExit) as stopped:
+            cli.main(argv)
+        assert stopped.value.code == 2 and "expected a whole number of workers, got 'two'" in capsys.readouterr().err
+        return
+    assert cli.main(argv) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_progress_time_left_is_measured_from_the_first_finished_case():
+    from cobotfmi.study.progress import StudyProgress
+    now = [0.0]
+    bar = StudyProgress("x", 10, enabled=False, clock=lambda: now[0])
+    now[0] = 100.0  # 100 s of FMU builds and cluster start before the first case is back
+    bar.case_finished("converged")
+    assert bar.time_left() is None
+    now[0] = 102.0  # then one case every 2 s
+    bar.case_finished("timed out")
+    assert bar.time_left() == 16.0 and bar.timed_out == 1  # 8 cases to go at 0.5 cases/s
 
 
 def test_fault_setting_needs_the_test_switch(tmp_path, monkeypatch):
@@ -262,6 +350,46 @@ def test_a_case_that_raises_and_one_with_nan_fail_while_the_others_complete(tmp_
     assert "non-finite distance to the path" in faulty[1]["error"]
     assert all(r["verdict"] != "failed" and r["error"] is None for r in rows.values() if r["group"] != "faulty")
     assert outcome.failed == 2
+
+
+def test_a_case_past_its_time_limit_is_timed_out_and_the_others_finish(tmp_path, models, monkeypatch, capsys):
+    monkeypatch.setenv(study_settings.FAULTS_VARIABLE, "1")
+    text = TINY + '[[group]]\nname = "hung"\nscenario = "jib-line"\n[group.set]\nfault = "sleep:600"\ntime_limit = 1.0\n'
+    spec = load_spec(write(tmp_path, text))
+    out = tmp_path / "out"
+    outcome = run_study(spec, out, serial=True, models=models, progress=False, report=False)
+    rows = outcome.table.to_pylist()
+    hung = [r for r in rows if r["group"] == "hung"]
+    assert outcome.timed_out == 1 and [r["verdict"] for r in hung] == ["timed out"]
+    assert "longer than its time limit of 1 s" in hung[0]["error"] and 1.0 <= hung[0]["wall_time"] < 5.0
+    assert all(r["verdict"] in ("converged", "bounded") for r in rows if r["group"] != "hung")
+    default = next(r for r in rows if r["group"] != "hung")["time_limit"]
+    assert default == study_settings.default_time_limit(2.0) == 120.0
+    assert cli.main(["sweep", "--status", str(out)]) == 0
+    status = capsys.readouterr().out
+    assert "tiny in" in status and ": finished" in status
+    assert "cases: 5 of 5 on disk:" in status and "0 failed, 1 timed out" in status
+
+
+def test_every_row_says_where_when_and_with_what_it_ran(tmp_path, models):
+    import json
+    from cobotfmi.study.runner import _commit
+    spec = load_spec(write(tmp_path, TINY))
+    rows = run_study(spec, tmp_path / "out", serial=True, models=models, progress=False, report=False).table.to_pylist()
+    import cobotfmi
+    for row in rows:
+        assert row["spec_hash"] == spec.digest and len(spec.digest) == 16
+        assert row["worker"].startswith("serial:") and row["started"] < row["finished"]
+        assert row["cobotfmi_version"] == cobotfmi.__version__ and row["cobotfmi_commit"] == _commit()
+        guids = json.loads(row["fmu_guids"])
+        assert set(guids) == {"Operator.fmu", "JibCobot.fmu", "JibController.fmu"} and all(guids.values())
+    assert _commit() == "unknown" or len(_commit().removesuffix("-dirty")) == 40
+
+
+def test_status_of_a_directory_without_a_study_is_one_line(tmp_path, capsys):
+    assert cli.main(["sweep", "--status", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "no study there" in err and len(err.strip().splitlines()) == 1
 
 
 def test_a_second_run_on_the_same_directory_is_refused(tmp_path):
