@@ -33,6 +33,11 @@ from cobotfmi.study.storage import PROVENANCE_COLUMNS, read_results
 
 pytestmark = pytest.mark.xdist_group("dask")
 
+import cloudpickle  # noqa: E402  (a dependency of distributed)
+
+# the helpers below run on the workers and the scheduler, which cannot import this file
+cloudpickle.register_pickle_by_value(sys.modules[__name__])
+
 SOURCE = str(Path(__file__).resolve().parents[1] / "fmu_src")
 #: s within which a sweep whose scheduler was killed must have exited.
 SCHEDULER_LOST_EXIT = 30.0

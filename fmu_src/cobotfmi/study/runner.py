@@ -631,6 +631,10 @@ def run_study(spec, out, workers=None, scheduler=None, models=None, retry_failed
                     state.write("stopped", f"stopped ({type(error).__name__}); {where}")
                     bar.message(f"{spec.name}: stopped; {where}")
                     raise
+        except BaseException as error:
+            if state.data.get("state") == "running":  # stopped before any case ran (no cluster, a build)
+                state.write("stopped", f"stopped before the cases ran: {error}".splitlines()[0])
+            raise
         finally:
             bar.close()
         store.flush()
