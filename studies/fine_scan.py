@@ -4,6 +4,7 @@ in steps of 2 % of it (the prediction of the report: the zero-order-hold outer l
 limit, or 2/g of a redundant cobot's agreement loop where that is smaller).
 
     python studies/fine_scan.py > studies/step-stability-fine.toml
+    python studies/fine_scan.py DIR/results.parquet FIGURE.png   # the summary and its figure
 """
 
 import math
@@ -44,5 +45,61 @@ def main():
                       f'[group.grid]  # predicted limit {predicted:.6g} m\nstep_size = [{steps}]\n')
 
 
+
+def summary(results, figure=None):
+    """Per pole pair: the predicted limit and, as fractions of it, the largest Delta s that
+    converged, the bounded ones, and the smallest that diverged or failed; with
+    ``figure``, a PNG of every case at (pole pair, Delta s / prediction) by verdict."""
+    import json
+
+    import pyarrow.parquet as pq
+    rows = pq.read_table(results).to_pylist()
+    groups = {}
+    for row in rows:
+        groups.setdefault(row["group"], []).append(row)
+    table = []
+    for name, members in groups.items():
+        settings = json.loads(members[0]["settings"])
+        predicted = limit(get_scenario(members[0]["scenario"]), settings["damping"], settings["natural_rate"])
+        fraction = {r["case_id"]: r["path_step"] / predicted for r in members}
+        by = {v: sorted(fraction[r["case_id"]] for r in members if r["verdict"] == v)
+              for v in ("converged", "bounded", "diverged", "failed", "timed out")}
+        unstable = by["diverged"] + by["failed"]
+        table.append((name, predicted, max(by["converged"], default=None), by["bounded"],
+                      min(unstable, default=None), members))
+    if figure is not None:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+        from cobotfmi.study.report import VERDICT_STYLE
+        fig, axis = plt.subplots(figsize=(11, 5.5))
+        labelled = set()
+        for k, (name, predicted, _, _, _, members) in enumerate(table):
+            for verdict, (marker, colour) in VERDICT_STYLE.items():
+                ys = [r["path_step"] / predicted for r in members if r["verdict"] == verdict]
+                if ys:
+                    axis.scatter([k] * len(ys), ys, marker=marker, color=colour, s=18,
+                                 label=verdict if verdict not in labelled else None)
+                    labelled.add(verdict)
+        axis.axhline(1.0, color="black", lw=1, label="predicted limit")
+        axis.set_xticks(range(len(table)), [t[0] for t in table], rotation=90, fontsize=7)
+        axis.set_ylabel("Delta s / predicted limit (1)")
+        axis.set_title("step-stability-fine: every case against its pole pair's predicted limit (12 m of path)")
+        axis.grid(True, alpha=0.3)
+        axis.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+        fig.tight_layout()
+        fig.savefig(figure, dpi=110)
+        plt.close(fig)
+    return [t[:5] for t in table]
+
+
 if __name__ == "__main__":
-    main()
+    import sys
+    if len(sys.argv) > 1:  # python studies/fine_scan.py DIR/results.parquet FIGURE.png
+        for name, predicted, converged, bounded, unstable in summary(sys.argv[1], *sys.argv[2:3]):
+            def f(x):
+                return "-" if x is None else f"{x:.2f}"
+            print(f"{name:24s} {predicted:8.4g} m  converged up to {f(converged)}  bounded "
+                  f"[{', '.join(map(f, bounded))}]  diverged/failed from {f(unstable)}")
+    else:
+        main()
