@@ -247,7 +247,7 @@ def executing(dask_worker):
     return os.getpid(), [ts.key for ts in dask_worker.state.executing]
 
 
-def wait_for_case(client, case_id, timeout=60):
+def wait_for_case(client, case_id, timeout=600):
     """(worker address, worker pid) of the worker running the case, once it runs."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -298,7 +298,7 @@ def test_a_worker_killed_in_the_middle_of_a_case_reruns_it(tmp_path, models, das
     with Client(address, timeout="30s") as client:
         killed_address, pid = wait_for_case(client, victim)
         os.kill(pid, signal.SIGKILL)
-    _, err = sweep.communicate(timeout=120)
+    _, err = sweep.communicate(timeout=300)
     assert sweep.returncode == 0, err
     rows = {r["case_id"]: r for r in read_results(out).to_pylist()}
     assert len(rows) == 2 and all(r["verdict"] == "converged" and r["error"] is None for r in rows.values())
@@ -310,7 +310,7 @@ def test_a_killed_scheduler_stops_the_sweep_and_a_rerun_completes_it(tmp_path, m
     spec = write(tmp_path, SLOW, SLEEP=1, SPEEDS=[0.5, 0.75, 1.0, 1.25, 1.5, 1.75])
     out = tmp_path / "out"
     sweep = sweeps(spec, "--out", out, "--scheduler", address, "--models", models)
-    deadline = time.monotonic() + 120
+    deadline = time.monotonic() + 600  # the first sweep of a session builds the native FMUs
     while not list((out / "cases").glob("part-*.parquet")):  # some cases are written, others run
         assert time.monotonic() < deadline and sweep.poll() is None, "no case was written"
         time.sleep(0.1)
@@ -356,7 +356,7 @@ def test_a_hung_case_times_out_and_the_others_finish(tmp_path, models, dask_clus
     spec = write(tmp_path, HUNG, SLEEP=0, SPEEDS=[1.0, 1.5])
     out = tmp_path / "out"
     sweep = sweeps(spec, "--out", out, "--scheduler", address, "--models", models)
-    _, err = sweep.communicate(timeout=120)
+    _, err = sweep.communicate(timeout=600)
     assert sweep.returncode == 0, err
     rows = read_results(out).to_pylist()
     verdicts = sorted((r["group"], r["verdict"]) for r in rows)
