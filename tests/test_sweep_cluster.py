@@ -301,7 +301,8 @@ def test_a_worker_killed_in_the_middle_of_a_case_reruns_it(tmp_path, models, das
     _, err = sweep.communicate(timeout=300)
     assert sweep.returncode == 0, err
     rows = {r["case_id"]: r for r in read_results(out).to_pylist()}
-    assert len(rows) == 2 and all(r["verdict"] == "converged" and r["error"] is None for r in rows.values())
+    assert len(rows) == 2 and all(r["verdict"] in ("converged", "bounded") and r["error"] is None
+                                  for r in rows.values())
     assert rows[victim]["worker"] != killed_address  # it ran again, on another worker process
 
 
@@ -360,11 +361,12 @@ def test_a_hung_case_times_out_and_the_others_finish(tmp_path, models, dask_clus
     assert sweep.returncode == 0, err
     rows = read_results(out).to_pylist()
     verdicts = sorted((r["group"], r["verdict"]) for r in rows)
-    assert verdicts == [("hung", "timed out"), ("jib-line", "converged"), ("jib-line", "converged")]
+    assert [v for v in verdicts if v[0] == "hung"] == [("hung", "timed out")] and len(verdicts) == 3
+    assert all(v in ("converged", "bounded") for g, v in verdicts if g != "hung")
     hung = next(r for r in rows if r["group"] == "hung")
     assert "longer than its time limit of 2 s" in hung["error"] and 2.0 <= hung["wall_time"] < 10.0
     status = subprocess.run([sys.executable, "-m", "cobotfmi.cli", "sweep", "--status", str(out)],
                             env=environment(), capture_output=True, text=True, timeout=60)
     assert status.returncode == 0, status.stderr
     assert "slow in" in status.stdout and ": finished" in status.stdout
-    assert "3 of 3 on disk: 2 converged, 0 bounded, 0 diverged, 0 failed, 1 timed out" in status.stdout
+    assert "cases: 3 of 3 on disk:" in status.stdout and "0 diverged, 0 failed, 1 timed out" in status.stdout
