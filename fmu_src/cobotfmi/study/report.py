@@ -219,8 +219,9 @@ def _stability_section(group, rows, figures):
         agrees = ((largest is None or largest <= limit * (1 + 1e-9)) and (smallest is None or smallest > limit))
         table.append(f"| {_poles_text(pole_set)} | {_g(limit)} | {loop} | {_g(largest)} | {_g(smallest)} | "
                      f"{'yes' if agrees else 'no'} |")
-        axis.annotate(_poles_text(pole_set), (x_of[pole_set], limit), xytext=(0, 6), textcoords="offset points",
-                      rotation=90, fontsize=6, ha="center", va="bottom", zorder=5)
+        axis.annotate(_poles_text(pole_set), (x_of[pole_set], limit), xytext=(7, 0), textcoords="offset points",
+                      fontsize=6, ha="left", va="center", zorder=5,
+                      bbox={"boxstyle": "round,pad=0.15", "facecolor": "white", "edgecolor": "none", "alpha": 0.8})
     axis.scatter(xs, predicted, marker="_", s=300, linewidths=2, color="black", zorder=4,
                  label="predicted limit (sampled data, governing loop)")
     if any(abs(a - b) > 1e-12 * max(a, 1e-300) for a, b in zip(outer, predicted)):
