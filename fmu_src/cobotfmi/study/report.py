@@ -229,6 +229,7 @@ def _stability_section(group, rows, figures):
                      label="predicted limit of the outer loop alone")
     axis.set_xscale("log")
     axis.set_yscale("log")
+    axis.margins(x=0.12)  # room for the labels of the outermost pole sets
     axis.set_xlabel("largest pole magnitude |p| (1/m); sets of equal |p| side by side, labelled by their poles")
     axis.set_ylabel("path step Delta s = s_dot h (m)")
     axis.set_title(f"{group.name}: measured stability against the prediction")
