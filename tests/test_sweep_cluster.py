@@ -318,10 +318,14 @@ def test_a_killed_scheduler_stops_the_sweep_and_a_rerun_completes_it(tmp_path, m
     os.kill(dask_cluster.scheduler.pid, signal.SIGKILL)
     killed = time.monotonic()
     _, err = sweep.communicate(timeout=SCHEDULER_LOST_EXIT + 30)
+    print(f"the sweep exited {time.monotonic() - killed:.1f} s after its scheduler was killed")
     assert time.monotonic() - killed < SCHEDULER_LOST_EXIT
     assert sweep.returncode == 3, err
     lines = [line for line in err.splitlines() if line.strip()]
-    assert len(lines) == 1 and "lost the Dask scheduler at" in lines[0] and "run the same command again" in lines[0]
+    assert lines[0].startswith("slow: 6 cases on 2 Dask workers")  # said when the cases went out
+    assert len(lines) == 2 and "Traceback" not in err, err  # then one line of what happened
+    assert lines[1].startswith("cobot-fmi: sweep: slow: lost the Dask scheduler at " + address)
+    assert "cases (0 failed or timed out) are kept in" in lines[1] and "run the same command again" in lines[1]
     kept = read_results(out).num_rows if (out / "results.parquet").exists() else None
     assert kept is None  # stopped before the export: the rows are in the parts only
     again = DaskCluster(tmp_path)

@@ -425,16 +425,18 @@ def dask_client(workers=None, scheduler=None, progress=None):
     from distributed import Client, LocalCluster
     if scheduler is not None:
         address = check_scheduler(scheduler)
-        try:
-            client = Client(address, timeout=f"{CONNECT_TIMEOUT:g}s")
-        except (OSError, TimeoutError) as error:
-            raise SchedulerAddressError(f"--scheduler {scheduler!r}: the scheduler did not answer a Dask client "
-                                        f"within {CONNECT_TIMEOUT:g} s ({type(error).__name__}: {error})") from None
-        try:
-            yield client
-        finally:
-            with contextlib.suppress(Exception):
-                client.close(timeout=5)
+        with _quiet_client_logs():  # a lost scheduler is one line of the sweep's, not the client's tracebacks
+            try:
+                client = Client(address, timeout=f"{CONNECT_TIMEOUT:g}s")
+            except (OSError, TimeoutError) as error:
+                raise SchedulerAddressError(f"--scheduler {scheduler!r}: the scheduler did not answer a Dask "
+                                            f"client within {CONNECT_TIMEOUT:g} s ({type(error).__name__}: "
+                                            f"{error})") from None
+            try:
+                yield client
+            finally:
+                with contextlib.suppress(Exception):
+                    client.close(timeout=5)
         return
     count = workers or os.cpu_count() or 1
     with dask.config.set(_LOCAL_CLUSTER_CONFIG):
@@ -448,6 +450,27 @@ def dask_client(workers=None, scheduler=None, progress=None):
                 yield client
         finally:
             cluster.close()
+
+
+#: Loggers of the Dask client that report a lost connection with tracebacks.
+_CLIENT_LOGGERS = ("distributed.client", "distributed.comm", "distributed.core", "distributed.batched",
+                   "distributed.utils")
+
+
+@contextlib.contextmanager
+def _quiet_client_logs():
+    """The Dask client's loggers at CRITICAL while the sweep's client lives (restored after):
+    the sweep reports what it does about a lost scheduler or worker itself."""
+    import logging
+    loggers = [logging.getLogger(name) for name in _CLIENT_LOGGERS]
+    levels = [logger.level for logger in loggers]
+    for logger in loggers:
+        logger.setLevel(logging.CRITICAL)
+    try:
+        yield
+    finally:
+        for logger, level in zip(loggers, levels):
+            logger.setLevel(level)
 
 
 def _have_bokeh():
