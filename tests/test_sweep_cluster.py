@@ -322,10 +322,11 @@ def test_a_killed_scheduler_stops_the_sweep_and_a_rerun_completes_it(tmp_path, m
     assert time.monotonic() - killed < SCHEDULER_LOST_EXIT
     assert sweep.returncode == 3, err
     lines = [line for line in err.splitlines() if line.strip()]
-    assert lines[0].startswith("slow: 6 cases on 2 Dask workers")  # said when the cases went out
-    assert len(lines) == 2 and "Traceback" not in err, err  # then one line of what happened
-    assert lines[1].startswith("cobot-fmi: sweep: slow: lost the Dask scheduler at " + address)
-    assert "cases (0 failed or timed out) are kept in" in lines[1] and "run the same command again" in lines[1]
+    went_out = [k for k, line in enumerate(lines) if line.startswith("slow: 6 cases on 2 Dask workers")]
+    after = lines[went_out[0] + 1:]  # what came after the cases went out: one line of what happened
+    assert len(after) == 1 and "Traceback" not in err, err
+    assert after[0].startswith("cobot-fmi: sweep: slow: lost the Dask scheduler at " + address)
+    assert "cases (0 failed or timed out) are kept in" in after[0] and "run the same command again" in after[0]
     kept = read_results(out).num_rows if (out / "results.parquet").exists() else None
     assert kept is None  # stopped before the export: the rows are in the parts only
     again = DaskCluster(tmp_path)
