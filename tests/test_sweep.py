@@ -89,6 +89,23 @@ BAD_SPECS = {
     "twice": ('[[group]]\nscenario = "jib-line"\nsamples = 1\n[group.grid]\nheading = [1.0]\n'
               '[group.random]\nheading = { distribution = "uniform", low = 0, high = 1 }\n',
               r"setting 'heading' is given twice"),
+    "duration as text": ('[[group]]\nscenario = "jib-line"\n[group.set]\nduration = "ten"\n',
+                         r"duration = 'ten': expected a number, like the scenario's 10.0"),
+    "mixed kinds": ('[[group]]\nscenario = "jib-line"\n[group.grid]\n"parameters.rho" = ["1.3", 1.3]\n',
+                    r"grid axis 'parameters.rho' = \['1.3', 1.3\] mixes a string and a number; expected values "
+                    r"of one kind"),
+    "value twice": ('[[group]]\nscenario = "jib-line"\n[group.grid]\nstep_size = [0.1, 0.2, 0.1]\n',
+                    r"grid axis 'step_size' lists 0.1 twice"),
+    "random step below zero": ('[[group]]\nscenario = "jib-line"\nsamples = 2\n[group.random]\n'
+                               'step_size = { distribution = "normal", mean = 1e-3, std = 1e-2 }\n',
+                               r"random axis 'step_size' \(normal \(0.001, 0.01\)\) can draw -0.099 \(mean - 10 "
+                               r"std\): step_size = -0.099: expected a communication step in s, finite and > 0; "
+                               r"clip the draws with low"),
+    "uniform reaching zero": ('[[group]]\nscenario = "jib-line"\nsamples = 2\n[group.random]\n'
+                              'step_size = { distribution = "uniform", low = 0.0, high = 0.01 }\n',
+                              r"random axis 'step_size' \(uniform.*can draw 0.0 \(low\): step_size = 0.0"),
+    "time limit": ('[[group]]\nscenario = "jib-line"\n[group.set]\ntime_limit = -1\n',
+                   r"time_limit = -1: expected a wall time in s, finite and > 0"),
 }
 
 
@@ -102,9 +119,80 @@ def test_bad_spec_is_refused_naming_the_entry(tmp_path, text, message):
 def test_bad_spec_from_the_command_line_is_a_message_and_runs_nothing(tmp_path, capsys):
     path = write(tmp_path, BAD_SPECS["empty axis"][0])
     out = tmp_path / "out"
-    assert cli.main(["sweep", str(path), "--out", str(out), "--workers", "1", "--quiet"]) == 2
+    assert cli.main(["sweep", str(path), "--out", str(out), "--serial", "--quiet"]) == 2
     assert "grid axis 'step_size' is empty" in capsys.readouterr().err
     assert not (out / "cases").exists()
+
+
+def test_a_clipped_normal_axis_is_accepted_and_draws_within_its_bounds(tmp_path):
+    spec = load_spec(write(tmp_path, '[[group]]\nscenario = "jib-line"\nsamples = 200\n[group.random]\n'
+                                     'step_size = { distribution = "normal", mean = 1e-3, std = 1e-3, low = 2e-4 }\n'))
+    steps = [c.settings["step_size"] for c in expand(spec)]
+    assert min(steps) == 2e-4 and max(steps) > 2e-3  # the tail below the bound is set to it
+
+
+def test_one_value_written_as_text_and_as_a_number_cannot_make_two_cases(tmp_path):
+    with pytest.raises(SpecError, match="mixes a string and a number"):
+        load_spec(write(tmp_path, '[[group]]\nscenario = "jib-line"\n[group.grid]\nduration = ["2", 2.0]\n'))
+
+
+@pytest.mark.parametrize("address, message", [
+    ("localhost:notaport", r"--scheduler 'localhost:notaport': port 'notaport': expected tcp://HOST:PORT"),
+    ("tcp://127.0.0.1:0", r"port '0': expected"),
+    ("udp://127.0.0.1:8786", r"expected tcp://HOST:PORT"),
+    ("127.0.0.1", r"expected tcp://HOST:PORT"),
+], ids=["not a port", "port 0", "protocol", "no port"])
+def test_a_bad_scheduler_address_is_one_line_before_anything_is_built(tmp_path, capsys, address, message):
+    import re
+    path = write(tmp_path, TINY)
+    models = tmp_path / "models"
+    status = cli.main(["sweep", str(path), "--out", str(tmp_path / "out"), "--scheduler", address,
+                       "--models", str(models), "--quiet"])
+    err = capsys.readouterr().err
+    assert status == 2 and len(err.strip().splitlines()) == 1 and re.search(message, err), err
+    assert not models.exists()
+
+
+def test_a_scheduler_that_does_not_answer_is_refused_before_anything_is_built(tmp_path, capsys):
+    import socket
+    with socket.socket() as probe:  # a port nothing listens on
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    models = tmp_path / "models"
+    status = cli.main(["sweep", str(write(tmp_path, TINY)), "--out", str(tmp_path / "out"), "--scheduler",
+                       f"127.0.0.1:{port}", "--models", str(models), "--quiet"])
+    err = capsys.readouterr().err
+    assert status == 2 and f"nothing answers at 127.0.0.1:{port}" in err and len(err.strip().splitlines()) == 1
+    assert not models.exists()
+
+
+@pytest.mark.parametrize("arguments, message", [
+    (["--workers", "0"], "--workers 0: expected a number of local worker processes >= 1"),
+    (["--workers", "2", "--scheduler", "tcp://127.0.0.1:8786"], "--workers 2 with --scheduler"),
+    (["--serial", "--workers", "2"], "--serial runs every case in this process"),
+    (["--workers", "two"], None),
+], ids=["zero", "with scheduler", "serial with workers", "not a number"])
+def test_workers_serial_and_scheduler_options_are_checked(tmp_path, capsys, arguments, message):
+    argv = ["sweep", str(write(tmp_path, TINY)), "--out", str(tmp_path / "out"), "--quiet", *arguments]
+    if message is None:
+        with pytest.raises(SystemExit) as stopped:
+            cli.main(argv)
+        assert stopped.value.code == 2 and "expected a whole number of workers, got 'two'" in capsys.readouterr().err
+        return
+    assert cli.main(argv) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_progress_time_left_is_measured_from_the_first_finished_case():
+    from cobotfmi.study.progress import StudyProgress
+    now = [0.0]
+    bar = StudyProgress("x", 10, enabled=False, clock=lambda: now[0])
+    now[0] = 100.0  # 100 s of FMU builds and cluster start before the first case is back
+    bar.case_finished("converged")
+    assert bar.time_left() is None
+    now[0] = 102.0  # then one case every 2 s
+    bar.case_finished("timed out")
+    assert bar.time_left() == 16.0 and bar.timed_out == 1  # 8 cases to go at 0.5 cases/s
 
 
 def test_fault_setting_needs_the_test_switch(tmp_path, monkeypatch):
@@ -219,7 +307,7 @@ def test_settle_length_and_verdicts_on_made_up_distances():
 def test_serial_study_rows_streamed_exported_and_resumed(tmp_path, models):
     spec = load_spec(write(tmp_path, TINY))
     out = tmp_path / "out"
-    first = run_study(spec, out, workers=1, models=models, progress=False, report=False)
+    first = run_study(spec, out, serial=True, models=models, progress=False, report=False)
     assert (first.ran, first.skipped, first.failed) == (4, 0, 0)
     table = pq.read_table(out / "results.parquet")
     assert table.num_rows == 4 and set(table.column("verdict").to_pylist()) <= {"converged", "bounded"}
@@ -227,7 +315,7 @@ def test_serial_study_rows_streamed_exported_and_resumed(tmp_path, models):
     assert (out / "results.csv").read_text().splitlines()[0].startswith("case_id,index,group")
     parts = sorted((out / "cases").glob("part-*.parquet"))
     assert parts and sum(pq.read_table(p).num_rows for p in parts) == 4
-    again = run_study(spec, out, workers=1, models=models, progress=False, report=False)
+    again = run_study(spec, out, serial=True, models=models, progress=False, report=False)
     assert (again.ran, again.skipped) == (0, 4)
     assert sorted((out / "cases").glob("part-*.parquet")) == parts  # nothing run, nothing written
     assert columns_without_wall_time(again.table) == columns_without_wall_time(first.table)
@@ -235,9 +323,9 @@ def test_serial_study_rows_streamed_exported_and_resumed(tmp_path, models):
 
 def test_resume_runs_only_the_new_cases(tmp_path, models):
     out = tmp_path / "out"
-    run_study(load_spec(write(tmp_path, TINY)), out, workers=1, models=models, progress=False, report=False)
+    run_study(load_spec(write(tmp_path, TINY)), out, serial=True, models=models, progress=False, report=False)
     bigger = load_spec(write(tmp_path, TINY.replace("[0.05, 0.1]", "[0.05, 0.1, 0.2]"), "bigger.toml"))
-    outcome = run_study(bigger, out, workers=1, models=models, progress=False, report=False)
+    outcome = run_study(bigger, out, serial=True, models=models, progress=False, report=False)
     assert (outcome.ran, outcome.skipped) == (2, 4)
     assert outcome.table.num_rows == 6
 
@@ -254,7 +342,7 @@ fault = ["raise", "nan"]
 def test_a_case_that_raises_and_one_with_nan_fail_while_the_others_complete(tmp_path, models, monkeypatch):
     monkeypatch.setenv(study_settings.FAULTS_VARIABLE, "1")
     spec = load_spec(write(tmp_path, FAULTY))
-    outcome = run_study(spec, tmp_path / "out", workers=1, models=models, progress=False, report=False)
+    outcome = run_study(spec, tmp_path / "out", serial=True, models=models, progress=False, report=False)
     rows = {r["settings"]: r for r in outcome.table.to_pylist()}
     faulty = [r for r in rows.values() if r["group"] == "faulty"]
     assert [r["verdict"] for r in faulty] == ["failed", "failed"]
@@ -262,6 +350,46 @@ def test_a_case_that_raises_and_one_with_nan_fail_while_the_others_complete(tmp_
     assert "non-finite distance to the path" in faulty[1]["error"]
     assert all(r["verdict"] != "failed" and r["error"] is None for r in rows.values() if r["group"] != "faulty")
     assert outcome.failed == 2
+
+
+def test_a_case_past_its_time_limit_is_timed_out_and_the_others_finish(tmp_path, models, monkeypatch, capsys):
+    monkeypatch.setenv(study_settings.FAULTS_VARIABLE, "1")
+    text = TINY + '[[group]]\nname = "hung"\nscenario = "jib-line"\n[group.set]\nfault = "sleep:600"\ntime_limit = 1.0\n'
+    spec = load_spec(write(tmp_path, text))
+    out = tmp_path / "out"
+    outcome = run_study(spec, out, serial=True, models=models, progress=False, report=False)
+    rows = outcome.table.to_pylist()
+    hung = [r for r in rows if r["group"] == "hung"]
+    assert outcome.timed_out == 1 and [r["verdict"] for r in hung] == ["timed out"]
+    assert "longer than its time limit of 1 s" in hung[0]["error"] and 1.0 <= hung[0]["wall_time"] < 5.0
+    assert all(r["verdict"] in ("converged", "bounded") for r in rows if r["group"] != "hung")
+    default = next(r for r in rows if r["group"] != "hung")["time_limit"]
+    assert default == study_settings.default_time_limit(2.0) == 120.0
+    assert cli.main(["sweep", "--status", str(out)]) == 0
+    status = capsys.readouterr().out
+    assert "tiny in" in status and ": finished" in status
+    assert "cases: 5 of 5 on disk:" in status and "0 failed, 1 timed out" in status
+
+
+def test_every_row_says_where_when_and_with_what_it_ran(tmp_path, models):
+    import json
+    from cobotfmi.study.runner import _commit
+    spec = load_spec(write(tmp_path, TINY))
+    rows = run_study(spec, tmp_path / "out", serial=True, models=models, progress=False, report=False).table.to_pylist()
+    import cobotfmi
+    for row in rows:
+        assert row["spec_hash"] == spec.digest and len(spec.digest) == 16
+        assert row["worker"].startswith("serial:") and row["started"] < row["finished"]
+        assert row["cobotfmi_version"] == cobotfmi.__version__ and row["cobotfmi_commit"] == _commit()
+        guids = json.loads(row["fmu_guids"])
+        assert set(guids) == {"Operator.fmu", "JibCobot.fmu", "JibController.fmu"} and all(guids.values())
+    assert _commit() == "unknown" or len(_commit().removesuffix("-dirty")) == 40
+
+
+def test_status_of_a_directory_without_a_study_is_one_line(tmp_path, capsys):
+    assert cli.main(["sweep", "--status", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "no study there" in err and len(err.strip().splitlines()) == 1
 
 
 def test_a_second_run_on_the_same_directory_is_refused(tmp_path):
@@ -276,7 +404,7 @@ def test_sweep_command_writes_tables_and_report(tmp_path, models, capsys):
     spec = write(tmp_path, TINY.replace('"operator.speed" = [0.5, 1.0]', "natural_rate = [1.0, 2.0]\n"
                                         "damping = [1.0]"))
     out = tmp_path / "out"
-    status = cli.main(["sweep", str(spec), "--out", str(out), "--workers", "1", "--models", str(models),
+    status = cli.main(["sweep", str(spec), "--out", str(out), "--serial", "--models", str(models),
                        "--quiet"])
     assert status == 0
     printed = capsys.readouterr().out
@@ -332,12 +460,12 @@ def test_an_interrupted_study_says_what_is_on_disk_and_resumes(tmp_path, models,
     spec = load_spec(write(tmp_path, TINY))
     out = tmp_path / "out"
     with pytest.raises(KeyboardInterrupt):
-        run_study(spec, out, workers=1, models=models, progress=False, report=False)
+        run_study(spec, out, serial=True, models=models, progress=False, report=False)
     message = capsys.readouterr().err
     on_disk = sum(pq.read_table(p).num_rows for p in (out / "cases").glob("part-*.parquet"))
-    assert on_disk == 2 and "stopped; 2 of 4 cases (0 failed) are kept" in message
+    assert on_disk == 2 and "stopped; 2 of 4 cases (0 failed or timed out) are kept" in message
     monkeypatch.setattr(runner, "run_case", real)
-    outcome = run_study(spec, out, workers=1, models=models, progress=False, report=False)
+    outcome = run_study(spec, out, serial=True, models=models, progress=False, report=False)
     assert (outcome.ran, outcome.skipped) == (2, 2) and outcome.table.num_rows == 4
 
 
@@ -354,7 +482,7 @@ def test_report_plots_each_model_error_axis_with_its_unit(tmp_path, models):
         '[[group]]\nname = "off"\nscenario = "jib-line"\n[group.set]\noffset = 0.01\nduration = 2.0\n'
         'step_size = 0.1\n[group.grid]\n"R0[0]" = [0.0, 0.01]\n')
     spec = load_spec(write(tmp_path, text.replace('offset = 0.01\nduration = 2.0\nstep_size', 'step_size')))
-    run_study(spec, tmp_path / "out", workers=1, models=models, progress=False)
+    run_study(spec, tmp_path / "out", serial=True, models=models, progress=False)
     report = (tmp_path / "out" / "REPORT.md").read_text()
     assert "## off: R0[0]" in report and (tmp_path / "out" / "figures" / "off-R0_0.png").is_file()
     assert "Tolerated:" in report and "## Worst cases (of 3)" in report
@@ -363,7 +491,7 @@ def test_report_plots_each_model_error_axis_with_its_unit(tmp_path, models):
 def test_reference_engine_cases_agree_with_the_fmus_to_first_order_in_h(tmp_path, models):
     spec = load_spec(write(tmp_path, TINY.replace('"operator.speed" = [0.5, 1.0]', 'engine = ["fmi", "reference"]')
                            .replace("[0.05, 0.1]", "[0.01]")))
-    rows = run_study(spec, tmp_path / "out", workers=1, models=models, progress=False, report=False).table.to_pylist()
+    rows = run_study(spec, tmp_path / "out", serial=True, models=models, progress=False, report=False).table.to_pylist()
     fmi, reference = (next(r for r in rows if r["engine"] == e) for e in ("fmi", "reference"))
     assert reference["backend"] is None and math.isnan(reference["step_size"]) and reference["error"] is None
     # the held steering rates of the co-simulation: a difference of order h x (decay rate) x d
