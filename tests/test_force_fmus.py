@@ -314,6 +314,14 @@ def test_bad_walls_text_is_an_fmi_error_naming_the_wall(models):
     _fails_at_start(description, "controller", r"wall 1 \(line\): point needs 2 finite")
 
 
+def test_walls_mode_with_an_empty_walls_text_is_an_fmi_error(models):
+    """A system file with mode "walls" and walls = "" is refused by the Controller FMU
+    itself (before, it ran silently as free mode)."""
+    description = scenario_system(FORCE_SCENARIOS["unicycle-wall"], models_dir=models)
+    description.components["controller"].parameters["walls"] = ""
+    _fails_at_start(description, "controller", r"mode 'walls' needs at least one wall")
+
+
 def test_hand_without_waypoints_is_an_fmi_error(models):
     description = scenario_system(FORCE_SCENARIOS["unicycle-wall"], models_dir=models)
     description.components["operator"].parameters["hand_waypoints"] = ""

@@ -491,6 +491,8 @@ BAD_SETUPS = {
     "walls-without-walls-mode": ("UnicycleController.fmu",
                                  {"mode": "free", "walls": "line point 1 0 direction 0 1 free left"},
                                  ["walls need mode 'walls'"]),
+    "walls-mode-without-walls": ("UnicycleController.fmu", {"mode": "walls", "walls": ""},
+                                 ["mode 'walls' needs at least one wall"]),
     "mode-unknown": ("UnicycleController.fmu", {"mode": "drift"}, ["mode = 'drift'"]),
     "hand-without-waypoints": ("Operator.fmu", {"profile": "hand", "hand_times": "", "hand_waypoints": ""},
                                ["hand model needs at least 2 waypoints"]),

@@ -625,6 +625,9 @@ def mode_settings(parameters, dimension):
     walls = tuple(parse_walls(values["walls"], dimension))
     if walls and mode != "walls":
         raise CobotValueError(f"walls are given but mode = {mode!r}; walls need mode 'walls'")
+    if mode == "walls" and not walls:
+        raise CobotValueError(f"walls: mode 'walls' needs at least one wall, got an empty walls "
+                              f"text; expected {WALLS_GRAMMAR}")
     return {"mode": mode, "mass": mass, "rotational_inertia": inertia, "damping": damping,
             "caster_speed": caster_speed, "walls": walls, "wall_release_force": release}
 

@@ -257,6 +257,8 @@ class WallModes:
             raise CobotValueError(
                 f"virtual walls need a two-dimensional task space; the {kinematics.name} task "
                 f"space has dimension {kinematics.task_dimension}")
+        if not walls:
+            raise CobotValueError("mode 'walls' needs at least one wall, got none")
         self.kinematics = kinematics
         self.walls = list(walls)
         self.p_fast = fastest_real_pole(poles)

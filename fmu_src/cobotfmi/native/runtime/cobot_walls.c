@@ -82,9 +82,7 @@ int cobot_finish_steering_rates(const CobotSteering *s, const double *R, const d
 
 /* -- the walls text (parameters.parse_walls) -------------------------------------------- */
 
-#define WALLS_GRAMMAR "walls separated by '|', each 'line point X Y direction X Y free left|right', " \
-    "'circle center X Y radius R [axis1 X Y] [axis2 X Y] free left|right' or " \
-    "'spline waypoints X Y; X Y; ... [closed 0|1] free left|right'"
+#define WALLS_GRAMMAR WALLS_TEXT_GRAMMAR
 #define MAX_TOKENS 4096
 #define MAX_FIELDS 5
 

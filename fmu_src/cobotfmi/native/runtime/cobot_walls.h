@@ -31,6 +31,11 @@ enum { COBOT_MODE_PATH = 0, COBOT_MODE_FREE = 1, COBOT_MODE_CONTACT = 2 };
 
 #define COBOT_MAX_WALLS 32
 
+/* parameters.WALLS_GRAMMAR, the grammar the messages about a walls text quote */
+#define WALLS_TEXT_GRAMMAR "walls separated by '|', each 'line point X Y direction X Y free left|right', " \
+    "'circle center X Y radius R [axis1 X Y] [axis2 X Y] free left|right' or " \
+    "'spline waypoints X Y; X Y; ... [closed 0|1] free left|right'"
+
 /* -- free mode ----------------------------------------------------------------------- */
 
 /* CobotKinematics.turning_rates: steering rates (rad/s) that turn T at T_dot (1/s). */

@@ -140,6 +140,10 @@ static int mode_settings(ModelInstance *mi, int *mode, CobotWallSpec **specs, si
         *count = 0;
         return cobot_fail(message, "walls are given but mode = '%s'; walls need mode 'walls'", name);
     }
+    if (*count == 0 && *mode == 2) {
+        return cobot_fail(message, "walls: mode 'walls' needs at least one wall, got an empty walls text; "
+                          "expected " WALLS_TEXT_GRAMMAR);
+    }
     return 0;
 }
 
