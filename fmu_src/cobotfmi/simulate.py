@@ -32,7 +32,8 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from .core.errors import CobotValueError
-from .core.walls import MODE_CONTACT, MODE_FREE, MODE_PATH
+from .core.force import free_body_turn_rate
+from .core.walls import MODE_CONTACT, MODE_FREE, MODE_PATH, ModeDecision
 from .results import FORCE_COLUMNS, SimulationResult, scenario_columns
 
 
@@ -185,6 +186,12 @@ def _simulate_perturbed(built, rtol, atol, output_interval, noise_step):
     return result
 
 
+def _never(t, y):
+    """An event that never happens (keeps the event indices: 0 the release, 1 + j the
+    contact with wall j)."""
+    return 1.0
+
+
 class _ForceDynamics:
     """The right-hand side of the force-driven loop in one mode (path, free, or contact
     with one wall), with T's orientation carried between evaluations."""
@@ -209,19 +216,25 @@ class _ForceDynamics:
         v = w / math.sqrt(float(T @ (self.M * T)))
         return R, phi, T, v, self.built.operator(t, R, v * T)
 
+    #: right-hand-side evaluations so far, and the most allowed
+    evaluations, budget = 0, math.inf
+
     def __call__(self, t, y):
+        self.evaluations += 1
+        if self.evaluations > self.budget:
+            raise _BudgetExceeded(t)
         built, n, p = self.built, self.n, self.p
         R, phi, T, v, F = self.motion(t, y)
         s = math.sqrt(float(T @ (self.M * T)))
         s_p, progress = y[n + p + 3], y[n + p + 4]
         dy = np.zeros_like(y)
-        if self.mode == MODE_FREE:
+        modes = built.wall_modes
+        if modes is not None:
+            dy[n:n + p] = self.wall_steering(R, phi, T, v, F).steering_rates
+        elif self.mode == MODE_FREE:
             dy[n:n + p] = built.free_law.evaluate(R, phi, v, F, T).steering_rates
         else:
-            if self.mode == MODE_PATH:
-                out = built.steering.evaluate(R, phi, v, s_p, progress, T)
-            else:
-                out, _ = built.wall_modes.steer(self.wall, s_p, progress, R, phi, v, F, T)
+            out = built.steering.evaluate(R, phi, v, s_p, progress, T)
             dy[n:n + p] = out.steering_rates
             dy[n + p + 3] = out.s_p_rate
             dy[n + p + 4] = out.progress_ratio_rate
@@ -232,6 +245,17 @@ class _ForceDynamics:
         dy[n + p + 2] = self.b * v * v
         return dy
 
+    def wall_steering(self, R, phi, T, v, F):
+        """The walls-mode steering in the current mode (fixed between events)."""
+        modes, law = self.built.wall_modes, self.built.free_law
+        checks = [modes.check(j, R, T, phi, v, F, h_last=0.0) for j in range(len(modes.walls))]
+        corner = (modes.corner_of(self.wall, R, T, phi, v, checks) if self.mode == MODE_CONTACT
+                  else -1)
+        decision = ModeDecision(self.mode, self.wall, 0.0, 0.0, False, False, 0, checks, corner)
+        T_dot_free, _ = free_body_turn_rate(T, v, F, law.M, law.damping, law.caster_speed)
+        disagreement = self.kinematics.task_tangent(R, phi, T).disagreement
+        return modes.steering(decision, R, phi, v, T, T_dot_free, disagreement)
+
     def contact_event(self, j):
         """g(t, y) = max(d - d_trig, n_in.F - F_release/2), < 0 when wall j calls for
         contact (continuous: d_trig is taken at a_s clipped to >= 0, h_last = 0)."""
@@ -240,7 +264,11 @@ class _ForceDynamics:
         def event(t, y):
             R, phi, T, v, F = self.motion(t, y)
             c = modes.check(j, R, T, phi, v, F, h_last=0.0)
-            return max(c.where.distance - c.trigger, c.inward_force - 0.5 * modes.release_force)
+            g = max(c.where.distance - c.trigger, c.inward_force - 0.5 * modes.release_force)
+            if self.mode == MODE_CONTACT:  # a hand-over: more urgent than the wall in contact
+                now = modes.check(self.wall, R, T, phi, v, F, h_last=0.0)
+                g = max(g, (c.where.distance - c.trigger) - (now.where.distance - now.trigger))
+            return g
         event.terminal, event.direction = True, -1
         return event
 
@@ -255,7 +283,16 @@ class _ForceDynamics:
         return event
 
 
-def simulate_force_reference(scenario, rtol=1e-10, atol=1e-12, output_interval=None):
+class _BudgetExceeded(Exception):
+    """The reference integration used up its evaluation budget at time t."""
+
+    def __init__(self, t):
+        super().__init__(t)
+        self.t = t
+
+
+def simulate_force_reference(scenario, rtol=1e-10, atol=1e-12, output_interval=None,
+                             max_evaluations=400_000):
     """The reference simulator of a force-driven scenario (issue 11).
 
     One ODE on (R, phi, w, W, D, s_p, s_p'), DOP853; in walls mode the mode switches
@@ -263,6 +300,11 @@ def simulate_force_reference(scenario, rtol=1e-10, atol=1e-12, output_interval=N
     max(d - d_trig, n_in.F - F_release/2) falls through 0; release: F_release - n_in.F
     falls through 0), and the integration restarts in the new mode, the wall law from
     the closest point with ds_p/ds_T = T.T_p. The mode is also decided once at t = 0.
+
+    Under a steering-rate limit L the step is at most pi / (4 L): no trial stage turns a steering angle by more than 45 degrees, so the
+    orientation of T carried between evaluations cannot flip in a rejected stage.
+    A run that needs more than ``max_evaluations`` right-hand-side evaluations stops
+    with a CobotValueError naming the time reached.
 
     Returns
     -------
@@ -277,11 +319,16 @@ def simulate_force_reference(scenario, rtol=1e-10, atol=1e-12, output_interval=N
             f"force-driven scenarios; run it through the FMUs or the components "
             f"(docs/perturbations.md)")
     dyn = _ForceDynamics(built)
+    dyn.budget = int(max_evaluations)
     kin, modes = built.kinematics, built.wall_modes
     n, p = dyn.n, dyn.p
     interval = output_interval or scenario.output_interval
     steps = int(round(scenario.duration / interval))
     grid = np.linspace(0.0, steps * interval, steps + 1)
+    max_step = math.inf
+    limit = scenario.steering_rate_limit
+    if 0.0 < limit < math.inf:
+        max_step = min(max_step, math.pi / (4.0 * limit))
     w0 = math.sqrt(float(built.T0 @ (built.M * built.T0))) * scenario.v_start
     s_p0 = built.s_p0 if built.s_p0 is not None else 0.0
     pr0 = built.s_p_prime0 if built.s_p_prime0 is not None else 0.0
@@ -299,13 +346,21 @@ def simulate_force_reference(scenario, rtol=1e-10, atol=1e-12, output_interval=N
     while True:
         if modes is None:
             events = None
-        elif dyn.mode == MODE_CONTACT:
-            events = [dyn.release_event()]
+        elif dyn.mode == MODE_CONTACT:  # the release, and the hand-over to another wall
+            events = [dyn.release_event()] + [dyn.contact_event(j) if j != dyn.wall else
+                                              _never for j in range(len(modes.walls))]
         else:
-            events = [dyn.contact_event(j) for j in range(len(modes.walls))]
+            events = [_never] + [dyn.contact_event(j) for j in range(len(modes.walls))]
         remaining = grid[grid > t] if times else grid[grid >= t]
-        solution = solve_ivp(dyn, (t, grid[-1]), y, method="DOP853", t_eval=remaining,
-                             rtol=rtol, atol=atol, events=events)
+        try:
+            solution = solve_ivp(dyn, (t, grid[-1]), y, method="DOP853", t_eval=remaining,
+                                 rtol=rtol, atol=atol, events=events, max_step=max_step)
+        except _BudgetExceeded as stop:
+            raise CobotValueError(
+                f"{scenario.name}: the reference integration stopped at t = {stop.t:.9g} s: "
+                f"{dyn.evaluations} right-hand-side evaluations, the budget "
+                f"max_evaluations = {max_evaluations} (a law it cannot integrate past there, "
+                f"e.g. a switching steering rate)") from None
         if solution.status < 0:
             raise CobotValueError(f"{scenario.name}: the reference integration failed: "
                                   f"{solution.message}")
@@ -317,16 +372,13 @@ def simulate_force_reference(scenario, rtol=1e-10, atol=1e-12, output_interval=N
             break
         hit = next(k for k, te in enumerate(solution.t_events) if te.size)
         t, y = float(solution.t_events[hit][0]), solution.y_events[hit][0].copy()
-        if dyn.mode == MODE_CONTACT:
+        if hit == 0:
             modes.mode, modes.wall = MODE_FREE, -1
             dyn.mode, dyn.wall = MODE_FREE, -1
         else:
-            R, phi, T, _, _ = dyn.motion(t, y)
-            s_p, progress = modes.laws[hit].path_following.initial_state(R, T)
-            modes.mode, modes.wall = MODE_CONTACT, hit
+            modes.mode, modes.wall = MODE_CONTACT, hit - 1
             modes.contact_count += 1
-            dyn.mode, dyn.wall = MODE_CONTACT, hit
-            y[n + p + 3], y[n + p + 4] = s_p, progress
+            dyn.mode, dyn.wall = MODE_CONTACT, hit - 1
         switches.append((t, dyn.mode, dyn.wall))
         if t >= grid[-1]:
             break

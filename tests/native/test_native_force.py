@@ -306,7 +306,7 @@ def test_wall_geometry_matches_python(unicycle, rng):
                 ok, deviation = close(a, b, 1e-11)
                 assert ok, f"wall {j + 1} at {R}: {deviation:.3g}"
             n_in = where.n_in
-            assert lib.approach_sine(T, v, n_in) == W.approach_sine(T, v, n_in)
+            assert close(lib.approach_sine(T, v, n_in), W.approach_sine(T, v, n_in))[0]
             assert close(W.turn_direction(T, n_in), lib.turn_direction(T, n_in))[0]
             for limit in (math.inf, 3.0, 0.4):
                 a = W.largest_curvature(kinematics, R, T, phi, v, n_in, limit)

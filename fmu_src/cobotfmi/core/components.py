@@ -32,9 +32,10 @@ import numpy as np
 
 from .errors import CobotValueError
 from .geometry import as_finite_vector
-from .force import check_force, check_nonnegative, energy_state, speed_from_energy_state
+from .force import (check_force, check_nonnegative, energy_state, free_body_turn_rate,
+                    speed_from_energy_state)
 from .loop import CobotMotion, force_substeps_for, integrate_force_motion, integrate_motion
-from .walls import MODE_CONTACT, MODE_FREE, MODE_NAMES, MODE_PATH
+from .walls import MODE_FREE, MODE_NAMES, MODE_PATH
 
 
 class SteeringComponent:
@@ -552,14 +553,12 @@ class ModeSteeringComponent:
         R, phi, v, F = self.R, self.phi, self.s_dot, self.force
         if self.mode == "free":
             return ModeOutput(self.free_law.evaluate(R, phi, v, F, self.T_reference), MODE_FREE)
-        modes = self.wall_modes
-        T = self.kinematics.task_tangent(R, phi, self.T_reference).T
+        modes, law = self.wall_modes, self.free_law
+        estimate = self.kinematics.task_tangent(R, phi, self.T_reference)
+        T = estimate.T
         decision = modes.decide(R, T, phi, v, F)
-        if decision.mode == MODE_CONTACT:
-            steering, _ = modes.steer(decision.wall, decision.s_p, decision.progress_ratio, R,
-                                      phi, v, F, self.T_reference)
-        else:
-            steering = self.free_law.evaluate(R, phi, v, F, self.T_reference)
+        T_dot_free, _ = free_body_turn_rate(T, v, F, law.M, law.damping, law.caster_speed)
+        steering = modes.steering(decision, R, phi, v, T, T_dot_free, estimate.disagreement)
         return ModeOutput(steering, decision.mode, decision.wall, decision.wall_distance,
                           decision.contact_count, decision)
 
@@ -572,14 +571,8 @@ class ModeSteeringComponent:
         if self.path_component is not None:
             self.path_component.advance(h, applied_rates)
         modes = self.wall_modes
-        if modes is not None:
-            decision = out.decision
-            if decision.mode == MODE_CONTACT:
-                ds = self.s_dot * h
-                s_p_ddot = out.command.s_p_ddot
-                decision.s_p += decision.progress_ratio * ds + 0.5 * s_p_ddot * ds * ds
-                decision.progress_ratio += s_p_ddot * ds
-            modes.commit(decision)
+        if modes is not None:  # the wall law has no state to integrate
+            modes.commit(out.decision)
             modes.h_last = float(h)
         self.T_reference = out.T
         rates = out.steering_rates if applied_rates is None else applied_rates

@@ -20,13 +20,15 @@ import math
 
 import numpy as np
 
-from .controller import PathFollowingLaw, check_pole_pair, format_poles
+from .controller import check_pole_pair, format_poles, gains_from_poles
 from .errors import ControllerDesignError, CobotValueError
 from .force import check_positive
-from .loop import SteeringLaw
+from .loop import finish_steering_rates
 from .paths import make_path
 
 FREE_SIDES = ("left", "right")
+#: delta (m): the clearance filter holds h_k >= -delta (:meth:`WallModes.clearance_filter`)
+CLEARANCE_TOLERANCE = 1e-5
 #: mode_active values
 MODE_PATH, MODE_FREE, MODE_CONTACT = 0, 1, 2
 MODE_NAMES = ("path", "free", "walls")
@@ -34,15 +36,20 @@ MODE_NAMES = ("path", "free", "walls")
 
 class WallPoint:
     """Where R is with respect to one wall: signed distance d (m, > 0 free), the
-    closest wall length s (m), the inward normal n_in and the closest point."""
+    closest wall length s (m), the inward normal n_in, the closest point and the
+    wall's curvature towards the free side kappa_in = kN.n_in (1/m; > 0 where the wall
+    bends round the free side, as inside a circle)."""
 
-    __slots__ = ("distance", "s", "n_in", "point")
+    __slots__ = ("distance", "s", "n_in", "point", "curvature", "tangent")
 
-    def __init__(self, distance, s, n_in, point):
+    def __init__(self, distance, s, n_in, point, curvature=0.0, tangent=None):
         self.distance = distance
         self.s = s
         self.n_in = n_in
         self.point = point
+        self.curvature = curvature
+        #: the wall's unit tangent t(s*) (its direction of increasing s)
+        self.tangent = tangent
 
 
 class Wall:
@@ -82,7 +89,7 @@ class Wall:
         s, _ = self.path.closest(R)
         p = self.path.point(s)
         n_in = self.sigma * np.array([-p.T[1], p.T[0]])
-        return WallPoint(float(n_in @ (R - p.R)), s, n_in, p.R)
+        return WallPoint(float(n_in @ (R - p.R)), s, n_in, p.R, float(p.kN @ n_in), p.T)
 
     def describe(self):
         return f"{self.spec['type']} wall, free on its {self.free_side}"
@@ -120,18 +127,24 @@ def turn_direction(T, n_in):
 
 
 def largest_curvature(kinematics, R, T, phi, v, n_in, limit):
-    """kappa_max (1/m): the largest curvature towards the free side the steering-rate
-    limit L allows at speed v.
+    """kappa_max towards the free side of a wall with inward normal n_in
+    (:func:`largest_curvature_towards` along N_turn = :func:`turn_direction`)."""
+    return largest_curvature_towards(kinematics, R, T, phi, v, turn_direction(T, n_in), limit)
+
+
+def largest_curvature_towards(kinematics, R, T, phi, v, N, limit):
+    """kappa_max (1/m): the largest curvature towards the unit vector N (perpendicular
+    to T) the steering-rate limit L allows at speed v.
 
     The steering rates are affine in T_dot: with r0 = turning_rates(T_dot = 0) and
-    r1 = turning_rates(T_dot = v N_turn) - r0, a turn at curvature k needs r0 + k r1;
+    r1 = turning_rates(T_dot = v N) - r0, a turn at curvature k needs r0 + k r1;
     kappa_max is the largest k >= 0 with |r0 + k r1|_inf <= L (inf when L is inf or
     r1 = 0, 0 when even k = 0 violates it).
     """
     if not limit < math.inf:
         return math.inf
     r0 = kinematics.turning_rates(R, T, np.zeros(2), v, phi)
-    r1 = kinematics.turning_rates(R, T, v * turn_direction(T, n_in), v, phi) - r0
+    r1 = kinematics.turning_rates(R, T, v * N, v, phi) - r0
     upper, lower = math.inf, 0.0
     for a, b in zip(r0.tolist(), r1.tolist()):
         if b == 0.0:
@@ -189,6 +202,132 @@ def fastest_real_pole(poles):
     return min(p1.real, p2.real)
 
 
+def wall_normal_curvature(distance, slope, kappa_in):
+    """q = m^T H m (1/m): the second derivative of the wall distance d along a straight
+    motion m, H the Hessian of d at distance d from a wall of curvature kappa_in
+    towards the free side, slope = m.n_in = d' (so (m.t)^2 = 1 - slope^2 in the plane):
+
+        H = -kappa_in / (1 - kappa_in d) t t^T,   q = -kappa_in (1 - slope^2) / (1 - kappa_in d).
+
+    0 on a line; -(m.t)^2 / rho at radius rho inside a circle, +(m.t)^2 / rho outside.
+    The denominator is > 0 for the closest point of a smooth wall (d < 1/kappa_in); it
+    is taken at 1e-9 at the least.
+    """
+    return -kappa_in * (1.0 - slope * slope) / max(1.0 - kappa_in * distance, 1e-9)
+
+
+def turn_side(T, primary, secondary, threshold):
+    """N: the unit vector perpendicular to T along which the wall laws turn.
+
+    The component of the primary wall's inward normal perpendicular to T, normalised,
+    when its length is at least ``threshold``; below it (the primary wall met nearly
+    head-on, where either side would do for that wall alone) the side of the secondary
+    wall's inward normal (the nearest other wall: at a corner the turn leads away from
+    both); then the primary's side if not exactly head-on; then the left normal of T.
+    Tie rule: a component of length exactly ``threshold`` is the primary's side.
+    """
+    N = primary - T * float(T @ primary)
+    norm = math.hypot(N[0], N[1])
+    if norm >= threshold or secondary is None:
+        if norm > 1e-12:
+            return N / norm
+    else:
+        N2 = secondary - T * float(T @ secondary)
+        norm2 = math.hypot(N2[0], N2[1])
+        if norm2 > 1e-12:
+            return N2 / norm2
+        if norm > 1e-12:
+            return N / norm
+    return np.array([-T[1], T[0]])
+
+
+def contact_turn(where, T, v, k_p, k_d, threshold, N):
+    """T_dot (1/s) of the wall-distance law in contact, its margin and whether it was
+    bounded.
+
+    Along the direction of motion m = sigma T the wall distance has d' = m.n_in and
+    d'' = beta (N.n_in) + q per unit travelled length when m turns at curvature beta
+    towards N (q :func:`wall_normal_curvature`). With N the normalised component of
+    n_in perpendicular to T, N.n_in = eps = |n_in - (T.n_in) T|, and
+
+        beta = (-k_p d - k_d d' - q) / eps
+
+    makes d'' = -k_p d - k_d d' exactly: d(s) is the solution of the outer loop's
+    linear equation per unit travelled length, on lines, circles and splines, from
+    either side. Below eps = ``threshold`` (nearly head-on) beta takes eps = threshold
+    and N is the given side (:func:`turn_side`): bounded, ``limited``. T_dot = v beta N.
+    """
+    sigma = direction_sign(v)
+    g = where.n_in
+    gT = float(T @ g)
+    slope = sigma * gT
+    eps = math.hypot(g[0] - T[0] * gT, g[1] - T[1] * gT)
+    target = (-k_p * where.distance - k_d * slope
+              - wall_normal_curvature(where.distance, slope, where.curvature))
+    limited = not eps >= threshold
+    beta = target / (threshold if limited else eps)
+    return (v * beta) * N, eps, limited
+
+
+def corner_turn(T, v, n_j, n_k, gain):
+    """T_dot (1/s) at a corner of walls j and k no turn can round: the direction of
+    motion m = sigma T turns towards the corner's outward bisector
+    b = -(n_j + n_k)/|n_j + n_k| (the side of b that m is on), m' = gain (b - (m.b) m)
+    per unit travelled length: the cobot goes straight through the corner, and the way
+    back, -m, leads away from both walls at once. 0 for opposite walls (n_j + n_k = 0)."""
+    b = -(n_j + n_k)
+    norm = math.hypot(b[0], b[1])
+    if not norm > 1e-12:
+        return np.zeros(2)
+    b = b / norm
+    m = direction_sign(v) * T
+    if float(m @ b) < 0.0:
+        b = -b
+    return (v * gain) * (b - m * float(m @ b))
+
+
+class ContactCommand:
+    """The wall law's command in contact, in the form of the path-following command the
+    FMU outputs read: R_p the wall's closest point, T_p its tangent, dR = R - R_p,
+    singularity_margin eps = |n_in perpendicular to T|, limited (eps below the
+    threshold); kN the commanded curvature vector (1/m); s_p'' = 0 (no reference state)."""
+
+    __slots__ = ("kN", "s_p_ddot", "R_p", "T_p", "kN_p", "dR", "dR_prime", "singularity_margin",
+                 "limited")
+
+    def __init__(self, kN, R_p, T_p, dR, singularity_margin, limited):
+        self.kN = kN
+        self.s_p_ddot = 0.0
+        self.R_p = R_p
+        self.T_p = T_p
+        self.kN_p = np.zeros_like(R_p)
+        self.dR = dR
+        self.dR_prime = np.zeros_like(R_p)
+        self.singularity_margin = singularity_margin
+        self.limited = limited
+
+
+class WallSteering:
+    """The steering of walls mode at one instant: rates (rad/s), T, T_dot (1/s), the
+    command in contact (None in free mode), whether a rate was clipped or the
+    clearance filter acted, the CVT disagreement; s_p_rate = progress_ratio_rate = 0
+    (the wall law has no state of its own)."""
+
+    __slots__ = ("steering_rates", "T", "T_dot", "command", "rate_limited", "guarded",
+                 "disagreement", "s_p_rate", "progress_ratio_rate")
+
+    def __init__(self, steering_rates, T, T_dot, command, rate_limited, guarded, disagreement):
+        self.steering_rates = steering_rates
+        self.T = T
+        self.T_dot = T_dot
+        self.command = command
+        self.rate_limited = rate_limited
+        self.guarded = guarded
+        self.disagreement = disagreement
+        self.s_p_rate = 0.0
+        self.progress_ratio_rate = 0.0
+
+
 class WallCheck:
     """One wall's figures at one instant: WallPoint, approach sine a_s, kappa_max,
     trigger distance (m) and the inward force n_in.F (N)."""
@@ -209,9 +348,12 @@ class ModeDecision:
     decision enters contact, the contact count including it, and the checks."""
 
     __slots__ = ("mode", "wall", "s_p", "progress_ratio", "entered", "released",
-                 "contact_count", "checks")
+                 "contact_count", "checks", "corner")
 
-    def __init__(self, mode, wall, s_p, progress_ratio, entered, released, contact_count, checks):
+    def __init__(self, mode, wall, s_p, progress_ratio, entered, released, contact_count, checks,
+                 corner=-1):
+        #: in contact: the second wall of a corner that cannot be rounded (-1: none)
+        self.corner = corner
         self.mode = mode
         self.wall = wall
         self.s_p = s_p
@@ -228,12 +370,19 @@ class ModeDecision:
 
 
 class WallModes:
-    """The mode machine of walls mode (issue 11): free <-> contact with one wall.
+    """The mode machine and the steering of walls mode: free <-> contact with one wall
+    at a time, every wall guarded at once (``docs/force.md``, "Virtual walls").
 
-    free -> contact(j) when d_j <= d_trig_j, a_s,j > 0 and n_in,j.F < F_release/2 (the
-    nearest such wall); the wall law starts at the closest point with
-    ds_p/ds_T = T.T_p. contact(j) -> free when n_in,j.F > F_release. In contact the
-    steering is the path-following law with wall j as its path.
+    Modes: free -> contact(j) when d_j <= d_trig_j, a_s,j > 0 and n_in,j.F <
+    F_release/2 (the nearest such wall); contact(j) -> free when n_in,j.F > F_release;
+    contact(j) -> contact(k), k != j, when wall k triggers as from free mode (the
+    nearest such wall; a new contact, contact_count + 1): the wall ahead is
+    anticipated while sliding along wall j.
+
+    Steering: in free mode the free-body law, in contact with wall j the wall-distance
+    law :func:`contact_turn` (d'' = -k_p d - k_d d' exactly); then, under a
+    steering-rate limit, the clearance filter :meth:`clearance_filter` on every wall;
+    then the CVT agreement and the rate clip.
 
     The decision (:meth:`decide`) depends on the committed state and the current
     inputs only; :meth:`commit` makes it the state (at the end of a communication
@@ -243,9 +392,12 @@ class WallModes:
     ----------
     kinematics : CobotKinematics
     walls : list of Wall
+        At least one.
     poles : pair of real numbers
         Outer-loop poles (1/m) of the wall law.
-    singularity_threshold, agreement_gain, steering_rate_limit
+    singularity_threshold : float
+        The smallest eps = |n_in perpendicular to T| the wall law divides by.
+    agreement_gain, steering_rate_limit
         As for the path-following steering law.
     release_force : float
         F_release (N), > 0.
@@ -262,12 +414,16 @@ class WallModes:
         self.kinematics = kinematics
         self.walls = list(walls)
         self.p_fast = fastest_real_pole(poles)
+        self.k_p, self.k_d = gains_from_poles(poles)
+        if not 0.0 < singularity_threshold < 1.0:
+            raise ControllerDesignError(
+                f"singularity_threshold must lie in (0, 1), got {singularity_threshold}")
+        self.singularity_threshold = float(singularity_threshold)
         self.release_force = check_positive(release_force, "wall_release_force", "N")
+        self.agreement_gain = float(agreement_gain)
         self.steering_rate_limit = float(steering_rate_limit)
-        self.laws = [SteeringLaw(kinematics,
-                                 PathFollowingLaw(w.path, poles=poles,
-                                                  singularity_threshold=singularity_threshold),
-                                 agreement_gain, steering_rate_limit) for w in self.walls]
+        #: the clearance filter's rate gamma = 2 |p_fast| (1/m)
+        self.clearance_rate = 2.0 * abs(self.p_fast)
         self.mode = MODE_FREE
         self.wall = -1
         self.contact_count = 0
@@ -287,7 +443,9 @@ class WallModes:
 
     def check(self, j, R, T, phi, v, F, h_last=None):
         """The :class:`WallCheck` of wall j."""
-        where = self.walls[j].locate(R)
+        return self._check(self.walls[j].locate(R), R, T, phi, v, F, h_last)
+
+    def _check(self, where, R, T, phi, v, F, h_last=None):
         a_s = approach_sine(T, v, where.n_in)
         kappa = largest_curvature(self.kinematics, R, T, phi, v, where.n_in,
                                   self.steering_rate_limit)
@@ -296,9 +454,24 @@ class WallModes:
         return WallCheck(where, a_s, kappa, trigger, float(where.n_in @ F))
 
     def triggers(self, check):
-        """True when a wall check calls for contact."""
+        """True when a wall check calls for contact (tie rule: d = d_trig triggers)."""
         return (check.where.distance <= check.trigger and check.approach > 0.0
                 and check.inward_force < 0.5 * self.release_force)
+
+    def _nearest_trigger(self, checks, skip):
+        """The most urgent wall that triggers, other than ``skip``: the smallest
+        d - d_trig (the first of equal ones); -1 if none. With ``skip`` >= 0 (in contact
+        with that wall) only a wall more urgent than it (strictly) counts: a hand-over
+        needs the next wall to be nearer its trigger than the present one, so two walls
+        met together at a corner do not hand over back and forth."""
+        chosen, bound = -1, math.inf
+        if skip >= 0:
+            bound = checks[skip].where.distance - checks[skip].trigger
+        for k, c in enumerate(checks):
+            urgency = c.where.distance - c.trigger
+            if k != skip and self.triggers(c) and urgency < bound:
+                chosen, bound = k, urgency
+        return chosen
 
     def decide(self, R, T, phi, v, F):
         """The :class:`ModeDecision` for the current inputs."""
@@ -307,40 +480,149 @@ class WallModes:
             if checks[self.wall].inward_force > self.release_force:
                 return ModeDecision(MODE_FREE, -1, 0.0, 0.0, False, True, self.contact_count,
                                     checks)
-            return ModeDecision(MODE_CONTACT, self.wall, self.s_p, self.progress_ratio, False,
-                                False, self.contact_count, checks)
-        candidates = [j for j, c in enumerate(checks) if self.triggers(c)]
-        if not candidates:
-            return ModeDecision(MODE_FREE, -1, 0.0, 0.0, False, False, self.contact_count, checks)
-        j = min(candidates, key=lambda k: checks[k].where.distance)
-        s_p, progress_ratio = self.laws[j].path_following.initial_state(R, T)
-        return ModeDecision(MODE_CONTACT, j, s_p, progress_ratio, True, False,
-                            self.contact_count + 1, checks)
+            j = self.wall
+            corner = self.corner_of(j, R, T, phi, v, checks)
+            k = -1 if corner >= 0 else self._nearest_trigger(checks, j)
+            if k < 0:
+                where = checks[j].where
+                return ModeDecision(MODE_CONTACT, j, where.s, float(T @ where.tangent),
+                                    False, False, self.contact_count, checks, corner)
+        else:
+            k = self._nearest_trigger(checks, -1)
+            if k < 0:
+                return ModeDecision(MODE_FREE, -1, 0.0, 0.0, False, False, self.contact_count,
+                                    checks)
+            corner = self.corner_of(k, R, T, phi, v, checks)
+        where = checks[k].where
+        return ModeDecision(MODE_CONTACT, k, where.s, float(T @ where.tangent), True, False,
+                            self.contact_count + 1, checks, corner)
 
-    def steer(self, j, s_p, progress_ratio, R, phi, v, F, T_reference):
-        """The steering in contact with wall j: the path-following law with the wall as
-        its path (state s_p, ds_p/ds_T), and the turn guard.
+    def corner_of(self, j, R, T, phi, v, checks):
+        """In contact with wall j: the other wall k of a corner no turn can round, or -1.
 
-        Turn guard: while approaching (a_s > 0) with d <= (1 - c)/kappa_max +
-        |v| h_last a_s, the wall law's own turn may be too slow once clipped (its
-        outer loop pulls towards the wall from afar); the rates are then those of a
-        turn towards the free side at kappa_max, which is tangent to the wall after
-        exactly (1 - c)/kappa_max of normal travel. Inactive without a steering-rate
-        limit. Returns (SteeringOutput, guarded).
+        k is the most urgent other wall that triggers (:meth:`triggers`). The corner
+        can be rounded when, on one side N of T, the disc a turn at the limit sweeps
+        (radius rho = 1/kappa_max towards N, about C = R + rho N) clears both walls:
+        min(d_j(C), d_k(C)) >= rho. Without a steering-rate limit every corner can.
         """
-        out = self.laws[j].evaluate(R, phi, v, s_p, progress_ratio, T_reference)
-        if not self.steering_rate_limit < math.inf:
-            return out, False
-        c = self.check(j, R, out.T, phi, v, F)
-        if not (c.approach > 0.0 and c.where.distance <= turn_distance(c.approach, c.kappa_max)
-                + abs(v) * self.h_last * c.approach) or c.kappa_max in (0.0, math.inf):
-            return out, False
-        N = turn_direction(out.T, c.where.n_in)
-        rates = self.kinematics.turning_rates(R, out.T, (v * c.kappa_max) * N, v, phi)
         limit = self.steering_rate_limit
-        out.steering_rates = np.clip(rates, -limit, limit)
-        out.rate_limited = True
-        return out, True
+        if not limit < math.inf:
+            return -1
+        k, urgency = -1, math.inf
+        for i, c in enumerate(checks):
+            if i != j and self.triggers(c) and c.where.distance - c.trigger < urgency:
+                k, urgency = i, c.where.distance - c.trigger
+        if k < 0:
+            return -1
+        left = np.array([-T[1], T[0]])
+        for N in (left, -left):
+            kappa = largest_curvature_towards(self.kinematics, R, T, phi, v, N, limit)
+            if kappa == math.inf:
+                return -1
+            if kappa > 0.0:
+                rho = 1.0 / kappa
+                C = R + rho * N
+                if min(self.walls[j].locate(C).distance, self.walls[k].locate(C).distance) >= rho:
+                    return -1
+        return k
+
+
+    def _nearest_other(self, checks, j):
+        """The inward normal of the nearest wall other than j (None with one wall)."""
+        chosen = -1
+        for k, c in enumerate(checks):
+            if k != j and (chosen < 0 or c.where.distance < checks[chosen].where.distance):
+                chosen = k
+        return None if chosen < 0 else checks[chosen].where.n_in
+
+    def steering(self, decision, R, phi, v, T, T_dot_free, disagreement):
+        """The :class:`WallSteering` of a decision at (R, phi, v) with T and the free-body
+        T_dot (the free-mode law's, used in free mode).
+
+        In contact with wall j: :func:`contact_turn` with the side :func:`turn_side` (j,
+        then the nearest other wall). In free mode the free-body T_dot, and the side of
+        the nearest approaching wall (a_s > 0; then the nearest other wall). Then
+        :meth:`clearance_filter` (under a rate limit), the turning-rate map, the CVT
+        agreement and the clip.
+        """
+        checks = decision.checks
+        threshold = self.singularity_threshold
+        command = None
+        if decision.mode == MODE_CONTACT:
+            j = decision.wall
+            where = checks[j].where
+            if decision.corner >= 0:
+                T_dot = corner_turn(T, v, where.n_in, checks[decision.corner].where.n_in,
+                                    abs(self.p_fast))
+                N, margin, limited = None, 0.0, True
+            else:
+                N = turn_side(T, where.n_in, self._nearest_other(checks, j), threshold)
+                T_dot, margin, limited = contact_turn(where, T, v, self.k_p, self.k_d, threshold,
+                                                      N)
+            speed = abs(v)
+            kN = T_dot / (v * speed) if speed > 0.0 else np.zeros(2)
+            command = ContactCommand(kN, where.point, where.tangent, R - where.point, margin,
+                                     limited)
+        else:
+            T_dot = T_dot_free
+            j = -1
+            urgency = math.inf
+            for k, c in enumerate(checks):  # the most urgent approaching wall (the first)
+                if c.approach > 0.0 and c.where.distance - c.trigger < urgency:
+                    j, urgency = k, c.where.distance - c.trigger
+            N = None if j < 0 else turn_side(T, checks[j].where.n_in,
+                                             self._nearest_other(checks, j), threshold)
+        guarded = False
+        if N is not None:
+            T_dot, guarded = self.clearance_filter(R, T, phi, v, T_dot, N)
+        kin = self.kinematics
+        rates = kin.turning_rates(R, T, T_dot, v, phi)
+        rates, limited = finish_steering_rates(kin, rates, R, T, phi, v, self.agreement_gain,
+                                               self.steering_rate_limit)
+        return WallSteering(rates, T, T_dot, command, limited or guarded, guarded, disagreement)
+
+    def clearance_filter(self, R, T, phi, v, T_dot, N):
+        """T_dot with its turn towards N raised where a wall's clearance needs it, and
+        whether it was.
+
+        Under a steering-rate limit the cobot turns towards N at curvature kappa_max at
+        most (:func:`largest_curvature_towards`), radius rho = 1/kappa_max; the disc of
+        radius rho about C = R + rho N is the set a turn at the limit sweeps. Its
+        clearance from wall k is h_k = d_k(C) - rho (>= 0: the turn at the limit stays
+        on the free side of wall k; exact for lines and circles from either side). Per
+        unit travelled length, turning at beta towards N moves C at (1 - rho beta) m, so
+        h_k' = -(1 - rho beta) a_k with a_k = -m.n_in,k(C). The filter keeps
+        h_k' >= -gamma (h_k + delta) (gamma = 2 |p_fast|, delta = CLEARANCE_TOLERANCE)
+        for every wall k with a_k > 0:
+
+            beta >= kappa_max (1 - gamma (h_k + delta) / a_k),
+
+        a turn at kappa_max at h_k = -delta, nothing where h_k is large; delta makes the
+        bound go to -inf, not +inf, as a_k -> 0 on the wall (h_k ~ 0 within rounding),
+        so it is continuous there and the cobot sliding along a wall does not switch
+        between the bound and the wall law. T_dot = v beta N along N; only its N component is raised. Inactive
+        without a limit or at v = 0.
+        """
+        limit = self.steering_rate_limit
+        if not limit < math.inf or v == 0.0:
+            return T_dot, False
+        kappa = largest_curvature_towards(self.kinematics, R, T, phi, v, N, limit)
+        if not 0.0 < kappa < math.inf:
+            return T_dot, False
+        rho = 1.0 / kappa
+        C = R + rho * N
+        m = direction_sign(v) * T
+        lower = -math.inf
+        for wall in self.walls:
+            at = wall.locate(C)
+            a_c = -float(m @ at.n_in)
+            if a_c > 0.0:
+                clearance = at.distance - rho + CLEARANCE_TOLERANCE
+                lower = max(lower, kappa * (1.0 - self.clearance_rate * clearance / a_c))
+        beta = float(T_dot @ N) / v
+        if not beta < lower:
+            return T_dot, False
+        return T_dot + (v * (lower - beta)) * N, True
 
     def commit(self, decision):
         """Make a decision the committed mode (and the wall law's state)."""

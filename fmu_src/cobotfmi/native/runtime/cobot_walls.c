@@ -450,6 +450,9 @@ void cobot_wall_locate(const CobotWall *wall, const double *R, CobotWallPoint *o
     out->s = s;
     out->point[0] = Rw[0];
     out->point[1] = Rw[1];
+    out->curvature = cobot_dot(kNw, out->n_in, 2);
+    out->tangent[0] = Tw[0];
+    out->tangent[1] = Tw[1];
 }
 
 double cobot_approach_sine(const double *T, double v, const double *n_in)
@@ -476,13 +479,21 @@ void cobot_turn_direction(const double *T, const double *n_in, double *N)
 double cobot_largest_curvature(const CobotKinematics *k, const double *R, const double *T,
                                const double *phi, double v, const double *n_in, double limit)
 {
-    double r0[COBOT_MAX_CVTS], r1[COBOT_MAX_CVTS], N[2], T_dot[2];
+    double N[2];
+    if (!(limit < INFINITY)) return INFINITY;
+    cobot_turn_direction(T, n_in, N);
+    return cobot_largest_curvature_towards(k, R, T, phi, v, N, limit);
+}
+
+double cobot_largest_curvature_towards(const CobotKinematics *k, const double *R, const double *T,
+                                       const double *phi, double v, const double *N, double limit)
+{
+    double r0[COBOT_MAX_CVTS], r1[COBOT_MAX_CVTS], T_dot[2];
     const double zero[2] = {0.0, 0.0};
     double upper = INFINITY, lower = 0.0;
     int i;
     if (!(limit < INFINITY)) return INFINITY;
     cobot_turning_rates(k, R, T, zero, v, phi, r0);
-    cobot_turn_direction(T, n_in, N);
     T_dot[0] = v * N[0];
     T_dot[1] = v * N[1];
     cobot_turning_rates(k, R, T, T_dot, v, phi, r1);
@@ -516,6 +527,83 @@ double cobot_trigger_distance(double a_s, double kappa_max, double p_fast, doubl
 {
     a_s = fmin(fmax(a_s, 0.0), 1.0);
     return fmax(a_s / fabs(p_fast), cobot_turn_distance(a_s, kappa_max)) + fabs(v) * h_last * a_s;
+}
+
+double cobot_wall_normal_curvature(double distance, double slope, double kappa_in)
+{
+    return -kappa_in * (1.0 - slope * slope) / fmax(1.0 - kappa_in * distance, 1e-9);
+}
+
+void cobot_turn_side(const double *T, const double *primary, const double *secondary, double threshold,
+                     double *N)
+{
+    const double Tp = cobot_dot(T, primary, 2);
+    const double n0 = primary[0] - T[0] * Tp, n1 = primary[1] - T[1] * Tp;
+    const double norm = hypot(n0, n1);
+    if (norm >= threshold || secondary == NULL) {
+        if (norm > 1e-12) {
+            N[0] = n0 / norm;
+            N[1] = n1 / norm;
+            return;
+        }
+    } else {
+        const double Ts = cobot_dot(T, secondary, 2);
+        const double s0 = secondary[0] - T[0] * Ts, s1 = secondary[1] - T[1] * Ts;
+        const double norm2 = hypot(s0, s1);
+        if (norm2 > 1e-12) {
+            N[0] = s0 / norm2;
+            N[1] = s1 / norm2;
+            return;
+        }
+        if (norm > 1e-12) {
+            N[0] = n0 / norm;
+            N[1] = n1 / norm;
+            return;
+        }
+    }
+    N[0] = -T[1];
+    N[1] = T[0];
+}
+
+void cobot_contact_turn(const CobotWallPoint *where, const double *T, double v, double k_p, double k_d,
+                        double threshold, const double *N, double *T_dot, double *margin, int *limited)
+{
+    const double sigma = v >= 0.0 ? 1.0 : -1.0;
+    const double *g = where->n_in;
+    const double gT = cobot_dot(T, g, 2);
+    const double slope = sigma * gT;
+    const double eps = hypot(g[0] - T[0] * gT, g[1] - T[1] * gT);
+    const double target = -k_p * where->distance - k_d * slope
+                          - cobot_wall_normal_curvature(where->distance, slope, where->curvature);
+    double beta;
+    *limited = !(eps >= threshold);
+    beta = target / (*limited ? threshold : eps);
+    T_dot[0] = (v * beta) * N[0];
+    T_dot[1] = (v * beta) * N[1];
+    *margin = eps;
+}
+
+void cobot_corner_turn(const double *T, double v, const double *n_j, const double *n_k, double gain,
+                       double *T_dot)
+{
+    const double sigma = v >= 0.0 ? 1.0 : -1.0;
+    double b[2], m[2], norm, mb;
+    b[0] = -(n_j[0] + n_k[0]);
+    b[1] = -(n_j[1] + n_k[1]);
+    norm = hypot(b[0], b[1]);
+    T_dot[0] = T_dot[1] = 0.0;
+    if (!(norm > 1e-12)) return;
+    b[0] = b[0] / norm;
+    b[1] = b[1] / norm;
+    m[0] = sigma * T[0];
+    m[1] = sigma * T[1];
+    if (cobot_dot(m, b, 2) < 0.0) {
+        b[0] = -b[0];
+        b[1] = -b[1];
+    }
+    mb = cobot_dot(m, b, 2);
+    T_dot[0] = (v * gain) * (b[0] - m[0] * mb);
+    T_dot[1] = (v * gain) * (b[1] - m[1] * mb);
 }
 
 int cobot_fastest_real_pole(const double re[2], const double im[2], double *p_fast, CobotMessage *m)
@@ -581,15 +669,13 @@ int cobot_mode_component_init(CobotModeComponent *c, const CobotKinematics *k, i
     c->steering_rate_limit = steering_rate_limit;
     c->walls = walls;
     c->wall_count = wall_count;
-    for (j = 0; j < wall_count; j++) {
-        CobotPathController law;
-        double k_p, k_d;
-        if (cobot_gains_from_poles(re, im, &k_p, &k_d, m)
-            || cobot_path_controller_init(&law, walls[j].path, k_p, k_d, singularity_threshold, m)
-            || cobot_steering_init(&c->laws[j], k, &law, agreement_gain, steering_rate_limit, m)) {
-            return 1;
-        }
+    if (wall_count < 1) return cobot_fail(m, "mode 'walls' needs at least one wall, got none");
+    if (cobot_gains_from_poles(re, im, &c->k_p, &c->k_d, m)) return 1;
+    if (!(singularity_threshold > 0.0 && singularity_threshold < 1.0)) {
+        return cobot_fail(m, "singularity_threshold must lie in (0, 1), got %.17g", singularity_threshold);
     }
+    c->singularity_threshold = singularity_threshold;
+    c->clearance_rate = 2.0 * fabs(c->p_fast);
     return 0;
 }
 
@@ -681,38 +767,133 @@ static int free_evaluate(const CobotModeComponent *c, const double *R, const dou
     return 0;
 }
 
-/* WallModes.steer's turn guard on the wall law's output `steering` (wall j): while
- * approaching (a_s > 0) with d <= (1 - c)/kappa_max + |v| h_last a_s, the rates of a turn
- * towards the free side at kappa_max, clipped to the limit. Inactive without a limit. */
-static void turn_guard(const CobotModeComponent *c, int j, const double *R, const double *phi, double v,
-                       const double *F, CobotSteeringOutput *steering)
+/* WallModes.triggers (tie rule: d = d_trig triggers) */
+static int wall_triggers(const CobotModeComponent *c, double distance, double trigger, double approach,
+                         double inward)
 {
-    const CobotKinematics *k = c->kinematics;
-    CobotWallPoint where;
-    double a_s, kappa, N[2], T_dot[2];
-    const double limit = c->steering_rate_limit;
-    int i;
-    (void)F;   /* WallModes.check also forms n_in.F, which the guard does not use */
-    if (!(limit < INFINITY)) return;
-    cobot_wall_locate(c->walls + j, R, &where);   /* WallModes.check(j, R, out.T, ...) */
-    a_s = cobot_approach_sine(steering->T, v, where.n_in);
-    kappa = cobot_largest_curvature(k, R, steering->T, phi, v, where.n_in, limit);
-    if (!(a_s > 0.0 && where.distance <= cobot_turn_distance(a_s, kappa) + fabs(v) * c->state.walls.h_last * a_s)
-        || kappa == 0.0 || kappa == INFINITY) {
-        return;
-    }
-    cobot_turn_direction(steering->T, where.n_in, N);
-    T_dot[0] = (v * kappa) * N[0];
-    T_dot[1] = (v * kappa) * N[1];
-    cobot_turning_rates(k, R, steering->T, T_dot, v, phi, steering->steering_rates);
-    for (i = 0; i < k->p; i++) {   /* numpy.clip */
-        const double r = steering->steering_rates[i];
-        steering->steering_rates[i] = r < -limit ? -limit : (r > limit ? limit : r);
-    }
-    steering->rate_limited = 1;
+    return distance <= trigger && approach > 0.0 && inward < 0.5 * c->release_force;
 }
 
-/* ModeSteeringComponent._evaluate for "free" and "walls" (WallModes.decide). */
+/* The checks of every wall at one instant (WallModes.check for each j). */
+typedef struct WallChecks {
+    CobotWallPoint where[COBOT_MAX_WALLS];
+    double approach[COBOT_MAX_WALLS], trigger[COBOT_MAX_WALLS], inward[COBOT_MAX_WALLS];
+} WallChecks;
+
+static void wall_checks(const CobotModeComponent *c, const double *R, const double *T, const double *phi,
+                        double v, const double *F, double h_last, WallChecks *w)
+{
+    int j;
+    for (j = 0; j < c->wall_count; j++) {
+        double kappa;
+        cobot_wall_locate(c->walls + j, R, &w->where[j]);
+        w->approach[j] = cobot_approach_sine(T, v, w->where[j].n_in);
+        kappa = cobot_largest_curvature(c->kinematics, R, T, phi, v, w->where[j].n_in, c->steering_rate_limit);
+        w->trigger[j] = cobot_trigger_distance(w->approach[j], kappa, c->p_fast, v, h_last);
+        w->inward[j] = cobot_dot(w->where[j].n_in, F, 2);
+    }
+}
+
+/* WallModes._nearest_trigger: the most urgent wall that triggers (smallest d - d_trig, the
+ * first of equal ones) other than skip, and with skip >= 0 strictly more urgent than it. */
+static int nearest_trigger(const CobotModeComponent *c, const WallChecks *w, int skip)
+{
+    int j, chosen = -1;
+    double bound = INFINITY;
+    if (skip >= 0) bound = w->where[skip].distance - w->trigger[skip];
+    for (j = 0; j < c->wall_count; j++) {
+        const double urgency = w->where[j].distance - w->trigger[j];
+        if (j != skip && wall_triggers(c, w->where[j].distance, w->trigger[j], w->approach[j], w->inward[j])
+            && urgency < bound) {
+            chosen = j;
+            bound = urgency;
+        }
+    }
+    return chosen;
+}
+
+/* WallModes._nearest_other: the inward normal of the nearest wall other than j, NULL if none. */
+static const double *nearest_other(const CobotModeComponent *c, const WallChecks *w, int j)
+{
+    int k, chosen = -1;
+    for (k = 0; k < c->wall_count; k++)
+        if (k != j && (chosen < 0 || w->where[k].distance < w->where[chosen].distance)) chosen = k;
+    return chosen < 0 ? NULL : w->where[chosen].n_in;
+}
+
+/* WallModes.corner_of: in contact with wall j, the other wall k of a corner no turn can round. */
+static int corner_of(const CobotModeComponent *c, int j, const double *R, const double *T, const double *phi,
+                     double v, const WallChecks *w)
+{
+    const double limit = c->steering_rate_limit;
+    double urgency = INFINITY, left[2], N[2];
+    int i, k = -1, side;
+    if (!(limit < INFINITY)) return -1;
+    for (i = 0; i < c->wall_count; i++) {
+        if (i != j && wall_triggers(c, w->where[i].distance, w->trigger[i], w->approach[i], w->inward[i])
+            && w->where[i].distance - w->trigger[i] < urgency) {
+            k = i;
+            urgency = w->where[i].distance - w->trigger[i];
+        }
+    }
+    if (k < 0) return -1;
+    left[0] = -T[1];
+    left[1] = T[0];
+    for (side = 0; side < 2; side++) {
+        double kappa;
+        N[0] = side == 0 ? left[0] : -left[0];
+        N[1] = side == 0 ? left[1] : -left[1];
+        kappa = cobot_largest_curvature_towards(c->kinematics, R, T, phi, v, N, limit);
+        if (kappa == INFINITY) return -1;
+        if (kappa > 0.0) {
+            const double rho = 1.0 / kappa;
+            double C[2];
+            CobotWallPoint at_j, at_k;
+            C[0] = R[0] + rho * N[0];
+            C[1] = R[1] + rho * N[1];
+            cobot_wall_locate(c->walls + j, C, &at_j);
+            cobot_wall_locate(c->walls + k, C, &at_k);
+            if (fmin(at_j.distance, at_k.distance) >= rho) return -1;
+        }
+    }
+    return k;
+}
+
+/* WallModes.clearance_filter: T_dot with its turn towards N raised to
+ * beta >= kappa_max (1 - gamma h_k / a_k) for every wall k with a_k > 0; 1 if it was. */
+static int clearance_filter(const CobotModeComponent *c, const double *R, const double *T, const double *phi,
+                            double v, double *T_dot, const double *N)
+{
+    const double limit = c->steering_rate_limit;
+    double kappa, rho, C[2], m[2], lower = -INFINITY, beta;
+    const double sigma = v >= 0.0 ? 1.0 : -1.0;
+    int k;
+    if (!(limit < INFINITY) || v == 0.0) return 0;
+    kappa = cobot_largest_curvature_towards(c->kinematics, R, T, phi, v, N, limit);
+    if (!(0.0 < kappa && kappa < INFINITY)) return 0;
+    rho = 1.0 / kappa;
+    C[0] = R[0] + rho * N[0];
+    C[1] = R[1] + rho * N[1];
+    m[0] = sigma * T[0];
+    m[1] = sigma * T[1];
+    for (k = 0; k < c->wall_count; k++) {
+        CobotWallPoint at;
+        double a_c;
+        cobot_wall_locate(c->walls + k, C, &at);
+        a_c = -cobot_dot(m, at.n_in, 2);
+        if (a_c > 0.0) {
+            const double clearance = at.distance - rho + COBOT_CLEARANCE_TOLERANCE;
+            lower = fmax(lower, kappa * (1.0 - c->clearance_rate * clearance / a_c));
+        }
+    }
+    beta = cobot_dot(T_dot, N, 2) / v;
+    if (!(beta < lower)) return 0;
+    T_dot[0] = T_dot[0] + (v * (lower - beta)) * N[0];
+    T_dot[1] = T_dot[1] + (v * (lower - beta)) * N[1];
+    return 1;
+}
+
+/* ModeSteeringComponent._evaluate for "free" and "walls" (WallModes.decide and WallModes.steering). */
 static int mode_evaluate(CobotModeComponent *c, CobotModeOutput *out, CobotMessage *m)
 {
     const CobotKinematics *k = c->kinematics;
@@ -720,82 +901,97 @@ static int mode_evaluate(CobotModeComponent *c, CobotModeOutput *out, CobotMessa
     const double *R = s->R, *phi = s->phi, *F = s->force, v = s->s_dot;
     const double *T_reference = s->has_T_reference ? s->T_reference : NULL;
     const CobotWallModesState *committed = &s->walls;
+    const double threshold = c->singularity_threshold;
     CobotTangent estimate;
-    double distance[COBOT_MAX_WALLS], trigger[COBOT_MAX_WALLS], inward[COBOT_MAX_WALLS];
-    double approach[COBOT_MAX_WALLS];
-    int j, chosen = -1;
+    WallChecks w;
+    double T_dot[2], a[2], N[2];
+    int j, chosen = -1, has_side = 0, clip_limited;
     memset(out, 0, sizeof *out);
     out->wall = -1;
+    out->corner = -1;
     out->wall_distance = INFINITY;
     out->mode_active = COBOT_MODE_FREE;
     out->contact_count = committed->contact_count;
     if (!c->walls_mode) return free_evaluate(c, R, phi, v, F, T_reference, out, m);
     if (cobot_task_tangent(k, R, phi, T_reference, &estimate, m)) return 1;
-    for (j = 0; j < c->wall_count; j++) {   /* WallModes.check */
-        CobotWallPoint where;
-        double kappa;
-        cobot_wall_locate(c->walls + j, R, &where);
-        approach[j] = cobot_approach_sine(estimate.T, v, where.n_in);
-        kappa = cobot_largest_curvature(k, R, estimate.T, phi, v, where.n_in, c->steering_rate_limit);
-        trigger[j] = cobot_trigger_distance(approach[j], kappa, c->p_fast, v, committed->h_last);
-        inward[j] = cobot_dot(where.n_in, F, 2);
-        distance[j] = where.distance;
-        if (distance[j] < out->wall_distance) out->wall_distance = distance[j];   /* min(...) */
-    }
+    wall_checks(c, R, estimate.T, phi, v, F, committed->h_last, &w);
+    for (j = 0; j < c->wall_count; j++)   /* min(...) */
+        if (w.where[j].distance < out->wall_distance) out->wall_distance = w.where[j].distance;
     out->has_decision = 1;
+    /* WallModes.decide */
     if (committed->mode == COBOT_MODE_CONTACT) {
-        if (inward[committed->wall] > c->release_force) {
+        const int in_contact = committed->wall;
+        if (w.inward[in_contact] > c->release_force) {
             out->released = 1;
         } else {
-            out->mode_active = COBOT_MODE_CONTACT;
-            out->wall = committed->wall;
-            out->s_p = committed->s_p;
-            out->progress_ratio = committed->progress_ratio;
+            out->corner = corner_of(c, in_contact, R, estimate.T, phi, v, &w);
+            chosen = out->corner >= 0 ? -1 : nearest_trigger(c, &w, in_contact);
+            if (chosen < 0) {
+                out->mode_active = COBOT_MODE_CONTACT;
+                out->wall = in_contact;
+            }
         }
     } else {
-        for (j = 0; j < c->wall_count; j++) {   /* the nearest wall that triggers */
-            if (distance[j] <= trigger[j] && approach[j] > 0.0 && inward[j] < 0.5 * c->release_force
-                && (chosen < 0 || distance[j] < distance[chosen])) {
+        chosen = nearest_trigger(c, &w, -1);
+        if (chosen >= 0) out->corner = corner_of(c, chosen, R, estimate.T, phi, v, &w);
+    }
+    if (chosen >= 0) {
+        out->mode_active = COBOT_MODE_CONTACT;
+        out->wall = chosen;
+        out->entered = 1;
+        out->contact_count = committed->contact_count + 1;
+    }
+    /* WallModes.steering */
+    memcpy(out->T, estimate.T, sizeof(double) * k->n);
+    out->disagreement = estimate.disagreement;
+    if (out->mode_active == COBOT_MODE_CONTACT) {
+        const CobotWallPoint *where = &w.where[out->wall];
+        const double speed = fabs(v);
+        CobotCommand *command = &out->command;
+        out->s_p = where->s;
+        out->progress_ratio = cobot_dot(estimate.T, where->tangent, 2);
+        out->contact_distance = where->distance;
+        out->contact_trigger = w.trigger[out->wall];
+        if (out->corner >= 0) {
+            cobot_corner_turn(estimate.T, v, where->n_in, w.where[out->corner].n_in, fabs(c->p_fast), T_dot);
+            command->margin = 0.0;
+            command->limited = 1;
+        } else {
+            cobot_turn_side(estimate.T, where->n_in, nearest_other(c, &w, out->wall), threshold, N);
+            has_side = 1;
+            cobot_contact_turn(where, estimate.T, v, c->k_p, c->k_d, threshold, N, T_dot, &command->margin,
+                               &command->limited);
+        }
+        for (j = 0; j < 2; j++) {
+            command->kN[j] = speed > 0.0 ? T_dot[j] / (v * speed) : 0.0;
+            command->R_p[j] = where->point[j];
+            command->T_p[j] = where->tangent[j];
+            command->kN_p[j] = 0.0;
+            command->dR[j] = R[j] - where->point[j];
+            command->dR_prime[j] = 0.0;
+        }
+        command->s_p_ddot = 0.0;
+        out->has_command = 1;
+    } else {
+        double urgency = INFINITY;
+        cobot_free_body_turn_rate(k->n, estimate.T, v, F, c->M, c->damping, c->caster_speed, T_dot, a);
+        chosen = -1;
+        for (j = 0; j < c->wall_count; j++) {   /* the most urgent approaching wall (the first) */
+            if (w.approach[j] > 0.0 && w.where[j].distance - w.trigger[j] < urgency) {
                 chosen = j;
+                urgency = w.where[j].distance - w.trigger[j];
             }
         }
         if (chosen >= 0) {
-            out->mode_active = COBOT_MODE_CONTACT;
-            out->wall = chosen;
-            out->entered = 1;
-            out->contact_count = committed->contact_count + 1;
-            cobot_controller_initial_state(&c->laws[chosen].controller, k->n, R, estimate.T, NULL, NULL,
-                                           &out->s_p, &out->progress_ratio);
+            cobot_turn_side(estimate.T, w.where[chosen].n_in, nearest_other(c, &w, chosen), threshold, N);
+            has_side = 1;
         }
     }
-    if (out->mode_active == COBOT_MODE_CONTACT) {
-        CobotSteeringOutput steering;
-        out->contact_distance = distance[out->wall];
-        out->contact_trigger = trigger[out->wall];
-        if (cobot_steering_evaluate(&c->laws[out->wall], R, phi, v, out->s_p, out->progress_ratio,
-                                    T_reference, &steering, m)) {
-            return 1;
-        }
-        turn_guard(c, out->wall, R, phi, v, F, &steering);
-        memcpy(out->steering_rates, steering.steering_rates, sizeof(double) * k->p);
-        memcpy(out->T, steering.T, sizeof(double) * k->n);
-        out->rate_limited = steering.rate_limited;
-        out->disagreement = steering.disagreement;
-        out->has_command = 1;
-        out->command = steering.command;
-        out->s_p_rate = steering.s_p_rate;
-        out->s_p_prime_rate = steering.s_p_prime_rate;
-        return 0;
-    }
-    {
-        const int has_decision = out->has_decision, released = out->released, count = out->contact_count;
-        const double nearest = out->wall_distance;
-        if (free_evaluate(c, R, phi, v, F, T_reference, out, m)) return 1;
-        out->has_decision = has_decision;
-        out->released = released;
-        out->contact_count = count;
-        out->wall_distance = nearest;
-    }
+    if (has_side) out->guarded = clearance_filter(c, R, estimate.T, phi, v, T_dot, N);
+    cobot_turning_rates(k, R, estimate.T, T_dot, v, phi, out->steering_rates);
+    if (cobot_finish_steering_rates(&c->finish, R, estimate.T, phi, v, out->steering_rates, &clip_limited, m))
+        return 1;
+    out->rate_limited = clip_limited || out->guarded;
     return 0;
 }
 
@@ -819,19 +1015,13 @@ int cobot_mode_component_advance(CobotModeComponent *c, double h, const double *
     CobotModeState *s = &c->state;
     const CobotModeOutput *out;
     if (cobot_mode_component_output(c, &out, m)) return 1;
-    if (c->walls_mode) {
+    if (c->walls_mode) {   /* WallModes.commit: the wall law has no state to integrate */
         CobotWallModesState *w = &s->walls;
-        double s_p = out->s_p, progress_ratio = out->progress_ratio;
-        if (out->mode_active == COBOT_MODE_CONTACT) {
-            const double ds = s->s_dot * h, s_p_ddot = out->command.s_p_ddot;
-            s_p += progress_ratio * ds + 0.5 * s_p_ddot * ds * ds;
-            progress_ratio += s_p_ddot * ds;
-        }
-        w->mode = out->mode_active;   /* WallModes.commit */
+        w->mode = out->mode_active;
         w->wall = out->wall;
         w->contact_count = out->contact_count;
-        w->s_p = s_p;
-        w->progress_ratio = progress_ratio;
+        w->s_p = out->s_p;
+        w->progress_ratio = out->progress_ratio;
         w->h_last = h;
     }
     memcpy(s->T_reference, out->T, sizeof(double) * k->n);

@@ -30,6 +30,8 @@
 enum { COBOT_MODE_PATH = 0, COBOT_MODE_FREE = 1, COBOT_MODE_CONTACT = 2 };
 
 #define COBOT_MAX_WALLS 32
+/* walls.CLEARANCE_TOLERANCE (m): the clearance filter holds h_k >= -delta */
+#define COBOT_CLEARANCE_TOLERANCE 1e-5
 
 /* parameters.WALLS_GRAMMAR, the grammar the messages about a walls text quote */
 #define WALLS_TEXT_GRAMMAR "walls separated by '|', each 'line point X Y direction X Y free left|right', " \
@@ -91,6 +93,8 @@ typedef struct CobotWallPoint {
     double s;            /* closest wall length s* (m) */
     double n_in[2];      /* inward normal */
     double point[2];     /* R_w(s*) */
+    double curvature;    /* kappa_in = kN(s*).n_in (1/m), > 0 where the wall bends round the free side */
+    double tangent[2];   /* t(s*) */
 } CobotWallPoint;
 
 /* Wall.locate */
@@ -101,6 +105,17 @@ double cobot_approach_sine(const double *T, double v, const double *n_in);
 void   cobot_turn_direction(const double *T, const double *n_in, double *N);
 double cobot_largest_curvature(const CobotKinematics *k, const double *R, const double *T,
                                const double *phi, double v, const double *n_in, double limit);
+/* walls.largest_curvature_towards: kappa_max towards the unit vector N perpendicular to T. */
+double cobot_largest_curvature_towards(const CobotKinematics *k, const double *R, const double *T,
+                                       const double *phi, double v, const double *N, double limit);
+/* walls.wall_normal_curvature, turn_side (secondary NULL: none), contact_turn, corner_turn */
+double cobot_wall_normal_curvature(double distance, double slope, double kappa_in);
+void   cobot_turn_side(const double *T, const double *primary, const double *secondary, double threshold,
+                       double *N);
+void   cobot_contact_turn(const CobotWallPoint *where, const double *T, double v, double k_p, double k_d,
+                          double threshold, const double *N, double *T_dot, double *margin, int *limited);
+void   cobot_corner_turn(const double *T, double v, const double *n_j, const double *n_k, double gain,
+                         double *T_dot);
 double cobot_trigger_distance(double a_s, double kappa_max, double p_fast, double v, double h_last);
 /* walls.turn_distance: (1 - c)/kappa_max, 0 for kappa_max = inf, inf for 0 while approaching. */
 double cobot_turn_distance(double a_s, double kappa_max);
@@ -116,7 +131,7 @@ typedef struct CobotWallModesState {
     int mode;                /* COBOT_MODE_FREE or COBOT_MODE_CONTACT */
     int wall;                /* the wall in contact, -1 in free mode */
     int contact_count;
-    double s_p, progress_ratio;   /* the wall law's state in contact */
+    double s_p, progress_ratio;   /* in contact: s* and T.t(s*) of the last decision */
     double h_last;           /* the last communication step (s), 0 before the first */
 } CobotWallModesState;
 
@@ -135,9 +150,11 @@ typedef struct CobotModeOutput {
     double s_p_rate, s_p_prime_rate;
     /* the decision (walls mode) */
     int has_decision, entered, released;
-    double s_p, progress_ratio;        /* the wall law's state the decision carries */
+    double s_p, progress_ratio;        /* in contact: the closest wall length s* and T.t(s*) */
     double contact_distance;           /* d of the wall in contact (m) */
     double contact_trigger;            /* its trigger distance (m) */
+    int corner;                        /* the second wall of a corner no turn can round, -1: none */
+    int guarded;                       /* the clearance filter raised the turn */
 } CobotModeOutput;
 
 /* Everything that changes over time, as plain values (copied as bytes for FMU states). */
@@ -163,7 +180,9 @@ typedef struct CobotModeComponent {
     /* WallModes */
     int wall_count;
     CobotWall *walls;                    /* not owned (wall_count of them) */
-    CobotSteering laws[COBOT_MAX_WALLS]; /* the path-following law on each wall */
+    double k_p, k_d;                     /* the wall law's outer-loop gains */
+    double singularity_threshold;        /* the smallest eps it divides by */
+    double clearance_rate;               /* gamma = 2 |p_fast| (1/m) of the clearance filter */
     double p_fast, release_force, steering_rate_limit;
     CobotModeState state;
 } CobotModeComponent;
