@@ -220,15 +220,21 @@ def test_corner_met_head_on_too_fast_goes_through_along_the_bisector():
 
 
 def test_corner_of_reports_the_corner_no_turn_can_round():
+    """Sliding along x = 1 towards y = 1 (in contact with x = 1): at 1.5 m/s the disc of
+    the turn at L = 3 rad/s (rho = 0.5 m) clears neither side, at 0.05 m/s it does; a
+    wedge (turning away from one wall leads into the other) is a corner at any speed."""
     kin = UNICYCLE.kinematics()
     modes = WallModes(kin, [Wall(X1), Wall(Y1)], (-2.0, -2.0), steering_rate_limit=3.0)
-    T = np.array([1.0, 1.0]) / math.sqrt(2.0)
-    R = np.array([0.75, 0.75])
+    modes.mode, modes.wall = MODE_CONTACT, 0
+    T, R = np.array([0.0, 1.0]), np.array([0.99, 0.8])
     phi = kin.steering_angles(R, T)
     fast = modes.decide(R, T, phi, 1.5, np.zeros(2))
-    assert fast.mode == MODE_CONTACT and fast.corner >= 0
-    slow = modes.decide(np.array([0.95, 0.95]), T, phi, 0.05, np.zeros(2))
-    assert slow.mode == MODE_CONTACT and slow.corner == -1
+    assert fast.mode == MODE_CONTACT and fast.wall == 0 and fast.corner == 1
+    slow = modes.decide(R, T, phi, 0.05, np.zeros(2))
+    assert slow.mode == MODE_CONTACT and slow.corner == -1 and slow.wall == 1  # hand-over
+    bisector = np.array([1.0, 1.0]) / math.sqrt(2.0)
+    wedge = modes.decide(np.array([0.95, 0.95]), bisector, phi, 0.05, np.zeros(2))
+    assert wedge.corner >= 0
 
 
 # -- the reference engine's budget -----------------------------------------------------------

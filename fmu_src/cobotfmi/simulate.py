@@ -266,8 +266,12 @@ class _ForceDynamics:
             c = modes.check(j, R, T, phi, v, F, h_last=0.0)
             g = max(c.where.distance - c.trigger, c.inward_force - 0.5 * modes.release_force)
             if self.mode == MODE_CONTACT:  # a hand-over: more urgent than the wall in contact
-                now = modes.check(self.wall, R, T, phi, v, F, h_last=0.0)
+                checks = [modes.check(k, R, T, phi, v, F, h_last=0.0)
+                          for k in range(len(modes.walls))]
+                now = checks[self.wall]
                 g = max(g, (c.where.distance - c.trigger) - (now.where.distance - now.trigger))
+                if modes.corner_of(self.wall, R, T, phi, v, checks) >= 0:
+                    g = max(g, 1.0)  # a corner no turn can round: no hand-over
             return g
         event.terminal, event.direction = True, -1
         return event
@@ -355,6 +359,10 @@ def simulate_force_reference(scenario, rtol=1e-10, atol=1e-12, output_interval=N
         try:
             solution = solve_ivp(dyn, (t, grid[-1]), y, method="DOP853", t_eval=remaining,
                                  rtol=rtol, atol=atol, events=events, max_step=max_step)
+        except ValueError as error:  # an event scipy could not locate (a jump in g)
+            raise CobotValueError(
+                f"{scenario.name}: the reference integration stopped after t = {t:.9g} s: "
+                f"locating a mode switch failed ({error})") from None
         except _BudgetExceeded as stop:
             raise CobotValueError(
                 f"{scenario.name}: the reference integration stopped at t = {stop.t:.9g} s: "

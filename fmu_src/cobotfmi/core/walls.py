@@ -500,19 +500,25 @@ class WallModes:
     def corner_of(self, j, R, T, phi, v, checks):
         """In contact with wall j: the other wall k of a corner no turn can round, or -1.
 
-        k is the most urgent other wall that triggers (:meth:`triggers`). The corner
-        can be rounded when, on one side N of T, the disc a turn at the limit sweeps
-        (radius rho = 1/kappa_max towards N, about C = R + rho N) clears both walls:
-        min(d_j(C), d_k(C)) >= rho. Without a steering-rate limit every corner can.
+        k is the most urgent other wall that triggers (:meth:`triggers`). A wedge (the
+        side wall k's law turns to, :func:`turn_side` with j second, has N.n_in,j < 0:
+        turning away from k leads into j, as sliding into a corner of less than 90
+        degrees) cannot be rounded by handing over. Otherwise the corner can be rounded
+        when, on one side N of T, the disc a turn at the limit sweeps (radius
+        rho = 1/kappa_max towards N, about C = R + rho N) clears both walls:
+        min(d_j(C), d_k(C)) >= rho; without a steering-rate limit it always can.
         """
         limit = self.steering_rate_limit
-        if not limit < math.inf:
-            return -1
         k, urgency = -1, math.inf
         for i, c in enumerate(checks):
             if i != j and self.triggers(c) and c.where.distance - c.trigger < urgency:
                 k, urgency = i, c.where.distance - c.trigger
         if k < 0:
+            return -1
+        n_j = checks[j].where.n_in
+        if float(turn_side(T, checks[k].where.n_in, n_j, self.singularity_threshold) @ n_j) < 0.0:
+            return k  # a wedge: turning away from wall k leads into wall j
+        if not limit < math.inf:
             return -1
         left = np.array([-T[1], T[0]])
         for N in (left, -left):

@@ -828,7 +828,6 @@ static int corner_of(const CobotModeComponent *c, int j, const double *R, const 
     const double limit = c->steering_rate_limit;
     double urgency = INFINITY, left[2], N[2];
     int i, k = -1, side;
-    if (!(limit < INFINITY)) return -1;
     for (i = 0; i < c->wall_count; i++) {
         if (i != j && wall_triggers(c, w->where[i].distance, w->trigger[i], w->approach[i], w->inward[i])
             && w->where[i].distance - w->trigger[i] < urgency) {
@@ -837,6 +836,9 @@ static int corner_of(const CobotModeComponent *c, int j, const double *R, const 
         }
     }
     if (k < 0) return -1;
+    cobot_turn_side(T, w->where[k].n_in, w->where[j].n_in, c->singularity_threshold, N);
+    if (cobot_dot(N, w->where[j].n_in, 2) < 0.0) return k;   /* a wedge: away from k is into j */
+    if (!(limit < INFINITY)) return -1;
     left[0] = -T[1];
     left[1] = T[0];
     for (side = 0; side < 2; side++) {
