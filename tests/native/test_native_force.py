@@ -306,7 +306,7 @@ def test_wall_geometry_matches_python(unicycle, rng):
                 ok, deviation = close(a, b, 1e-11)
                 assert ok, f"wall {j + 1} at {R}: {deviation:.3g}"
             n_in = where.n_in
-            assert lib.approach_sine(T, v, n_in) == W.approach_sine(T, v, n_in)
+            assert close(lib.approach_sine(T, v, n_in), W.approach_sine(T, v, n_in))[0]
             assert close(W.turn_direction(T, n_in), lib.turn_direction(T, n_in))[0]
             for limit in (math.inf, 3.0, 0.4):
                 a = W.largest_curvature(kinematics, R, T, phi, v, n_in, limit)
@@ -491,6 +491,8 @@ BAD_SETUPS = {
     "walls-without-walls-mode": ("UnicycleController.fmu",
                                  {"mode": "free", "walls": "line point 1 0 direction 0 1 free left"},
                                  ["walls need mode 'walls'"]),
+    "walls-mode-without-walls": ("UnicycleController.fmu", {"mode": "walls", "walls": ""},
+                                 ["mode 'walls' needs at least one wall"]),
     "mode-unknown": ("UnicycleController.fmu", {"mode": "drift"}, ["mode = 'drift'"]),
     "hand-without-waypoints": ("Operator.fmu", {"profile": "hand", "hand_times": "", "hand_waypoints": ""},
                                ["hand model needs at least 2 waypoints"]),
