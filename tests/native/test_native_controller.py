@@ -23,6 +23,7 @@ from cobotfmi.core.loop import SteeringLaw
 from cobotfmi.core.paths import make_path
 from cobotfmi.scenarios import SCENARIOS
 from native_core_build import NativeError, compiler, library, project_conftest
+from parity import RELATIVE
 
 _shared = project_conftest()
 ARCHITECTURES, CART_MODULE, random_unit = _shared.ARCHITECTURES, _shared.CART_MODULE, _shared.random_unit
@@ -31,7 +32,8 @@ pytestmark = pytest.mark.skipif(compiler() is None,
                                 reason="no C compiler (gcc or cc) on PATH: the native runtime "
                                        "cannot be compiled")
 
-CALL_TOLERANCE = 1e-12
+#: per-call agreement with the numpy controller, relative to max(1, |value|) (tests/parity.py)
+CALL_TOLERANCE = RELATIVE
 LOOP_TOLERANCE = 1e-9
 
 

@@ -5,7 +5,7 @@ architecture): the operator's force profiles and hand model (core/operator.py), 
 force-driven plant integrator (core/loop.integrate_force_motion through
 ForceCobotComponent) with its energy balance, the turning-rate map, the free-body turn
 command, the walls text grammar (core/parameters.parse_walls), the wall geometry and
-anticipation (core/walls.py): each to 1e-12 where it is a pure function, with the same
+anticipation (core/walls.py): each to relative 1e-14 or a few ulps (tests/parity.py), with the same
 error messages for bad input.
 
 FMU level (the session's native and pythonfmu FMUs): the four force scenarios through the
@@ -30,6 +30,7 @@ from cobotfmi.core.operator import ConstantForce, ForceTable, HandModel
 from cobotfmi.core.parameters import format_walls, parse_walls
 from native_core_build import NativeError, compiler, project_conftest
 from native_force_build import force_library
+from parity import RELATIVE, assert_close_ulp, ulp_allowance
 
 _shared = project_conftest()
 ARCHITECTURES, random_unit = _shared.ARCHITECTURES, _shared.random_unit
@@ -38,7 +39,10 @@ pytestmark = pytest.mark.skipif(compiler() is None,
                                 reason="no C compiler (gcc or cc) on PATH: the native runtime "
                                        "cannot be compiled")
 
-TOLERANCE = 1e-12
+#: per-call agreement of a C function with its numpy twin, relative to max(1, |value|)
+#: (tests/parity.py): the formulas here are short, but chains of them (the closest point
+#: of a spline, the Runge-Kutta substeps of a plant step) carry more than a few ulps
+TOLERANCE = RELATIVE
 #: the built-in cobots (the cart has the same force code; its maps are tested elsewhere)
 COBOTS = ("unicycle", "jib", "scooter")
 
@@ -60,9 +64,13 @@ def unicycle(tmp_path_factory):
 
 
 def close(a, b, tolerance=TOLERANCE):
-    """|a - b| <= tolerance (1 + |a|), elementwise; the largest relative deviation."""
+    """|a - b| <= tolerance max(1, |a|, |b|), elementwise (equal infinities are equal); the
+    largest relative deviation."""
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    deviation = float(np.max(np.abs(a - b) / (1.0 + np.abs(a)))) if a.size else 0.0
+    same = (a == b) | (np.isnan(a) & np.isnan(b))
+    with np.errstate(invalid="ignore"):
+        deviation = np.where(same, 0.0, np.abs(a - b) / np.maximum(1.0, np.maximum(np.abs(a), np.abs(b))))
+    deviation = float(np.max(np.where(np.isnan(deviation), np.inf, deviation))) if a.size else 0.0
     return deviation <= tolerance, deviation
 
 
@@ -106,9 +114,9 @@ def test_force_table_and_constant_force_match_python(unicycle):
     times, forces = [0.0, 1.0, 2.5], [[1.0, -2.0, 0.5], [3.0, 0.0, 0.25], [-1.0, 4.0, 0.0]]
     python, c = ForceTable(times, forces), lib.force_profile("force_table", 3, times=times, values=forces)
     for t in np.linspace(-0.5, 3.0, 141):
-        assert np.array_equal(c(t), python(t)), t
+        assert_close_ulp(c(t), python(t), what=f"force at t = {t}")
     constant = lib.force_profile("force", 2, force=[5.0, 10.0])
-    assert np.array_equal(constant(3.0), ConstantForce([5.0, 10.0])(3.0))
+    assert_close_ulp(constant(3.0), ConstantForce([5.0, 10.0])(3.0), what="constant force")
 
 
 BAD_PROFILES = {
@@ -166,7 +174,7 @@ def test_force_plant_matches_force_cobot_component(native, rng):
         lib.force_plant_step(c, rates, F, 0.01)
         state = lib.force_plant_state(c)
         for key in ("R", "phi", "T", "R_dot", "q", "u", "v", "kinetic_energy", "work", "dissipation"):
-            ok, deviation = close(getattr(python, key), state[key], 1e-11)
+            ok, deviation = close(getattr(python, key), state[key], 10 * TOLERANCE)   # 300 steps on
             worst = max(worst, deviation)
             assert ok, f"{key}: {deviation:.3g}"
     print(f"{name}: largest relative deviation {worst:.2g} over 300 steps")
@@ -215,7 +223,7 @@ def test_force_plant_refuses_what_python_refuses(native):
 
 
 def test_turning_rates_match_python_and_steering_rates(native, rng):
-    """turning_rates against Python at 1e-12, and the identity of the spec:
+    """turning_rates against Python at relative 1e-14, and the identity of the spec:
     steering_rates(R, T, kN, s_dot) == turning_rates(R, T, s_dot kN, s_dot)."""
     name, _, kinematics, sampler, lib, ckin = native
     for _ in range(200):
@@ -303,10 +311,12 @@ def test_wall_geometry_matches_python(unicycle, rng):
             where, got = wall.locate(R), native.locate(j, R)
             for a, b in ((where.distance, got["distance"]), (where.s, got["s"]), (where.n_in, got["n_in"]),
                          (where.point, got["point"])):
-                ok, deviation = close(a, b, 1e-11)
+                ok, deviation = close(a, b)
                 assert ok, f"wall {j + 1} at {R}: {deviation:.3g}"
             n_in = where.n_in
-            assert lib.approach_sine(T, v, n_in) == W.approach_sine(T, v, n_in)
+            # a dot product of unit vectors: exact to the ulp of its terms, 1
+            assert_close_ulp(lib.approach_sine(T, v, n_in), W.approach_sine(T, v, n_in), scale=1.0,
+                             what="approach sine")
             assert close(W.turn_direction(T, n_in), lib.turn_direction(T, n_in))[0]
             for limit in (math.inf, 3.0, 0.4):
                 a = W.largest_curvature(kinematics, R, T, phi, v, n_in, limit)

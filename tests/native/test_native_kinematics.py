@@ -18,6 +18,7 @@ from cobotfmi.architecture import Architecture, Coordinate, Coupling, Parameter,
 from cobotfmi.core.cvt import Wheel
 from cobotfmi.core.errors import ArchitectureError
 from native_core_build import NativeError, compiler, library, project_conftest
+from parity import RELATIVE
 
 _shared = project_conftest()
 ARCHITECTURES, random_motion, random_unit = _shared.ARCHITECTURES, _shared.random_motion, _shared.random_unit
@@ -26,7 +27,8 @@ pytestmark = pytest.mark.skipif(compiler() is None,
                                 reason="no C compiler (gcc or cc) on PATH: the native runtime "
                                        "cannot be compiled")
 
-TOLERANCE = 1e-12
+#: per-call agreement with the numpy maps, relative to max(1, |value|) (tests/parity.py)
+TOLERANCE = RELATIVE
 
 
 def _symbolic_architectures():

@@ -1,6 +1,6 @@
 """The native Operator role model (runtime/model_operator.c over cobot_operator.c)
 against the pythonfmu slave fmi/operator_slave.py OperatorSlave: the same s_dot(t) at every
-communication point (bit for bit), the same parameter errors (messages naming the
+communication point (to a few ulps, tests/parity.py), the same parameter errors (messages naming the
 parameter), and the FMU state round trip."""
 
 import ctypes
@@ -11,6 +11,7 @@ import pytest
 
 from cobotfmi.fmi.operator_slave import OperatorSlave
 from native_paths_build import OPERATOR_REALS, OPERATOR_STRINGS, compile_library, declare
+from parity import assert_close_ulp
 
 MODEL_OK, MODEL_ERROR = 0, 3
 REAL = {name: k for k, name in enumerate(OPERATOR_REALS)}
@@ -91,13 +92,13 @@ def test_speed_at_every_step_is_pythons(lib, name, start_time):
     native = NativeOperator(lib, start_time, **parameters)
     try:
         assert lib.model_exit_initialization(native.mi) == MODEL_OK, native.message
-        assert native.speed == python.operator_speed
+        assert_close_ulp(native.speed, python.operator_speed, what="start speed")
         h, t = 0.01, start_time
         speeds = set()
         for _ in range(1100):
             assert python.do_step(t, h)
             assert lib.model_do_step(native.mi, t, h) == MODEL_OK
-            assert native.speed == python.operator_speed, f"t = {t + h!r}"
+            assert_close_ulp(native.speed, python.operator_speed, what=f"speed at t = {t + h!r}")
             speeds.add(native.speed)
             t += h
         assert python.error_message is None and lib.harness_log_count(native.mi) == 0
@@ -117,7 +118,7 @@ def test_output_in_initialization_mode_is_pythons(lib, name):
     native = NativeOperator(lib, 0.35, **PROFILES[name])
     try:
         assert lib.model_calculate_outputs(native.mi) == MODEL_OK
-        assert native.speed == slave.operator_speed
+        assert_close_ulp(native.speed, slave.operator_speed, what="speed in initialization mode")
         assert native.speed != 1.0  # not the start value
         native.set(profile="table", table_times="0 1", table_speeds="2")
         assert lib.model_calculate_outputs(native.mi) == MODEL_ERROR
@@ -224,7 +225,7 @@ def test_state_round_trip_restores_time_and_rebuilds_from_parameters(lib):
         python = python_operator(**parameters)
         python.do_step(0.0, 0.8)
         python.do_step(0.8, 1.0)
-        assert other.speed == python.operator_speed
+        assert_close_ulp(other.speed, python.operator_speed, what="speed after the restore")
     finally:
         native.close()
         other.close()

@@ -1,6 +1,7 @@
 """The native number/point list parser (runtime/cobot_parse.c) against core/parameters.py
-parse_numbers / parse_points: same values (bit for bit), same rejections, same
-messages; and Python-style formatting of numbers and strings for messages."""
+parse_numbers / parse_points: same values (bit for bit: strtod and Python's float both
+round a decimal correctly, on every CPU), same rejections, same messages; and Python-style
+formatting of numbers and strings for messages."""
 
 import ctypes
 import math

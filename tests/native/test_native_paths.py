@@ -12,10 +12,12 @@ from cobotfmi.core.errors import CobotValueError
 from cobotfmi.core.paths import make_path
 from cobotfmi.core.parameters import PATH_TYPES
 from native_paths_build import NativePath, compile_library, declare
+from parity import RELATIVE
 
-#: Per-call agreement of R_p, T_p, kN_p (relative to 1 + |value|).
-POINT_TOLERANCE = 1e-12
-#: Agreement of closest-point path lengths and distances.
+#: Per-call agreement of R_p, T_p, kN_p (relative to 1 + |value|, tests/parity.py).
+POINT_TOLERANCE = RELATIVE
+#: Agreement of closest-point path lengths and distances: both sides stop Newton's
+#: iteration once a step is below 1e-13, at iterates that may differ by that much.
 CLOSEST_TOLERANCE = 1e-10
 
 WAYPOINTS_2D = [[0.0, 0.0], [2.0, 0.3], [2.5, 2.0], [0.0, 2.2], [-1.0, 1.0]]

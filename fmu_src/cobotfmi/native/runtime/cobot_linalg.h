@@ -44,8 +44,9 @@ static inline int cobot_small_angle_cos_sin(double d, double *c, double *s)
     return 1;
 }
 
-/* Sum_k a[k] b[k], in index order from 0.0 (as numpy's dot of short vectors). Inline: it
- * is called a few dozen times per step with n <= 3. */
+/* Sum_k a[k] b[k], in index order from 0.0, without fused multiply-adds (numpy's dot calls
+ * BLAS, whose kernel and so its last bits depend on the CPU). Inline: it is called a few
+ * dozen times per step with n <= 3. */
 static inline double cobot_dot(const double *a, const double *b, int count)
 {
     double sum = 0.0;

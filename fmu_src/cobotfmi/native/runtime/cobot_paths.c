@@ -54,16 +54,10 @@ static const double GAUSS_WEIGHTS[8] = {
 /* Write the message and return the failure status. */
 #define fail(message, size, ...) (cobot_write_message((message), (size), __VA_ARGS__), COBOT_PATH_INVALID)
 
-/* numpy's a @ b of 1-D float arrays (and so np.linalg.norm's x . x): numpy calls BLAS
- * ddot, whose OpenBLAS kernels on x86-64 (Haswell and later) accumulate with fused
- * multiply-adds from 0; fma() gives that sum exactly on every platform. */
-static double dot(const double *a, const double *b, int n)
-{
-    double sum = 0.0;
-    int i;
-    for (i = 0; i < n; i++) sum = fma(a[i], b[i], sum);
-    return sum;
-}
+/* a . b, summed in index order from 0 (numpy's a @ b of 1-D arrays calls BLAS ddot, whose
+ * order and fused multiply-adds differ between CPUs: the two agree to a few ulps of the
+ * terms, not bit for bit). */
+static double dot(const double *a, const double *b, int n) { return cobot_dot(a, b, n); }
 
 static double norm(const double *a, int n) { return sqrt(dot(a, a, n)); }
 
@@ -176,10 +170,10 @@ static double line_closest(const CobotPath *p, const double *R, double *distance
 {
     int i, n = p->n;
     double s = 0.0, sum = 0.0;
-    for (i = 0; i < n; i++) s = fma(R[i] - p->origin[i], p->direction[i], s);
+    for (i = 0; i < n; i++) s += (R[i] - p->origin[i]) * p->direction[i];
     for (i = 0; i < n; i++) {
         double e = (R[i] - p->origin[i]) - s * p->direction[i];
-        sum = fma(e, e, sum);
+        sum += e * e;
     }
     *distance = sqrt(sum);
     return s;
@@ -278,17 +272,16 @@ static double frame_angle(const CobotPath *p, const double *R)
     int i;
     for (i = 0; i < p->n; i++) {
         double d = R[i] - p->center[i];
-        y = fma(d, p->e2[i], y);
+        y += d * p->e2[i];
     }
     for (i = 0; i < p->n; i++) {
         double d = R[i] - p->center[i];
-        x = fma(d, p->e1[i], x);
+        x += d * p->e1[i];
     }
     return atan2(y, x);
 }
 
 /* |R_p(s) - R|, with the path point computed into the scratch space. */
-static double distance_between(CobotPath *p, double s, const double *R, int fused);
 static double distance_at(CobotPath *p, double s, const double *R);
 
 static double circle_closest(CobotPath *p, const double *R, double *distance)
@@ -373,7 +366,7 @@ static double helix_closest(CobotPath *p, const double *R, double *distance)
     int k, i;
     if (p->rise != 0.0) {
         double along = 0.0;
-        for (i = 0; i < p->n; i++) along = fma(R[i] - p->center[i], p->e3[i], along);
+        for (i = 0; i < p->n; i++) along += (R[i] - p->center[i]) * p->e3[i];
         angle += TWO_PI * nearbyint((along / p->rise - angle) / TWO_PI);
     }
     for (k = -1; k <= 1; k++) {
@@ -689,23 +682,17 @@ void cobot_path_point(const CobotPath *path, double s, double *R, double *T, dou
     }
 }
 
-/* np.linalg.norm(R_p(s) - R) (fused, as dot) or, with fused = 0, one row of
- * np.linalg.norm(points - R, axis=1) (a plain sum of squares). */
-static double distance_between(CobotPath *p, double s, const double *R, int fused)
+/* np.linalg.norm(R_p(s) - R), the squares summed in index order. */
+static double distance_at(CobotPath *p, double s, const double *R)
 {
     double *Rp = p->scratch, sum = 0.0;
     int i;
     cobot_path_point(p, s, Rp, p->scratch + p->n, p->scratch + 2 * p->n);
     for (i = 0; i < p->n; i++) {
         double d = Rp[i] - R[i];
-        sum = fused ? fma(d, d, sum) : sum + d * d;
+        sum += d * d;
     }
     return sqrt(sum);
-}
-
-static double distance_at(CobotPath *p, double s, const double *R)
-{
-    return distance_between(p, s, R, 1);
 }
 
 static double refine_closest(CobotPath *p, const double *R, double s, double *distance)
@@ -734,8 +721,8 @@ static double refine_closest(CobotPath *p, const double *R, double s, double *di
         } else {
             cobot_path_point(p, s, Rp, T, kN);
         }
-        for (i = 0; i < p->n; i++) f = fma(Rp[i] - R[i], T[i], f);
-        for (i = 0; i < p->n; i++) curvature = fma(Rp[i] - R[i], kN[i], curvature);
+        for (i = 0; i < p->n; i++) f += (Rp[i] - R[i]) * T[i];
+        for (i = 0; i < p->n; i++) curvature += (Rp[i] - R[i]) * kN[i];
         fp = 1.0 + curvature;
         step = fp > 0.1 ? f / fp : f;
         s -= step;
@@ -744,7 +731,7 @@ static double refine_closest(CobotPath *p, const double *R, double s, double *di
              * differs from the Python's distance at s by at most |step| < 1e-13, as
              * |d/ds |R_p - R|| = |f| / |R_p - R| <= |T_p| = 1; one path point less */
             double sum = 0.0;
-            for (i = 0; i < p->n; i++) sum = fma(Rp[i] - R[i], Rp[i] - R[i], sum);
+            for (i = 0; i < p->n; i++) sum += (Rp[i] - R[i]) * (Rp[i] - R[i]);
             *distance = sqrt(sum);
             return s;
         }
