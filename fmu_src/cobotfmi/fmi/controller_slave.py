@@ -374,7 +374,7 @@ class ControllerSlave(ArchitectureSlave):
         return {"component": None if self.component is None else self.component.get_state(),
                 "was_limited": self._was_limited,
                 "inputs": [self._R.copy(), self._phi.copy(), self._s_dot],
-                "fresh": self._fresh,
+                "fresh": self._fresh, "stale": self._stale,
                 "delivered": None if self._delivered is None else np.array(self._delivered)}
 
     def set_internal_state(self, state):
@@ -386,4 +386,6 @@ class ControllerSlave(ArchitectureSlave):
         if state["component"] is not None:
             self._build()  # from the restored parameters: path, gains and kinematics may differ
             self.component.set_state(state["component"])
-        self._stale = True
+        # whether the outputs still wait for the prediction (or for new inputs): the saved
+        # moment's outputs are those of the restored component if they were computed then
+        self._stale = bool(state.get("stale", True))
