@@ -6,11 +6,14 @@ pytest.  The harness runs a list of actions, records for each the FMI status the
 master saw (0 OK, 2 discard, ...), the value read, and the log messages delivered
 during the call (logging is on), and prints one JSON line per action.
 
-What a master sees (see docs/fmi.md): an error found by a setter, a getter or an
-initialisation function is logged with status fmi2Error (3) during that call, which
+What a master sees (see docs/fmi.md): an error found by an initialisation function or
+by computing an output is logged with status fmi2Error (3) during that call, which
 returns fmi2Error (the FMUs' front library, instantiate_guard.c, turns pythonfmu
 0.7.0's fmi2OK into it); every later fmi2DoStep is refused with fmi2Error and the
-first error's text.  The instance can still be terminated and freed.
+first error's text.  A value a setter refuses (NaN, outside [min, max], not settable
+now) and an unknown value reference are errors of that call only: nothing is stored
+and the run goes on, as in the native FMUs (tests/native/test_misuse_table.py).  The
+instance can still be terminated and freed.
 """
 
 import json
@@ -154,7 +157,6 @@ def assert_error_then_refused(reports, where, fragments):
 
 #: (FMU, parameter values, the call during which the error is reported, text it must contain)
 BAD_PARAMETERS = {
-    "rho-negative": ("JibCobot.fmu", [["rho", -1.0]], "set", ["'rho' = -1.0", "outside"]),
     "path-type-ellipse": ("JibController.fmu", [["path_type", "ellipse"]], "exit",
                           ["path_type = 'ellipse'", "'line', 'circle', 'helix', 'spline'"]),
     "spline-with-two-waypoints": ("UnicycleController.fmu",
@@ -179,27 +181,24 @@ def test_invalid_parameter_is_an_error_by_exit_initialization_mode(fmus, tmp_pat
     assert_error_then_refused(drive(fmus, tmp_path, fmu, actions), where, fragments)
 
 
-@pytest.mark.parametrize("fmu, name, fragment", [
-    ("JibCobot.fmu", "steering_rate[1]", "plant input steering_rate must be finite"),
-    ("JibController.fmu", "R[1]", "controller input R must be finite"),
-], ids=["plant-nan-steering-rate", "controller-nan-R"])
-def test_nan_input_is_an_error_of_the_step(fmus, tmp_path, fmu, name, fragment):
+@pytest.mark.parametrize("fmu, name", [("JibCobot.fmu", "steering_rate[1]"), ("JibController.fmu", "R[1]")],
+                         ids=["plant-nan-steering-rate", "controller-nan-R"])
+def test_nan_input_is_refused_by_the_set_and_the_run_goes_on(fmus, tmp_path, fmu, name):
     actions = INITIALIZE + [["step", 0.0, 0.001], ["set", name, "nan"], ["step", 0.001, 0.001],
                             ["step", 0.002, 0.001]] + END
     reports = drive(fmus, tmp_path, fmu, actions)
-    assert [r["status"] for r in reports] == [OK] * 6 + [ERROR, ERROR] + [OK] * 2
-    assert any(fragment in m for m in errors_in(reports[6])), reports[6]["log"]
+    assert [r["status"] for r in reports] == [OK] * 5 + [ERROR] + [OK] * 4
+    assert any(f"'{name}' = nan is not a finite number" in m for m in errors_in(reports[5])), reports[5]["log"]
 
 
-def test_nan_input_read_through_an_output_gives_zero_and_an_error(fmus, tmp_path):
-    """Reading the controller's steering rate for a NaN R: fmi2Error (fmpy then drops the
-    value, 0); the next step refused."""
+def test_output_read_after_a_refused_nan_input_is_finite(fmus, tmp_path):
+    """Reading the controller's steering rate after a refused NaN R: the rate for the R
+    held before, fmi2OK; the next step too."""
     actions = INITIALIZE + [["set", "R[1]", "nan"], ["get", "steering_rate[1]"], ["step", 0.0, 0.001]] + END
     reports = drive(fmus, tmp_path, "JibController.fmu", actions)
-    read = reports[5]
-    assert read["status"] == ERROR
-    assert any("controller input R must be finite, got [nan" in m for m in errors_in(read)), read["log"]
-    assert reports[6]["status"] == ERROR
+    assert reports[4]["status"] == ERROR
+    assert reports[5]["status"] == OK and isinstance(reports[5]["value"], float), reports[5]
+    assert reports[6]["status"] == OK
 
 
 @pytest.mark.parametrize("setup", [[["instantiate"], ["setup"]], [["instantiate"], ["setup"], ["enter"]]],
@@ -213,17 +212,20 @@ def test_do_step_before_exit_initialization_mode_is_an_error(fmus, tmp_path, set
     assert reports[-1]["status"] == OK
 
 
-def test_setting_a_fixed_parameter_after_initialization_is_an_error(fmus, tmp_path):
+def test_setting_a_fixed_parameter_after_initialization_is_an_error_of_the_set(fmus, tmp_path):
     actions = INITIALIZE + [["set", "rho", 2.0], ["step", 0.0, 0.001]] + END
-    assert_error_then_refused(drive(fmus, tmp_path, "JibCobot.fmu", actions), "set",
-                              ["'rho'", "cannot be set in phase 'step'", "value 2.0 ignored"])
+    reports = drive(fmus, tmp_path, "JibCobot.fmu", actions)
+    assert [r["status"] for r in reports] == [OK] * 4 + [ERROR] + [OK] * 3
+    message = errors_in(reports[4])
+    assert any("'rho'" in m and "cannot be set in phase 'step'" in m and "value 2.0 ignored" in m
+               for m in message), message
 
 
-def test_unknown_value_reference_reads_nan_and_is_an_error(fmus, tmp_path):
+def test_unknown_value_reference_reads_nan_and_is_an_error_of_the_get(fmus, tmp_path):
     actions = INITIALIZE + [["get_vr", 9999], ["step", 0.0, 0.001]] + END
     reports = drive(fmus, tmp_path, "JibCobot.fmu", actions)
-    assert reports[4]["status"] == ERROR  # the value (NaN) is dropped by fmpy
-    assert_error_then_refused(reports, "get_vr", ["unknown value reference 9999 (valid: 0.."])
+    assert [r["status"] for r in reports] == [OK] * 4 + [ERROR] + [OK] * 3  # fmpy drops the NaN
+    assert any("unknown value reference 9999 (valid: 0.." in m for m in errors_in(reports[4])), reports[4]
 
 
 def test_out_of_range_parameter_message_states_the_range_and_unit(fmus, tmp_path):

@@ -163,7 +163,8 @@ def test_restoring_a_state_saved_before_an_error_clears_the_error(fmus):
         system.initialize().step(100)
         state = system.get_state()
         plant = system.instance("plant")
-        plant.fmu.setReal([plant.component.variables["steering_rate[1]"].valueReference], [float("nan")])
+        # a steering rate the plant's integrator refuses (too many substeps): an error of the step
+        plant.fmu.setReal([plant.component.variables["steering_rate[1]"].valueReference], [1e12])
         with pytest.raises(SimulationError, match="fmi2Error"):
             system.step()
         system.set_state(state)

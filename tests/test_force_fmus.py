@@ -326,23 +326,21 @@ def test_start_on_the_wrong_side_of_a_wall_is_an_fmi_error(models):
     _fails_at_start(description, "controller", r"wrong side of wall 1")
 
 
-def test_nan_force_is_an_fmi_error_and_nothing_is_lost(models, tmp_path):
+def test_nan_force_is_refused_by_the_set_and_the_run_goes_on(models, tmp_path):
+    from fmpy.fmi1 import FMICallException
     description = scenario_system(FORCE_SCENARIOS["unicycle-free"], models_dir=models)
     description.stop_time = 0.5
-    out = tmp_path / "nan.csv"
-    with Engine(description, out_csv=out, quiet=True) as engine:
+    with Engine(description, quiet=True) as engine:
         engine.initialize().step(100)
         plant = engine.instance("plant")
-        plant.fmu.setReal([plant.component.variables["operator_force[2]"].valueReference],
-                          [float("nan")])
-        with pytest.raises(SimulationError) as caught:
-            engine.step()
-    error = caught.value
-    assert error.component == "plant" and error.function == "fmi2DoStep"
-    assert any("operator_force" in m and "finite" in m for m in error.log_messages)
-    kept = error.results
-    assert kept is not None and kept.time[-1] == pytest.approx(0.1)
-    assert np.all(np.isfinite(kept.vector("R")))
+        with pytest.raises(FMICallException) as caught:
+            plant.fmu.setReal([plant.component.variables["operator_force[2]"].valueReference],
+                              [float("nan")])
+        assert caught.value.status == 3   # fmi2Error from the set itself
+        engine.run_to_end()
+        data, columns = engine.recorded.copy(), list(engine.columns)
+    R = data[:, [columns.index("R[1]"), columns.index("R[2]")]]
+    assert data[-1, 0] == pytest.approx(0.5) and np.all(np.isfinite(R))
 
 
 # -- FMU state and the committed system files ---------------------------------------------
@@ -454,6 +452,6 @@ def test_operator_hand_reads_the_cobot_motion():
     slave.set_real([vr["R[1]"]], [0.0])  # F = (300, -15): scaled to |F| = 60 N
     F = np.array(_force(slave, vr)[:2])
     assert np.hypot(*F) == pytest.approx(60.0, rel=1e-12) and F[1] / F[0] == pytest.approx(-0.05)
-    slave.set_real([vr["R_dot[1]"]], [float("nan")])
-    _force(slave, vr)
-    assert "input R_dot[1] is not finite" in slave.error_message
+    before = _force(slave, vr)
+    slave.set_real([vr["R_dot[1]"]], [float("nan")])   # refused by the set: nothing stored
+    assert slave.error_message is None and _force(slave, vr) == before

@@ -1,12 +1,12 @@
 """Misuse of the native FMUs by a master: fmi2Error from the failing call itself, with a
 log message naming what was wrong, never a crash (tests/test_fmu_misuse.py, stricter).
 
-Each case drives one FMU in a separate process (native_harness.py). Where the
-pythonfmu FMUs can only log an error and discard the next fmi2DoStep, the native ones
+Each case drives one FMU in a separate process (native_harness.py). The native FMUs
 return fmi2Error (3) from the call that got something wrong: a setter refuses the
 value (and stores nothing, so a master that sets a valid value next can go on), an
 illegal call in the instance's phase is refused, and an invalid parameter found by the
-model puts the instance into the error phase, from which fmi2Reset recovers it.
+model puts the instance into the error phase, from which fmi2Reset recovers it. The
+cases both backends answer alike are in test_misuse_table.py.
 """
 
 import json

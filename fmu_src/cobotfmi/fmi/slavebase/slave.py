@@ -350,8 +350,10 @@ class CobotSlave(VariableDeclarations, FmuStateSupport, Fmi2Slave):
         for vr in vrs:
             try:
                 info = self._cobot_info.get(vr)
-                if info is None or info.kind != kind:
-                    raise SlaveError(self._describe_bad_vr(vr, kind))
+                if info is None or info.kind != kind:   # an error of this call only
+                    self.log(f"fmi2Get{kind}(vr={vr}): {self._describe_bad_vr(vr, kind)}", Fmi2Status.error)
+                    values.append(fallback)
+                    continue
                 values.append(coerce(info.var.getter()))
             except BaseException as exc:
                 self._report_exception(f"fmi2Get{kind}(vr={vr})", exc)
@@ -359,31 +361,42 @@ class CobotSlave(VariableDeclarations, FmuStateSupport, Fmi2Slave):
         return values
 
     def _set_values(self, kind: str, vrs, values) -> None:
-        # Fast path: unbounded inputs of this kind outside the terminated phase need no
-        # checks. Setting is idempotent, so a failure part-way repeats on the checked path.
+        # Fast path: finite values of unbounded inputs of this kind outside the terminated
+        # phase need no further checks. Setting is idempotent, so a failure part-way
+        # repeats on the checked path.
         if self._cobot_phase != "terminated":
             try:
                 infos = [self._cobot_info[vr] for vr in vrs]
-                if all(info.free_input and info.kind == kind for info in infos):
+                if all(info.free_input and info.kind == kind for info in infos) and (
+                        kind != "Real" or all(math.isfinite(value) for value in values)):
                     for info, value in zip(infos, values):
                         info.var.setter(value)
                     return
             except BaseException:
                 pass
+        # Checked path, as the native FMUs: every value is checked first and none is
+        # stored if one is refused; a refused value is an error of this call only (logged
+        # with fmi2Error, which the front library returns), the instance goes on as before.
+        infos = []
         for vr, value in zip(vrs, values):
+            info = self._cobot_info.get(vr)
+            name = f", {info.var.name!r}" if info is not None else ""
             try:
-                info = self._cobot_info.get(vr)
-                if info is None or info.kind != kind:
-                    raise SlaveError(self._describe_bad_vr(vr, kind))
-                problem = self._set_problem(info, value)
-                if problem:
-                    raise SlaveError(problem)
+                problem = (self._describe_bad_vr(vr, kind) if info is None or info.kind != kind
+                           else self._set_problem(info, value))
+            except BaseException as exc:
+                problem = f"{type(exc).__name__}: {exc}"
+            if problem:
+                self.log(f"fmi2Set{kind}(vr={vr}{name}): {problem}", Fmi2Status.error)
+                return
+            infos.append(info)
+        for info, value in zip(infos, values):
+            try:
                 info.var.setter(value)
                 if info.causality == "parameter":
                     self.parameter_revision += 1
             except BaseException as exc:
-                name = self._cobot_info[vr].var.name if vr in self._cobot_info else "?"
-                self._report_exception(f"fmi2Set{kind}(vr={vr}, {name!r})", exc)
+                self._report_exception(f"fmi2Set{kind}(vr={info.var.value_reference}, {info.var.name!r})", exc)
 
     def _describe_bad_vr(self, vr: int, kind: str) -> str:
         info = self._cobot_info.get(vr)
@@ -408,6 +421,8 @@ class CobotSlave(VariableDeclarations, FmuStateSupport, Fmi2Slave):
                 f"{info.var.name!r} (causality={caus}, variability={var}, initial={info.initial}) "
                 f"cannot be set in phase {phase!r}; value {value!r} ignored"
             )
+        if info.kind == "Real" and not math.isfinite(value):
+            return f"{info.var.name!r} = {value!r} is not a finite number; value ignored"
         if info.kind in ("Real", "Integer"):
             if (info.min is not None and not value >= info.min) or (info.max is not None and not value <= info.max):
                 return (
