@@ -16,6 +16,9 @@ from parity import RELATIVE
 
 #: Per-call agreement of R_p, T_p, kN_p (relative to 1 + |value|, tests/parity.py).
 POINT_TOLERANCE = RELATIVE
+#: A spline reaches its point at s through the Gauss-Legendre arc-length table and a
+#: Newton inversion of it: 1.08e-14 measured with OpenBLAS's Prescott kernel (no FMA).
+SPLINE_POINT_TOLERANCE = 10 * RELATIVE
 #: Agreement of closest-point path lengths and distances: both sides stop Newton's
 #: iteration once a step is below 1e-13, at iterates that may differ by that much.
 CLOSEST_TOLERANCE = 1e-10
@@ -92,13 +95,13 @@ def test_point_agrees_with_python(lib, name):
         assert native.length == pytest.approx(python.length, rel=1e-14, abs=0.0)
     else:
         assert math.isinf(native.length)
-    worst = 0.0
+    worst, tolerance = 0.0, SPLINE_POINT_TOLERANCE if name.startswith("spline") else POINT_TOLERANCE
     for s in _path_lengths(python):
         expected = python.point(s)
         R, T, kN = (np.array(v) for v in native.point(s))
         for got, want in ((R, expected.R), (T, expected.T), (kN, expected.kN)):
             error = float(np.max(np.abs(got - want) / (1.0 + np.abs(want))))
-            assert error <= POINT_TOLERANCE, f"s = {s!r}: native {got}, python {want}"
+            assert error <= tolerance, f"{error:.3g} at s = {s!r}: native {got}, python {want}"
             worst = max(worst, error)
     # Not vacuous: a wrong s (by 1e-6) would be seen.
     R_shifted, _, _ = native.point(0.3 + 1e-6)
