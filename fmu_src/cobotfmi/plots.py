@@ -206,7 +206,7 @@ def speed_figure(built, result, path):
     top.set_ylabel(f"speed v ({unit}/s)")
     top.grid(True, lw=0.3)
     distance = result["wall_distance"]
-    if np.any(np.isfinite(distance)):
+    if np.any(distance != 0.0):   # 0 throughout: no wall
         right = top.twinx()
         right.plot(t, distance, color="C3", lw=0.8, label="wall distance $d$")
         right.set_ylabel(f"wall distance d ({unit})")

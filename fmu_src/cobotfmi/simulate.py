@@ -387,7 +387,9 @@ def simulate_components(scenario, step=1e-3, output_interval=None):
         if k % every == 0:
             rows.append(np.concatenate([[t], plant.R, plant.phi, [plant.v], plant.R_dot,
                                         [plant.kinetic_energy, plant.work, plant.dissipation], F,
-                                        [out.mode_active, out.wall_distance, out.contact_count],
+                                        [out.mode_active,
+                                         out.wall_distance if math.isfinite(out.wall_distance) else 0.0,
+                                         out.contact_count],   # the FMU's 0 without walls
                                         plant.T]))
         if k == steps:
             break

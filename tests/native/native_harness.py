@@ -109,8 +109,9 @@ def act(kind, args):
         fmu.enterInitializationMode()
     elif kind == "exit":
         fmu.exitInitializationMode()
-    elif kind == "step":
-        fmu.doStep(number(args[0]), number(args[1]))
+    elif kind == "step":   # the status itself: fmpy raises only above fmi2Warning
+        global step_status
+        step_status = fmu.fmi2DoStep(fmu.component, number(args[0]), number(args[1]), 1)
     elif kind == "terminate":
         fmu.terminate()
     elif kind == "reset":
@@ -150,9 +151,10 @@ def act(kind, args):
 
 
 for action in spec["actions"]:
-    status, value = 0, None
+    status, value, step_status = 0, None, 0
     try:
         value = act(action[0], action[1:])
+        status = step_status
     except Exception as error:
         status = getattr(error, "status", None)
         if status is None:

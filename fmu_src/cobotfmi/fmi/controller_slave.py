@@ -203,7 +203,8 @@ class ControllerSlave(ArchitectureSlave):
                          "active mode: 0 path, 1 free, 2 in contact with a wall",
                          getter=self._mode_active, depends_on=inputs)
         self.add_real("wall_distance", "output", "continuous", length,
-                      "signed distance d of the nearest wall, > 0 on its free side (INF: no wall)",
+                      "signed distance d of the nearest wall, > 0 on its free side; 0 where there "
+                      "is no wall (modes 'path' and 'free', where contact_count stays 0)",
                       getter=self._wall_distance, depends_on=R_in)
         self.add_integer("contact_count", "output", "discrete",
                          "number of wall contacts so far (the one starting now included)",
@@ -259,7 +260,7 @@ class ControllerSlave(ArchitectureSlave):
             type(self)._NO_OUTPUT = SimpleNamespace(steering_rates=np.zeros(p), T=np.zeros(n),
                                                      command=command, rate_limited=False,
                                                      mode_active=MODE_PATH, wall=-1,
-                                                     wall_distance=math.inf, contact_count=0)
+                                                     wall_distance=0.0, contact_count=0)
         return self._NO_OUTPUT
 
     def _command(self):
@@ -300,7 +301,9 @@ class ControllerSlave(ArchitectureSlave):
         return int(self._mode_value("mode_active", MODE_PATH))
 
     def _wall_distance(self):
-        return float(self._mode_value("wall_distance", math.inf))
+        """d of the nearest wall; 0 without walls (the core's +inf is no FMU output)."""
+        distance = float(self._mode_value("wall_distance", 0.0))
+        return distance if math.isfinite(distance) else 0.0
 
     def _contact_count(self):
         return int(self._mode_value("contact_count", 0))

@@ -62,7 +62,7 @@ typedef struct guard {
     fmi2CallbackFunctions host; /* the host's callbacks */
     fmi2CallbackFunctions own;  /* given to pythonfmu: our logger, environment = this */
     char name[256], guid[128], path[4096];
-    int logging, error_logged, phase, time_known, setup_done, n_categories;
+    int logging, error_logged, warning_logged, phase, time_known, setup_done, n_categories;
     char categories[MAX_CATEGORIES][64];
     double time, start, last_successful;
     int wants_to_terminate; /* since a failed fmi2DoStep, as pythonfmu answers */
@@ -151,6 +151,7 @@ static void guard_logger(fmi2ComponentEnvironment environment, fmi2String name, 
     vsnprintf(text, sizeof text, message ? message : "", args);
     va_end(args);
     if (status >= fmi2Error) g->error_logged = 1;
+    else if (status == fmi2Warning) g->warning_logged = 1;
     if (status >= fmi2Error || (g->logging && category_on(g, category)))
         emit(&g->host, g->name, status, category, text);
     (void)name; /* pythonfmu's copy of the name is the first instance's (see fmi2FreeInstance) */
@@ -173,6 +174,8 @@ static fmi2Status refuse(Guard *g, const char *call, const char *format, ...)
 static fmi2Status outcome(Guard *g, fmi2Status status)
 {
     if (status < fmi2Error && g->error_logged) return fmi2Error;
+    /* a warning logged during an otherwise successful call: "results may be inaccurate" */
+    if (status == fmi2OK && g->warning_logged) return fmi2Warning;
     return status;
 }
 
@@ -180,7 +183,7 @@ static Guard *guard_of(fmi2Component c)
 {
     Guard *g = (Guard *)c;
     if (g == NULL || g->magic != GUARD_MAGIC) return NULL;
-    g->error_logged = 0;
+    g->error_logged = g->warning_logged = 0;
     return g;
 }
 

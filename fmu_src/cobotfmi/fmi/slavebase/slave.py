@@ -202,7 +202,8 @@ class CobotSlave(VariableDeclarations, FmuStateSupport, Fmi2Slave):
         self.log(message, Fmi2Status.ok)
 
     def log_warning(self, message: str) -> None:
-        """Log ``message`` with status ``fmi2Warning``; no effect on the status."""
+        """Log ``message`` with status ``fmi2Warning``: the call that logs it returns
+        ``fmi2Warning`` (the front library, unless it fails)."""
         self.log(message, Fmi2Status.warning)
 
     def report_error(self, message: str) -> bool:

@@ -25,7 +25,8 @@
  * operator_speed the plant's speed v) or "walls" (free, following a wall of the
  * parameter walls from contact until the operator pushes back into the free region);
  * parameters mass, rotational_inertia, damping, caster_speed, walls, wall_release_force;
- * outputs mode_active (0 path, 1 free, 2 contact), wall_distance (m), contact_count. In
+ * outputs mode_active (0 path, 1 free, 2 contact), wall_distance (m; 0 without walls),
+ * contact_count. In
  * the modes "free" and "walls" the path outputs are the wall law's in contact (s_p, s_p',
  * R_p, dR, path_distance = |d|, singularity_margin), else R_p = R, dR = 0, s_p = s_p' = 0,
  * path_distance 0, singularity_margin 1. The Jacobi prediction integrates the
@@ -303,7 +304,7 @@ static void write_outputs(ModelInstance *mi, ControllerModel *m, CobotController
     mi->reals[VI_singularity_margin] = out->command.margin;
     mi->booleans[VI_command_limited] = out->command.limited || out->rate_limited;
     mi->integers[VI_mode_active] = COBOT_MODE_PATH;
-    mi->reals[VI_wall_distance] = INFINITY;
+    mi->reals[VI_wall_distance] = 0.0;   /* no wall */
     mi->integers[VI_contact_count] = 0;
 }
 
@@ -332,7 +333,8 @@ static void write_mode_outputs(ModelInstance *mi, const CobotModeComponent *c, c
     mi->reals[VI_singularity_margin] = out->has_command ? out->command.margin : 1.0;
     mi->booleans[VI_command_limited] = (out->has_command && out->command.limited) || out->rate_limited;
     mi->integers[VI_mode_active] = out->mode_active;
-    mi->reals[VI_wall_distance] = out->wall_distance;
+    /* ControllerSlave._wall_distance: 0 without walls (the runtime's INFINITY is no output) */
+    mi->reals[VI_wall_distance] = isfinite(out->wall_distance) ? out->wall_distance : 0.0;
     mi->integers[VI_contact_count] = out->contact_count;
 }
 
@@ -453,7 +455,7 @@ ModelStatus model_calculate_outputs(ModelInstance *mi)
     ControllerModel *m = (ControllerModel *)mi->model;
     CobotMessage message;
     if (!m->built) {   /* before initialisation: the start values (Python: zeros, no wall) */
-        mi->reals[VI_wall_distance] = INFINITY;
+        mi->reals[VI_wall_distance] = 0.0;
         return MODEL_OK;
     }
     if (mi->outputs_dirty == OUTPUTS_AFTER_STEP ? predicted_outputs(mi, m, &message)
@@ -469,6 +471,7 @@ static ModelStatus mode_step(ModelInstance *mi, ControllerModel *m, double t, do
 {
     const CobotModeOutput *out;
     CobotMessage message;
+    ModelStatus status = MODEL_OK;    /* MODEL_WARNING on the step that bounds the command */
     if (mi->outputs_dirty == 1) {     /* inputs set since the outputs were written */
         double R[COBOT_TASK_DIMENSION + 1], phi[COBOT_CVT_COUNT + 1], F[COBOT_TASK_DIMENSION + 1];
         m->pending = 0;
@@ -493,6 +496,7 @@ static ModelStatus mode_step(ModelInstance *mi, ControllerModel *m, double t, do
             model_log(mi, MODEL_WARNING, "t = %.6g s: T . T_p = %.3g is below the singularity "
                       "threshold %g; the command is bounded", t, out->command.margin,
                       mi->reals[VI_singularity_threshold]);
+            status = MODEL_WARNING;
         } else {
             model_log(mi, MODEL_OK, "t = %.6g s: the singularity margin has recovered", t);
         }
@@ -513,7 +517,7 @@ static ModelStatus mode_step(ModelInstance *mi, ControllerModel *m, double t, do
         return MODEL_ERROR;
     }
     mi->outputs_dirty = OUTPUTS_AFTER_STEP;   /* the prediction, when a get needs it */
-    return MODEL_OK;
+    return status;
 }
 
 ModelStatus model_do_step(ModelInstance *mi, double t, double h)
@@ -521,6 +525,7 @@ ModelStatus model_do_step(ModelInstance *mi, double t, double h)
     ControllerModel *m = (ControllerModel *)mi->model;
     const CobotSteeringOutput *out;
     CobotMessage message;
+    ModelStatus status = MODEL_OK;    /* MODEL_WARNING on the step that bounds the command */
     if (!m->built) {
         model_log(mi, MODEL_ERROR, "%s: not initialised", NAME);
         return MODEL_ERROR;
@@ -554,6 +559,7 @@ ModelStatus model_do_step(ModelInstance *mi, double t, double h)
             model_log(mi, MODEL_WARNING, "t = %.6g s: T . T_p = %.3g is below the singularity "
                       "threshold %g; the command is bounded", t, out->command.margin,
                       m->component.steering.controller.singularity_threshold);
+            status = MODEL_WARNING;
         } else {
             model_log(mi, MODEL_OK, "t = %.6g s: the singularity margin has recovered", t);
         }
@@ -564,7 +570,7 @@ ModelStatus model_do_step(ModelInstance *mi, double t, double h)
         return MODEL_ERROR;
     }
     mi->outputs_dirty = OUTPUTS_AFTER_STEP;   /* the prediction, when a get needs it */
-    return MODEL_OK;
+    return status;
 }
 
 size_t model_state_size(const ModelInstance *mi)
