@@ -504,24 +504,40 @@ def test_log_escapes_percent_for_printf_style_loggers():
 
 
 def test_setters_check_range_phase_and_type():
+    """A refused value is logged with fmi2Error and not stored, and none of the call's
+    values is; the instance does not enter the error state (an error of that call only,
+    as in the native FMUs)."""
+    from pythonfmu.enums import Fmi2Status
+
+    def assert_refused(slave, fragment):
+        last = slave.log_queue[-1]
+        assert last.status == Fmi2Status.error and fragment in last.msg, last.msg
+        assert slave.error_message is None
+
     slave = _Toy(instance_name="toy")
     vr = {v.name: v.value_reference for v in slave.vars.values()}
     slave.set_real([vr["u"]], [5.0])
-    assert slave.u == 0.0 and "outside [min, max]" in slave.error_message
+    assert slave.u == 0.0
+    assert_refused(slave, "outside [min, max]")
+    slave.set_real([vr["u"]], [math.nan])
+    assert slave.u == 0.0
+    assert_refused(slave, "'u' = nan is not a finite number")
 
     slave = _toy()
     slave.set_real([vr["k"]], [3.0])  # fixed parameter after initialization
-    assert slave.k == 2.0 and "cannot be set in phase 'step'" in slave.error_message
+    assert slave.k == 2.0
+    assert_refused(slave, "cannot be set in phase 'step'")
 
     slave = _toy()
     slave.set_integer([vr["u"]], [1])
-    assert "is a Real, not a Integer" in slave.error_message
+    assert_refused(slave, "is a Real, not a Integer")
     slave = _toy()
     slave.set_real([vr["out"]], [1.0])
-    assert "cannot be set" in slave.error_message
+    assert_refused(slave, "cannot be set")
     slave = _toy()
     slave.set_real([vr["u"], vr["q[2]"]], [0.5, 7.0])
-    assert slave.u == 0.5 and slave.buffer[1] == 1.0 and "'q[2]'" in slave.error_message
+    assert slave.u == 0.0 and slave.buffer[1] == 1.0   # nothing stored
+    assert_refused(slave, "'q[2]'")
 
 
 def test_failing_getter_returns_nan_and_reports():
