@@ -27,7 +27,8 @@
  * operator_speed the plant's speed v) or "walls" (free, following a wall of the
  * parameter walls from contact until the operator pushes back into the free region);
  * parameters mass, rotational_inertia, damping, caster_speed, walls, wall_release_force;
- * outputs mode_active (0 path, 1 free, 2 contact), wall_distance (m), contact_count. In
+ * outputs mode_active (0 path, 1 free, 2 contact), wall_distance (m; 0 without walls),
+ * contact_count. In
  * the modes "free" and "walls" the path outputs are the wall law's in contact (s_p, s_p',
  * R_p, dR, path_distance = |d|, singularity_margin), else R_p = R, dR = 0, s_p = s_p' = 0,
  * path_distance 0, singularity_margin 1. The Jacobi prediction integrates the
@@ -348,7 +349,7 @@ static void write_outputs(ModelInstance *mi, ControllerModel *m, CobotController
     mi->reals[VI_singularity_margin] = out->command.margin;
     mi->booleans[VI_command_limited] = out->command.limited || out->rate_limited;
     mi->integers[VI_mode_active] = COBOT_MODE_PATH;
-    mi->reals[VI_wall_distance] = INFINITY;
+    mi->reals[VI_wall_distance] = 0.0;   /* no wall */
     mi->integers[VI_contact_count] = 0;
     model_scatter(mi, VI_z, COBOT_TASK_DIMENSION, c->state.z);
 }
@@ -378,7 +379,8 @@ static void write_mode_outputs(ModelInstance *mi, const CobotModeComponent *c, c
     mi->reals[VI_singularity_margin] = out->has_command ? out->command.margin : 1.0;
     mi->booleans[VI_command_limited] = (out->has_command && out->command.limited) || out->rate_limited;
     mi->integers[VI_mode_active] = out->mode_active;
-    mi->reals[VI_wall_distance] = out->wall_distance;
+    /* ControllerSlave._wall_distance: 0 without walls (the runtime's INFINITY is no output) */
+    mi->reals[VI_wall_distance] = isfinite(out->wall_distance) ? out->wall_distance : 0.0;
     mi->integers[VI_contact_count] = out->contact_count;
     model_scatter(mi, VI_z, COBOT_TASK_DIMENSION, zero);   /* no integral loop in these modes */
 }
@@ -508,7 +510,7 @@ ModelStatus model_calculate_outputs(ModelInstance *mi)
     ControllerModel *m = (ControllerModel *)mi->model;
     CobotMessage message;
     if (!m->built) {   /* before initialisation: the start values (Python: zeros, no wall) */
-        mi->reals[VI_wall_distance] = INFINITY;
+        mi->reals[VI_wall_distance] = 0.0;
         return MODEL_OK;
     }
     if (mi->outputs_dirty == OUTPUTS_AFTER_STEP ? predicted_outputs(mi, m, &message)
@@ -524,6 +526,7 @@ static ModelStatus mode_step(ModelInstance *mi, ControllerModel *m, double t, do
 {
     const CobotModeOutput *out;
     CobotMessage message;
+    ModelStatus status = MODEL_OK;    /* MODEL_WARNING on the step that bounds the command */
     if (mi->outputs_dirty == 1) {     /* inputs set since the outputs were written */
         double R[COBOT_TASK_DIMENSION + 1], phi[COBOT_CVT_COUNT + 1], F[COBOT_TASK_DIMENSION + 1];
         m->pending = 0;
@@ -548,6 +551,7 @@ static ModelStatus mode_step(ModelInstance *mi, ControllerModel *m, double t, do
             model_log(mi, MODEL_WARNING, "t = %.6g s: T . T_p = %.3g is below the singularity "
                       "threshold %g; the command is bounded", t, out->command.margin,
                       mi->reals[VI_singularity_threshold]);
+            status = MODEL_WARNING;
         } else {
             model_log(mi, MODEL_OK, "t = %.6g s: the singularity margin has recovered", t);
         }
@@ -568,7 +572,7 @@ static ModelStatus mode_step(ModelInstance *mi, ControllerModel *m, double t, do
         return MODEL_ERROR;
     }
     mi->outputs_dirty = OUTPUTS_AFTER_STEP;   /* the prediction, when a get needs it */
-    return MODEL_OK;
+    return status;
 }
 
 ModelStatus model_do_step(ModelInstance *mi, double t, double h)
@@ -576,6 +580,7 @@ ModelStatus model_do_step(ModelInstance *mi, double t, double h)
     ControllerModel *m = (ControllerModel *)mi->model;
     const CobotSteeringOutput *out;
     CobotMessage message;
+    ModelStatus status = MODEL_OK;    /* MODEL_WARNING on the step that bounds the command */
     if (!m->built) {
         model_log(mi, MODEL_ERROR, "%s: not initialised", NAME);
         return MODEL_ERROR;
@@ -609,6 +614,7 @@ ModelStatus model_do_step(ModelInstance *mi, double t, double h)
             model_log(mi, MODEL_WARNING, "t = %.6g s: T . T_p = %.3g is below the singularity "
                       "threshold %g; the command is bounded", t, out->command.margin,
                       m->component.steering.controller.singularity_threshold);
+            status = MODEL_WARNING;
         } else {
             model_log(mi, MODEL_OK, "t = %.6g s: the singularity margin has recovered", t);
         }
@@ -619,7 +625,7 @@ ModelStatus model_do_step(ModelInstance *mi, double t, double h)
         return MODEL_ERROR;
     }
     mi->outputs_dirty = OUTPUTS_AFTER_STEP;   /* the prediction, when a get needs it */
-    return MODEL_OK;
+    return status;
 }
 
 size_t model_state_size(const ModelInstance *mi)
