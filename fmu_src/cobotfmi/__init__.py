@@ -10,14 +10,31 @@ declared with :class:`Architecture`; :mod:`cobotfmi.scenarios` holds the paper's
 scenarios and :func:`simulate_reference` runs them.
 """
 
-from .architecture import Architecture, Coordinate, Coupling, Parameter, SymbolicCVT, load_architecture
-from .core.cvt import TetrahedralCVT, Wheel
-from .scenario import Scenario
+import importlib
 
 __version__ = "0.1.0"
 
 __all__ = ["Architecture", "Coordinate", "Coupling", "Parameter", "SymbolicCVT",
            "TetrahedralCVT", "Wheel", "Scenario", "load_architecture", "simulate_reference"]
+
+#: Where each public name lives; imported on first use (PEP 562), so that importing a
+#: sub-module such as :mod:`cobotfmi.cli` does not load sympy and numpy.
+_LAZY = {"Architecture": ".architecture", "Coordinate": ".architecture", "Coupling": ".architecture",
+         "Parameter": ".architecture", "SymbolicCVT": ".architecture",
+         "load_architecture": ".architecture", "TetrahedralCVT": ".core.cvt", "Wheel": ".core.cvt",
+         "Scenario": ".scenario"}
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        value = getattr(importlib.import_module(_LAZY[name], __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))
 
 
 def simulate_reference(scenario, **options):

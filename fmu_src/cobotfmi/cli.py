@@ -25,19 +25,17 @@ import sys
 import tempfile
 from pathlib import Path
 
-from .analysis import analyze_scenario, write_report
-from .architecture import load_architecture
-from .cobots import ARCHITECTURES
-from .core.errors import CobotValueError
-from .cosim import interrupt
-from .cosim import RECORDED, SimulationError, fmus_present, run_system, simulate_fmi, system_toml
-from .cosim.scenario_system import is_force_driven
-from . import backends, native
-from .fmi import build
-from .plots import scenario_figures
-from .scenarios import FORCE_SCENARIOS, SCENARIOS, get_scenario
-from .simulate import simulate_reference
-from .ssp import SspError, export_ssp, libcosim_version, run_ssp_fmpy, run_ssp_libcosim, validate_ssp
+try:
+    from .core.errors import CobotValueError
+    from . import interrupt
+except KeyboardInterrupt:  # Ctrl-C before main() has installed its handlers
+    print("cobot-fmi: start-up: interrupted by SIGINT", file=sys.stderr)
+    raise SystemExit(130) from None
+
+# Everything else is imported inside the command that needs it: ``--help`` and ``list``
+# start without scipy, python-control, matplotlib, fmpy or dask
+# (tests/test_cli_startup.py, benchmarks/bench_cli_startup.py).
+
 
 def seconds(text):
     """argparse type of a time in s: a finite number > 0 (not 0, negative, nan or inf)."""
@@ -71,6 +69,8 @@ def output_directory(path, option="--out"):
 def resolve_scenarios(names):
     """Scenario objects for names, ``all`` (every built-in scenario), ``paper`` (the
     path-following ones), ``force`` (the force-driven ones) or ``file.py:name``."""
+    from .architecture import load_architecture
+    from .scenarios import FORCE_SCENARIOS, SCENARIOS, get_scenario
 
     chosen = []
     for name in names:
@@ -97,6 +97,8 @@ def resolve_scenarios(names):
 
 
 def command_list(args):
+    from .cobots import ARCHITECTURES
+    from .scenarios import FORCE_SCENARIOS, SCENARIOS
     print("Scenarios:")
     for name, scenario in SCENARIOS.items():
         print(f"  {name:18s} {scenario.description}")
@@ -110,6 +112,8 @@ def command_list(args):
 
 
 def _architectures(files):
+    from .architecture import load_architecture
+    from .cobots import ARCHITECTURES
     architectures = dict(ARCHITECTURES)
     for file in files or ():
         architecture, _ = load_architecture(file)
@@ -123,6 +127,7 @@ def _progress_message(message):
 
 def ensure_fmus(scenarios, models, backend="pythonfmu"):
     """Build the FMUs the scenarios need into ``models`` if any is missing or stale."""
+    from . import backends
     backends.ensure_fmus([s.architecture for s in scenarios], models, backend, progress=_progress_message)
 
 
@@ -135,6 +140,8 @@ def _models_directory(args, attribute):
 
 
 def command_build(args):
+    from . import native
+    from .fmi import build
     args.out = _models_directory(args, "out")
     builder = native.build_native_all if args.backend == "native" else build.build_all
     fmus = builder(args.out, _architectures(args.architecture), progress=None)
@@ -144,6 +151,7 @@ def command_build(args):
 
 
 def command_export_system(args):
+    from .cosim import system_toml
     out = output_directory(args.out)
     for scenario in resolve_scenarios(args.scenarios):
         path = out / f"{scenario.name}.toml"
@@ -153,6 +161,7 @@ def command_export_system(args):
 
 
 def command_run_system(args):
+    from .cosim import run_system
     out = output_directory(args.out)
     csv = out / f"{Path(args.system).stem}.csv"
     results = run_system(args.system, out_csv=csv, quiet=args.quiet, models_dir=args.models)
@@ -162,7 +171,8 @@ def command_run_system(args):
 
 
 def command_run(args):
-
+    from .cosim import simulate_fmi
+    from .simulate import simulate_reference
     out = output_directory(args.out)
     scenarios = resolve_scenarios(args.scenarios)
     args.models = _models_directory(args, "models")
@@ -176,15 +186,21 @@ def command_run(args):
         else:
             result = simulate_reference(scenario)
             result.write_csv(csv)
-        figures = [] if args.no_figures else scenario_figures(built, result, out)
+        figures = [] if args.no_figures else _figures(built, result, out)
         print(f"{scenario.name}: {result.engine} engine, {result.time[-1]:g} s simulated in "
               f"{result.wall_time:.2f} s; {_run_summary(scenario, result)}; "
               f"wrote {csv}" + (f" and {len(figures)} figures" if figures else ""))
     return 0
 
 
+def _figures(built, result, out):
+    from .plots import scenario_figures  # matplotlib: only when figures are drawn
+    return scenario_figures(built, result, out)
+
+
 def _run_summary(scenario, result):
     """What a run's one-line report says about the motion."""
+    from .cosim.scenario_system import is_force_driven
     if not is_force_driven(scenario):
         distance = result["path_distance"]
         return f"path distance {distance[0]:.3g} -> {distance[-1]:.3g}"
@@ -200,6 +216,7 @@ def _run_summary(scenario, result):
 
 def command_export_ssp(args):
     """``cobot-fmi export-ssp``: write and validate SCENARIO.ssp for each scenario."""
+    from .ssp import SspError, export_ssp, validate_ssp
     out = output_directory(args.out)
     for scenario in resolve_scenarios(args.scenarios):
         path = export_ssp(scenario, out, models_dir=args.models, step_size=args.step)
@@ -212,6 +229,8 @@ def command_export_ssp(args):
 
 def command_run_ssp(args):
     """``cobot-fmi run-ssp``: run an SSP archive with libcosim or fmpy's SSP simulator."""
+    from .cosim import RECORDED
+    from .ssp import libcosim_version, run_ssp_fmpy, run_ssp_libcosim
     runner = {"fmpy": run_ssp_fmpy, "libcosim": run_ssp_libcosim}[args.engine]
     if args.engine == "libcosim":
         try:
@@ -230,6 +249,10 @@ def command_run_ssp(args):
 
 def command_analyze(args):
     """``cobot-fmi analyze``: write SCENARIO-analysis.md and figures for each scenario."""
+    from .analysis import analyze_scenario, write_report
+    from .cosim import SimulationError, fmus_present
+    from .cosim.scenario_system import is_force_driven
+    from .fmi import build
     output_directory(args.out)
     scenarios = resolve_scenarios(args.scenarios)
     # 'all' and 'force' take in force-driven scenarios; only ones named are an error
@@ -412,21 +435,28 @@ def main(argv=None):
 
     SIGINT and SIGTERM stop the command (a co-simulation at its next block of
     steps, keeping the rows recorded so far); the exit status is then 130 or
-    143, and the message says what was kept.
+    143, and the message says what was kept. The handlers are installed before
+    anything else is done, so a Ctrl-C during start-up (while a command imports
+    what it needs) also ends with exit status 130 and one line, not a traceback.
     """
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    with interrupt.stop_on_signals():
-        try:
-            return args.func(args)
-        except interrupt.Interrupted as stopped:
-            print(f"cobot-fmi: {args.command}: {stopped}", file=sys.stderr)
-            return stopped.exit_status
-        except (CobotValueError, KeyError, FileNotFoundError, ValueError, RuntimeError, ImportError,
-                OSError) as error:
-            message = error.args[0] if isinstance(error, KeyError) and error.args else error
-            print(f"cobot-fmi: error: {message}", file=sys.stderr)
-            return 2
+    command = None
+    try:
+        with interrupt.stop_on_signals():
+            args = build_parser().parse_args(argv)
+            command = args.command
+            try:
+                return args.func(args)
+            except (CobotValueError, KeyError, FileNotFoundError, ValueError, RuntimeError, ImportError,
+                    OSError) as error:
+                message = error.args[0] if isinstance(error, KeyError) and error.args else error
+                print(f"cobot-fmi: error: {message}", file=sys.stderr)
+                return 2
+    except interrupt.Interrupted as stopped:
+        print(f"cobot-fmi: {command or 'start-up'}: {stopped}", file=sys.stderr)
+        return stopped.exit_status
+    except KeyboardInterrupt:  # SIGINT under Python's own handler (before ours was installed)
+        print(f"cobot-fmi: {command or 'start-up'}: interrupted by SIGINT", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

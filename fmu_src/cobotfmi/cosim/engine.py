@@ -35,7 +35,7 @@ from fmpy.fmi2 import fmi2True
 from fmpy.model_description import ModelVariable
 
 from ..results import CsvWriter, ResultFileError, SimulationResult
-from . import interrupt
+from .. import interrupt
 from .description import SystemDescription, SystemDescriptionError, load_system
 from .instance import FMI2_FATAL, FMI2_WARNING, Instance, SimulationError, Unzipped, fmi_function, status_label
 from .wiring import Link, System
@@ -204,10 +204,16 @@ class Engine:
             self.unzipped = Unzipped()
             echo_prefix = "\n" if self.progress_stream is self.echo_stream else ""
             for inst in self.instances:
+                # A signal recorded while an FMU was loading (run() defers signals: a
+                # pythonfmu FMU runs Python inside fmi2Instantiate) is acted on before
+                # the next one is loaded, not after all of them (seconds later).
+                interrupt.check()
                 self.current = inst
                 inst.load(self.unzipped, self.echo_stream, echo_prefix, self.fmu_logging)
+                interrupt.check()
                 inst.set_up(self.start, self.stop)
             self.current = None
+            interrupt.check()
             self._build_plan()
         return self
 
@@ -266,10 +272,10 @@ class Engine:
     def run(self) -> SimulationResult:
         """Instantiate, initialise, step to the stop time, release; return the result.
 
-        SIGINT (Ctrl-C) is handled here (:mod:`.interrupt`): the run stops at the
+        SIGINT (Ctrl-C) is handled here (:mod:`cobotfmi.interrupt`): the run stops at the
         next block of steps, the rows recorded so far are kept, and
-        :class:`~.interrupt.Interrupted` is raised.  The messages of
-        :class:`SimulationError` and :class:`~.interrupt.Interrupted` say how many
+        :class:`~cobotfmi.interrupt.Interrupted` is raised.  The messages of
+        :class:`SimulationError` and :class:`~cobotfmi.interrupt.Interrupted` say how many
         rows the CSV file holds, counted after it was closed.
         """
         with interrupt.stop_on_signals((signal.SIGINT,)), interrupt.deferring():
@@ -769,7 +775,7 @@ def run_system(description: SystemDescription | System | str | os.PathLike, out_
     cobotfmi.results.ResultFileError
         If `out_csv` cannot be written, or another run is writing it (before any FMU
         is loaded).
-    cobotfmi.cosim.interrupt.Interrupted
+    cobotfmi.interrupt.Interrupted
         On SIGINT (a KeyboardInterrupt): the rows so far stay in the CSV file.
     """
     if isinstance(description, (str, os.PathLike)):

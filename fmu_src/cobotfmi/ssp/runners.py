@@ -36,7 +36,7 @@ else:
 
 from ..cosim import Engine, System, SystemDescription
 from ..cosim.engine import MAX_RECORD_BYTES
-from ..cosim import interrupt
+from .. import interrupt
 from ..cosim.wiring import MAX_STEPS
 from ..results import SimulationResult, renamed_columns
 from .archive import SspError, ssp_experiment

@@ -10,6 +10,10 @@ steps (at least every few milliseconds) and raises :class:`Interrupted` itself,
 outside any FMU call, after writing the rows recorded so far.  Outside the
 engine's loop, or at a second signal, the handler raises :class:`Interrupted`
 at once.
+
+It sits at the top of the package, apart from :mod:`cobotfmi.cosim`, because the
+command line installs its handlers before it imports anything heavy: importing it
+loads neither numpy nor fmpy.
 """
 
 from __future__ import annotations
