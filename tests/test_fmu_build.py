@@ -89,6 +89,20 @@ def test_the_declaring_file_of_a_users_architecture_counts(tree, tmp_path):
     assert build.stale_architectures([cart], models, package) == [cart]
 
 
+def test_a_file_that_imports_a_built_in_cobot_is_not_its_source(tmp_path):
+    """A user's FILE.py that reaches the jib by import (its own scenarios on a built-in
+    cobot) is not a source of the jib's FMUs, so a newer or a second such file leaves
+    them fresh. Before, every loaded module that held the jib counted, and each new
+    such file rebuilt them."""
+    for name in ("mine.py", "other.py"):
+        file = tmp_path / name
+        file.write_text("from cobotfmi.cobots import JIB as ARCHITECTURE\nSCENARIOS = {}\n")
+        architecture, _ = load_architecture(file)
+        assert architecture is JIB
+        assert build.declaring_files(JIB) == [build.PACKAGE / "cobots" / "jib.py"]
+        assert file not in build.fmu_sources(JIB)
+
+
 def test_the_built_in_declarations_are_found():
     assert Path(build.PACKAGE / "cobots" / "jib.py") in build.declaring_files(JIB)
 

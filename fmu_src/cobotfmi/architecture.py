@@ -97,6 +97,16 @@ class Coupling:
     coordinates: tuple
 
 
+def _calling_file():
+    """The ``__file__`` of the first frame outside this module (the dataclass's
+    generated ``__init__`` runs with this module's globals), if it is a .py file."""
+    frame = sys._getframe(1)
+    while frame is not None and frame.f_globals.get("__name__") == __name__:
+        frame = frame.f_back
+    path = frame.f_globals.get("__file__") if frame is not None else None
+    return Path(path) if path and path.endswith(".py") else None
+
+
 @dataclass
 class Architecture:
     """A declared cobot architecture.
@@ -153,6 +163,13 @@ class Architecture:
                     f"{self.name}: CVT {i} is a {type(coupling.cvt).__name__}; expected a "
                     "Wheel, a TetrahedralCVT or a SymbolicCVT (whose map can be generated)")
         self._module = None
+        self._declared_in = _calling_file()
+
+    @property
+    def declaring_file(self):
+        """The Python file whose code declared this architecture (``cobots/jib.py``, a
+        user's architecture file), or None; a file that only imports it is not one."""
+        return self._declared_in
 
     # -- symbolic derivation ------------------------------------------------------
 

@@ -301,15 +301,12 @@ def fmu_names(architecture):
 
 
 def declaring_files(architecture):
-    """The Python files of the loaded modules that hold ``architecture`` as a global
-    (where it is declared: ``cobots/<name>.py`` or a user's architecture file)."""
-    files = set()
-    for module in list(sys.modules.values()):
-        path = getattr(module, "__file__", None)
-        if path and path.endswith(".py") and any(
-                value is architecture for value in list(vars(module).values())):
-            files.add(Path(path))
-    return sorted(files)
+    """The Python file that declared ``architecture`` (``cobots/<name>.py`` or a user's
+    architecture file), as a list (empty if it was declared outside a file). A file that
+    only imports a built-in cobot (``from cobotfmi.cobots import JIB as ARCHITECTURE``)
+    does not go into its FMUs: editing it rebuilds nothing."""
+    path = architecture.declaring_file
+    return [path] if path is not None and path.is_file() else []
 
 
 def fmu_sources(architecture=None, package=PACKAGE):
