@@ -75,7 +75,7 @@ int h_gains(const double *re, const double *im, double *gains, CobotMessage *m)
     return cobot_gains_from_poles(re, im, &gains[0], &gains[1], m);
 }
 
-/* A ControllerComponent (its steering, path controller) on kinematics k and path. */
+/* A SteeringComponent (its steering law, path-following law) on kinematics k and path. */
 void *h_controller_new(const CobotKinematics *k, CobotPath *path, const double *re,
                        const double *im, double threshold, double agreement_gain, double limit,
                        int is_helix, const double *s_p0, const double *s_p_prime0, CobotMessage *m)

@@ -3,7 +3,7 @@
 For each role (``cobot``, ``controller``, ``operator``) and architecture this writes
 into a staging directory ``sources/`` with
 
-* the generic runtime (``runtime/*.c``, ``*.h``) the role needs (NATIVE_CONTRACT.md),
+* the generic runtime (``runtime/*.c``, ``*.h``) the role needs (docs/native.md),
 * the FMI 2.0 headers (from fmpy's ``c-code``),
 * ``config.h`` and ``model_variables.h`` generated from the pythonfmu slave's
   declarations (:mod:`.model_description`),
@@ -40,7 +40,7 @@ from . import model_description as md
 
 RUNTIME = Path(__file__).resolve().parent / "runtime"
 
-#: The C files compiled per role (NATIVE_CONTRACT.md), arch_maps.c generated.
+#: The C files compiled per role (docs/native.md), arch_maps.c generated.
 ROLE_SOURCES = {
     "operator": ["fmi2_functions.c", "model_operator.c", "cobot_operator.c", "cobot_force.c",
                  "cobot_parse.c"],

@@ -1,9 +1,9 @@
 /* cobot_controller.h - the path-following steering controller in C.
  *
  * Mirrors, operation for operation, core/controller.py (check_pole_pair, gains_from_poles,
- * linearizing_input, PathFollowingController), core/loop.py (SteeringController with the
+ * linearizing_input, PathFollowingLaw), core/loop.py (SteeringLaw with the
  * wheel agreement of redundant cobots and the steering-rate limit) and
- * core/components.py (ControllerComponent with its dynamic extension s_p, s_p' and the
+ * core/components.py (SteeringComponent with its dynamic extension s_p, s_p' and the
  * prediction for Jacobi masters). Paths come from cobot_paths.h. Functions that can fail
  * return 0 on success, 1 with a message in *m otherwise.
  */
@@ -48,18 +48,18 @@ void cobot_linearizing_input(int n, const double *T, const double *T_p, const do
                              double s_p_prime, const double *nu, double singularity_threshold,
                              double *kN, double *s_p_ddot, double *margin, int *limited);
 
-/* PathFollowingController.command, eqs. (34)-(40). */
+/* PathFollowingLaw.command, eqs. (34)-(40). */
 void cobot_controller_command(const CobotPathController *c, int n, const double *R,
                               const double *T, double s_p, double s_p_prime, CobotCommand *out);
 
-/* PathFollowingController.initial_state: s_p (closest point unless given) and
+/* PathFollowingLaw.initial_state: s_p (closest point unless given) and
  * s_p' (T . T_p unless given); NULL means "not given". */
 void cobot_controller_initial_state(const CobotPathController *c, int n, const double *R,
                                     const double *T, const double *s_p_given,
                                     const double *s_p_prime_given, double *s_p,
                                     double *s_p_prime);
 
-/* -- steering controller (loop.SteeringController) ------------------------------------ */
+/* -- steering controller (loop.SteeringLaw) ------------------------------------ */
 
 typedef struct CobotSteering {
     const CobotKinematics *kinematics;   /* not owned */
@@ -81,16 +81,16 @@ int cobot_steering_init(CobotSteering *s, const CobotKinematics *kinematics,
                         const CobotPathController *controller, double agreement_gain,
                         double steering_rate_limit, CobotMessage *m);
 
-/* SteeringController.evaluate (T_reference may be NULL). */
+/* SteeringLaw.evaluate (T_reference may be NULL). */
 int cobot_steering_evaluate(const CobotSteering *s, const double *R, const double *phi,
                             double s_dot, double s_p, double s_p_prime,
                             const double *T_reference, CobotSteeringOutput *out, CobotMessage *m);
 
-/* SteeringController.agreement_errors: phi_i* - phi_i (rad). */
+/* SteeringLaw.agreement_errors: phi_i* - phi_i (rad). */
 int cobot_agreement_errors(const CobotSteering *s, const double *R, const double *T,
                            const double *phi, double *errors, CobotMessage *m);
 
-/* -- co-simulation component (components.ControllerComponent) ------------------------- */
+/* -- co-simulation component (components.SteeringComponent) ------------------------- */
 
 /* Everything that changes over time: plain values, so that it can be copied as bytes. */
 typedef struct CobotControllerState {
@@ -109,28 +109,28 @@ typedef struct CobotControllerState {
     CobotSteeringOutput output;
 } CobotControllerState;
 
-typedef struct CobotControllerComponent {
+typedef struct CobotSteeringComponent {
     CobotSteering steering;
     int path_is_helix;                   /* the closest-point search starts from the last one */
     CobotControllerState state;
-} CobotControllerComponent;
+} CobotSteeringComponent;
 
 /* s_p0, s_p_prime0: NULL for the defaults taken from the first inputs. */
-void cobot_controller_component_init(CobotControllerComponent *c, const CobotSteering *steering,
+void cobot_controller_component_init(CobotSteeringComponent *c, const CobotSteering *steering,
                                      int path_is_helix, const double *s_p0,
                                      const double *s_p_prime0);
-int  cobot_controller_component_set_inputs(CobotControllerComponent *c, const double *R,
+int  cobot_controller_component_set_inputs(CobotSteeringComponent *c, const double *R,
                                            const double *phi, double s_dot, CobotMessage *m);
-int  cobot_controller_component_initialize(CobotControllerComponent *c, CobotMessage *m);
+int  cobot_controller_component_initialize(CobotSteeringComponent *c, CobotMessage *m);
 /* The output for the current inputs (computed once, then cached). */
-int  cobot_controller_component_output(CobotControllerComponent *c,
+int  cobot_controller_component_output(CobotSteeringComponent *c,
                                        const CobotSteeringOutput **out, CobotMessage *m);
-double cobot_controller_component_path_distance(CobotControllerComponent *c);
+double cobot_controller_component_path_distance(CobotSteeringComponent *c);
 /* applied_rates: the steering rates the cobot holds over the step (NULL: the output's). */
-int  cobot_controller_component_advance(CobotControllerComponent *c, double h,
+int  cobot_controller_component_advance(CobotSteeringComponent *c, double h,
                                         const double *applied_rates, CobotMessage *m);
 /* 1 if the inputs were replaced by the predicted state, 0 if nothing to predict from,
  * -1 on an error (message in *m). */
-int  cobot_controller_component_predict_inputs(CobotControllerComponent *c, CobotMessage *m);
+int  cobot_controller_component_predict_inputs(CobotSteeringComponent *c, CobotMessage *m);
 
 #endif

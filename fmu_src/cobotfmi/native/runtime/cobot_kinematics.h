@@ -46,7 +46,7 @@ typedef struct CobotKinematics {
 #define COBOT_P(k) ((k)->p)
 #endif
 
-/* The allowed direction T from the steering angles (TangentEstimate). */
+/* The allowed direction T from the steering angles (kinematics.AllowedDirection). */
 typedef struct CobotTangent {
     double T[COBOT_MAX_TASK];
     double disagreement;

@@ -1,7 +1,7 @@
 /* cobot_plant.h - the cobot model in steering space (Fig. 7, right) in C.
  *
- * Mirrors core/loop.py (integrate_motion, CobotPlant) and core/components.py
- * (PlantComponent) operation for operation. Functions that can fail return 0 on
+ * Mirrors core/loop.py (integrate_motion, CobotMotion) and core/components.py
+ * (CobotComponent) operation for operation. Functions that can fail return 0 on
  * success, 1 with a message in *m otherwise; on failure the state is unchanged.
  */
 #ifndef COBOT_PLANT_H
@@ -24,7 +24,7 @@ int cobot_substeps_for(double h, const double *rates, int p, double speed, int l
 /* core/loop.py _check_chord: 1 (and *m) if the chord from a to b reaches the domain's edge. */
 int cobot_chord_reaches_edge(const CobotKinematics *k, const double *a, const double *b, CobotMessage *m);
 
-/* The whole dynamic state and outputs of PlantComponent, as plain values. */
+/* The whole dynamic state and outputs of CobotComponent, as plain values. */
 typedef struct CobotPlantState {
     double R[COBOT_MAX_TASK], phi[COBOT_MAX_CVTS], T[COBOT_MAX_TASK];
     double disagreement;
@@ -45,7 +45,7 @@ int  cobot_plant_component_init(CobotPlantComponent *c, const CobotKinematics *k
 int  cobot_plant_component_set_inputs(CobotPlantComponent *c, const double *steering_rates,
                                       double s_dot, CobotMessage *m);
 int  cobot_plant_component_advance(CobotPlantComponent *c, double h, CobotMessage *m);
-/* q from R and u from R, T, phi and s_dot (PlantComponent._update_outputs). */
+/* q from R and u from R, T, phi and s_dot (CobotComponent._update_outputs). */
 void cobot_plant_component_update_outputs(CobotPlantComponent *c, double s_dot);
 
 #endif

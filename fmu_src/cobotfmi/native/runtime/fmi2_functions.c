@@ -22,7 +22,7 @@
  *
  * Only libc and libm; no global mutable state; memory from calloc/free (the FMU
  * declares canNotUseMemoryManagementFunctions).  Generated per FMU: config.h (the
- * contract in NATIVE_CONTRACT.md) and model_variables.h (the variable table).
+ * contract in docs/native.md) and model_variables.h (the variable table).
  */
 
 #include <float.h>

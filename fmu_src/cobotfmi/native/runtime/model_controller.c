@@ -1,5 +1,5 @@
 /* model_controller.c - the path-following controller FMU's role model (model.h), the C
- * mirror of fmi/slaves.py ControllerSlave over components.ControllerComponent
+ * mirror of fmi/controller_slave.py ControllerSlave over components.SteeringComponent
  * (cobot_controller.h).
  *
  * From the measured steering angles phi and configuration R it forms the allowed

@@ -1,5 +1,5 @@
 /* model_plant.c - the cobot (plant) FMU's role model (model.h), the C mirror of
- * fmi/slaves.py CobotPlantSlave over components.PlantComponent (cobot_plant.h).
+ * fmi/plant_slave.py CobotPlantSlave over components.CobotComponent (cobot_plant.h).
  *
  * The cobot in steering space (paper Fig. 7, right): phi(t) = phi + phi_dot (t - t0) and
  * R_dot = T(R, phi) s_dot (eq. 2) by fourth-order Runge-Kutta over each communication
@@ -160,7 +160,7 @@ static void publish(ModelInstance *mi, const PlantModel *m)
     model_scatter(mi, VI_R_dot, COBOT_TASK_DIMENSION, R_dot);
 }
 
-/* CobotPlantSlave._build: a PlantComponent from the parameters; publishes its outputs. */
+/* CobotPlantSlave._build: a CobotComponent from the parameters; publishes its outputs. */
 static int build(ModelInstance *mi, PlantModel *m, CobotMessage *message)
 {
     double R0[COBOT_TASK_DIMENSION + 1], phi0[COBOT_CVT_COUNT + 1];
