@@ -109,28 +109,28 @@ typedef struct CobotControllerState {
     CobotSteeringOutput output;
 } CobotControllerState;
 
-typedef struct CobotSteeringComponent {
+typedef struct CobotControllerComponent {
     CobotSteering steering;
     int path_is_helix;                   /* the closest-point search starts from the last one */
     CobotControllerState state;
-} CobotSteeringComponent;
+} CobotControllerComponent;
 
 /* s_p0, s_p_prime0: NULL for the defaults taken from the first inputs. */
-void cobot_controller_component_init(CobotSteeringComponent *c, const CobotSteering *steering,
+void cobot_controller_component_init(CobotControllerComponent *c, const CobotSteering *steering,
                                      int path_is_helix, const double *s_p0,
                                      const double *s_p_prime0);
-int  cobot_controller_component_set_inputs(CobotSteeringComponent *c, const double *R,
+int  cobot_controller_component_set_inputs(CobotControllerComponent *c, const double *R,
                                            const double *phi, double s_dot, CobotMessage *m);
-int  cobot_controller_component_initialize(CobotSteeringComponent *c, CobotMessage *m);
+int  cobot_controller_component_initialize(CobotControllerComponent *c, CobotMessage *m);
 /* The output for the current inputs (computed once, then cached). */
-int  cobot_controller_component_output(CobotSteeringComponent *c,
+int  cobot_controller_component_output(CobotControllerComponent *c,
                                        const CobotSteeringOutput **out, CobotMessage *m);
-double cobot_controller_component_path_distance(CobotSteeringComponent *c);
+double cobot_controller_component_path_distance(CobotControllerComponent *c);
 /* applied_rates: the steering rates the cobot holds over the step (NULL: the output's). */
-int  cobot_controller_component_advance(CobotSteeringComponent *c, double h,
+int  cobot_controller_component_advance(CobotControllerComponent *c, double h,
                                         const double *applied_rates, CobotMessage *m);
 /* 1 if the inputs were replaced by the predicted state, 0 if nothing to predict from,
  * -1 on an error (message in *m). */
-int  cobot_controller_component_predict_inputs(CobotSteeringComponent *c, CobotMessage *m);
+int  cobot_controller_component_predict_inputs(CobotControllerComponent *c, CobotMessage *m);
 
 #endif
