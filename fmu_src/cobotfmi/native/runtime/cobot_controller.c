@@ -241,18 +241,63 @@ int cobot_agreement_errors(const CobotSteering *s, const double *R, const double
     return agreement_errors_at(k, &a, projections, errors, m);
 }
 
+/* loop.finish_steering_rates on rates[p] in place. The agreement errors come from the
+ * angles and projections J_i T of the caller's steering rates when it has them (angles
+ * not NULL: cobot_steering_evaluate), else from R, T, phi (cobot_agreement_errors). */
+static int finish_rates(const CobotSteering *s, const CobotAngles *angles, const double *projections,
+                        const double *R, const double *T, const double *phi, double s_dot,
+                        double *rates, int *limited, CobotMessage *m)
+{
+    const CobotKinematics *k = s->kinematics;
+    const int p = COBOT_P(k);
+    const double limit = s->steering_rate_limit;
+    int i;
+    if (k->redundant && s->agreement_gain > 0.0) {
+        double errors[COBOT_MAX_CVTS];
+        const double gain = s->agreement_gain * fabs(s_dot);
+        if (angles != NULL ? agreement_errors_at(k, angles, projections, errors, m)
+                           : cobot_agreement_errors(s, R, T, phi, errors, m)) {
+            return 1;
+        }
+        for (i = 0; i < p; i++) {
+            rates[i] = rates[i] + gain * errors[i];
+        }
+    }
+    *limited = 0;
+    if (limit < INFINITY) {
+        for (i = 0; i < p; i++) {
+            if (fabs(rates[i]) > limit) {
+                *limited = 1;
+            }
+        }
+        if (*limited) {
+            for (i = 0; i < p; i++) {   /* numpy.clip */
+                const double r = rates[i];
+                rates[i] = r < -limit ? -limit : (r > limit ? limit : r);
+            }
+        }
+    }
+    return 0;
+}
+
+int cobot_finish_steering_rates(const CobotSteering *s, const double *R, const double *T,
+                                const double *phi, double s_dot, double *rates, int *limited,
+                                CobotMessage *m)
+{
+    return finish_rates(s, NULL, NULL, R, T, phi, s_dot, rates, limited, m);
+}
+
 int cobot_steering_evaluate(const CobotSteering *s, const double *R, const double *phi,
                             double s_dot, double s_p, double s_p_prime,
                             const double *T_reference, CobotSteeringOutput *out, CobotMessage *m)
 {
     const CobotKinematics *k = s->kinematics;
-    const int n = COBOT_N(k), p = COBOT_P(k);
+    const int n = COBOT_N(k);
     CobotTangent estimate;
     CobotAngles angles;   /* the tangents at phi and J at R, shared by the three maps below */
     double sensed_T[COBOT_MAX_TASK], sense, J[2 * COBOT_MAX_CVTS * COBOT_MAX_TASK];
     double projections[3 * COBOT_MAX_CVTS];
-    const double limit = s->steering_rate_limit;
-    int i, j;
+    int j;
     cobot_arch_coupling_jacobians(R, k->parameters, J);
     cobot_angles(k, phi, &angles);
     if (cobot_task_tangent_at(k, J, &angles, T_reference, &estimate, m)) {
@@ -266,29 +311,9 @@ int cobot_steering_evaluate(const CobotSteering *s, const double *R, const doubl
     cobot_controller_command(&s->controller, n, R, sensed_T, s_p, sense * s_p_prime, &out->command);
     cobot_steering_rates_at(k, R, J, &angles, out->T, out->command.kN, s_dot, out->steering_rates,
                             projections);
-    if (k->redundant && s->agreement_gain > 0.0) {
-        double errors[COBOT_MAX_CVTS];
-        const double gain = s->agreement_gain * fabs(s_dot);
-        if (agreement_errors_at(k, &angles, projections, errors, m)) {
-            return 1;
-        }
-        for (i = 0; i < p; i++) {
-            out->steering_rates[i] = out->steering_rates[i] + gain * errors[i];
-        }
-    }
-    out->rate_limited = 0;
-    if (limit < INFINITY) {
-        for (i = 0; i < p; i++) {
-            if (fabs(out->steering_rates[i]) > limit) {
-                out->rate_limited = 1;
-            }
-        }
-        if (out->rate_limited) {
-            for (i = 0; i < p; i++) {   /* numpy.clip */
-                const double r = out->steering_rates[i];
-                out->steering_rates[i] = r < -limit ? -limit : (r > limit ? limit : r);
-            }
-        }
+    if (finish_rates(s, &angles, projections, NULL, NULL, NULL, s_dot, out->steering_rates,
+                     &out->rate_limited, m)) {
+        return 1;
     }
     out->disagreement = estimate.disagreement;
     out->s_p_rate = s_p_prime * s_dot;

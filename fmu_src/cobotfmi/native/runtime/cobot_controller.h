@@ -90,6 +90,15 @@ int cobot_steering_evaluate(const CobotSteering *s, const double *R, const doubl
 int cobot_agreement_errors(const CobotSteering *s, const double *R, const double *T,
                            const double *phi, double *errors, CobotMessage *m);
 
+/* loop.finish_steering_rates, the last two stages of every steering law (path following
+ * in cobot_steering_evaluate, free and walls mode in cobot_walls.c): for a redundant cobot
+ * the agreement term agreement_gain |s_dot| (phi_i* - phi_i), then the clip to the
+ * steering-rate limit, on rates[p] in place; *limited = 1 when a rate was clipped. Only
+ * s->kinematics, agreement_gain and steering_rate_limit are read. */
+int cobot_finish_steering_rates(const CobotSteering *s, const double *R, const double *T,
+                                const double *phi, double s_dot, double *rates, int *limited,
+                                CobotMessage *m);
+
 /* -- co-simulation component (components.SteeringComponent) ------------------------- */
 
 /* Everything that changes over time: plain values, so that it can be copied as bytes. */

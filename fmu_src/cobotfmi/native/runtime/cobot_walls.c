@@ -47,39 +47,6 @@ void cobot_free_body_turn_rate(int n, const double *T, double v, const double *F
     for (j = 0; j < n; j++) T_dot[j] = a_perp[j] / divisor;
 }
 
-/* loop.finish_steering_rates for free mode: the agreement term of a redundant cobot
- * (agreement_gain |s_dot| (phi_i* - phi_i)), then the clip to the steering-rate limit, on
- * rates[p] in place; *limited = 1 when a rate was clipped. The same two stages as the end
- * of cobot_steering_evaluate (cobot_controller.c), which keeps its own copy because it
- * reuses the projections J_i T of its steering rates there. */
-int cobot_finish_steering_rates(const CobotSteering *s, const double *R, const double *T,
-                                const double *phi, double s_dot, double *rates, int *limited,
-                                CobotMessage *m)
-{
-    const CobotKinematics *k = s->kinematics;
-    const int p = k->p;
-    const double limit = s->steering_rate_limit;
-    int i;
-    if (k->redundant && s->agreement_gain > 0.0) {
-        double errors[COBOT_MAX_CVTS];
-        const double gain = s->agreement_gain * fabs(s_dot);
-        if (cobot_agreement_errors(s, R, T, phi, errors, m)) return 1;
-        for (i = 0; i < p; i++) rates[i] = rates[i] + gain * errors[i];
-    }
-    *limited = 0;
-    if (limit < INFINITY) {
-        for (i = 0; i < p; i++)
-            if (fabs(rates[i]) > limit) *limited = 1;
-        if (*limited) {
-            for (i = 0; i < p; i++) {   /* numpy.clip */
-                const double r = rates[i];
-                rates[i] = r < -limit ? -limit : (r > limit ? limit : r);
-            }
-        }
-    }
-    return 0;
-}
-
 /* -- the walls text (parameters.parse_walls) -------------------------------------------- */
 
 #define WALLS_GRAMMAR "walls separated by '|', each 'line point X Y direction X Y free left|right', " \

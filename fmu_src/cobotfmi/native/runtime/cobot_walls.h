@@ -37,12 +37,6 @@ enum { COBOT_MODE_PATH = 0, COBOT_MODE_FREE = 1, COBOT_MODE_CONTACT = 2 };
 void cobot_turning_rates(const CobotKinematics *k, const double *R, const double *T,
                          const double *T_dot, double s_dot, const double *phi, double *rates);
 
-/* loop.finish_steering_rates: the agreement term and the rate clip of the steering law
- * (only s->kinematics, agreement_gain and steering_rate_limit are read). */
-int cobot_finish_steering_rates(const CobotSteering *s, const double *R, const double *T,
-                                const double *phi, double s_dot, double *rates, int *limited,
-                                CobotMessage *m);
-
 /* force.free_body_turn_rate: T_dot[n] (1/s) and a[n] = M^-1 (F - b v T). */
 void cobot_free_body_turn_rate(int n, const double *T, double v, const double *F, const double *M,
                                double b, double v0, double *T_dot, double *a);
