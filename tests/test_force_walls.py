@@ -224,3 +224,33 @@ def test_mode_component_refuses_an_unknown_mode():
     kin = UNICYCLE.kinematics()
     with pytest.raises(CobotValueError, match="mode"):
         ModeSteeringComponent(kin, "glide")
+
+
+# -- walls written as the Controller FMU's text inside a Python scenario -------------------
+
+WALL_TEXT = "line point 1 0 direction 0 1 free left"
+
+
+@pytest.mark.parametrize("walls", [WALL_TEXT, [WALL_TEXT],
+                                   [{"type": "line", "point": [1.0, 0.0], "direction": [0.0, 1.0],
+                                     "free_side": "left"}]],
+                         ids=["one text", "a list of texts", "dicts"])
+def test_walls_as_text_or_dicts_give_the_same_scenario(walls):
+    """Before: a text gave "dictionary update sequence element #0 has length 1; 2 is
+    required" from deep inside the build."""
+    scenario = dataclasses.replace(FORCE_SCENARIOS["unicycle-wall"], walls=walls)
+    original = FORCE_SCENARIOS["unicycle-wall"]
+    assert scenario.controller_settings() == original.controller_settings()
+    built = scenario.build()
+    assert [w.describe() for w in built.wall_modes.walls] == \
+        [w.describe() for w in original.build().wall_modes.walls]
+
+
+def test_walls_of_another_kind_are_a_clear_error():
+    scenario = dataclasses.replace(FORCE_SCENARIOS["unicycle-wall"], walls=[42])
+    with pytest.raises(CobotValueError, match=r"^unicycle-wall: wall 1 is a int; expected a dict .* or "
+                                              r"the walls text of the Controller FMU"):
+        scenario.build()
+    bad = dataclasses.replace(FORCE_SCENARIOS["unicycle-wall"], walls="line point 1 0 free left")
+    with pytest.raises(CobotValueError, match=r"^unicycle-wall: walls: wall 1"):
+        bad.build()

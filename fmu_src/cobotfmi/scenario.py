@@ -7,6 +7,7 @@ initial state). The paper's scenarios are in :mod:`cobotfmi.scenarios`.
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -17,8 +18,8 @@ from .core.errors import CobotValueError
 from .core.force import check_nonnegative, check_positive, task_inertia
 from .core.geometry import check_unit_tangent
 from .core.operator import make_force_profile
-from .core.parameters import (ControllerSettings, free_mode_laws, operator_model,
-                              steering_controller)
+from .core.parameters import (WALLS_GRAMMAR, ControllerSettings, free_mode_laws, operator_model,
+                              parse_walls, steering_controller)
 from .core.perturbation import plant_perturbation
 
 DRIVES = ("speed", "force")
@@ -80,9 +81,11 @@ class Scenario:
     mode : str
         "path" (follow ``path``), "free" (free mode) or "walls" (free mode with
         virtual walls); force drive for the last two.
-    walls : list of dict
+    walls : list of dict, or str
         Wall specifications (:class:`cobotfmi.core.walls.Wall`): a path specification
-        plus ``free_side`` "left" | "right"; mode "walls" only.
+        plus ``free_side`` "left" | "right"; or the Controller FMU's ``walls`` text
+        ("line point 1 0 direction 0 1 free left | ...", one string or one per wall);
+        mode "walls" only.
     caster_speed : float
         v0 (m/s): below it free mode turns like a caster.
     wall_release_force : float
@@ -222,8 +225,28 @@ class Scenario:
         values = {f.name: getattr(self, f.name) for f in dataclasses.fields(ControllerSettings)}
         values["path"] = None if self.path is None else dict(self.path)
         values["poles"] = tuple(self.poles)
-        values["walls"] = tuple(dict(w) for w in self.walls)
+        values["walls"] = tuple(self.wall_specifications())
         return ControllerSettings(**values)
+
+    def wall_specifications(self):
+        """The walls as a list of specifications (dicts). ``walls`` may hold dicts, or
+        the Controller FMU's ``walls`` text (:func:`~cobotfmi.core.parameters.parse_walls`):
+        one string for all the walls, or one string per wall, or a mix."""
+        dimension = len(self.architecture.task)
+        if isinstance(self.walls, str):
+            return parse_walls(self.walls, dimension)
+        specs = []
+        for k, wall in enumerate(self.walls, start=1):
+            if isinstance(wall, str):
+                specs.extend(parse_walls(wall, dimension))
+            elif isinstance(wall, Mapping):
+                specs.append(dict(wall))
+            else:
+                raise CobotValueError(
+                    f"wall {k} is a {type(wall).__name__}; expected a dict (a path "
+                    f"specification with free_side) or the walls text of the Controller FMU "
+                    f"({WALLS_GRAMMAR})")
+        return specs
 
 
 @dataclass
