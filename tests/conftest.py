@@ -61,12 +61,13 @@ def rng():
 
 @pytest.fixture(scope="session")
 def models(tmp_path_factory):
-    """Every FMU of the project (and of the example cart), built once per test session."""
+    """Every FMU of the project (and of the example cart), built once per test run and
+    shared by the run's workers (:mod:`shared_builds`)."""
     from cobotfmi.cobots import ARCHITECTURES
     from cobotfmi.fmi.build import build_all
-    directory = tmp_path_factory.mktemp("models")
-    build_all(directory, list(ARCHITECTURES.values()) + [CART], progress=None)
-    return directory
+    from shared_builds import shared_directory
+    return shared_directory(tmp_path_factory, "models", lambda directory: build_all(
+        directory, list(ARCHITECTURES.values()) + [CART], progress=None))
 
 
 @pytest.fixture(scope="session")

@@ -2,7 +2,7 @@
 native-paths) plus the generated maps of one architecture and the test harness
 native_core_harness.c into a shared library in a temporary directory, and wrap it with
 ctypes, for test_native_kinematics.py and test_native_controller.py (and the benchmark
-benchmarks/bench_native_runtime.py). One library per architecture per session."""
+benchmarks/bench_native_runtime.py). One library per architecture per test run."""
 
 import ctypes
 import importlib.util
@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from filelock import FileLock
 
 ROOT = Path(__file__).resolve().parents[2]
 RUNTIME = ROOT / "fmu_src" / "cobotfmi" / "native" / "runtime"
@@ -30,7 +31,7 @@ D = ctypes.POINTER(ctypes.c_double)
 
 
 def project_conftest():
-    """tests/conftest.py as a module (tests/native/conftest.py shadows a plain import):
+    """tests/conftest.py as a module (a conftest.py in tests/native/ would shadow a plain import):
     ARCHITECTURES, CART_MODULE, random_unit, random_motion."""
     name = "cobotfmi_tests_conftest"
     if name not in sys.modules:
@@ -56,15 +57,22 @@ def compile_command(directory, architecture, target, sources=()):
 
 
 def library(architecture, directory):
-    """The harness library for ``architecture`` (compiled once per process)."""
-    key = (architecture.name, architecture.source_hash())
+    """The harness library for ``architecture``, compiled once per test run into
+    ``directory`` (shared by the run's workers: tests/shared_builds.py) and loaded once
+    per process. The library's directory is named after the architecture's declaration
+    and the runtime's and the harness's sources, so a stale library is never loaded."""
+    from shared_builds import sources_digest
+    key = (architecture.name, architecture.source_hash(), sources_digest(RUNTIME, HARNESS))
     if key not in _LIBRARIES:
-        directory = Path(directory) / f"{architecture.name}-{key[1]}"
-        directory.mkdir(parents=True, exist_ok=True)
+        directory = Path(directory) / f"{architecture.name}-{key[1]}-{key[2]}"
         target = directory / "libnativecore.so"
-        command = compile_command(directory, architecture, target, [HARNESS])
-        result = subprocess.run(command, capture_output=True, text=True)
-        assert result.returncode == 0 and not result.stderr, f"{' '.join(command)}\n{result.stderr}"
+        directory.mkdir(parents=True, exist_ok=True)
+        with FileLock(str(directory) + ".lock"):
+            if not target.exists():
+                command = compile_command(directory, architecture, directory / "building.so", [HARNESS])
+                result = subprocess.run(command, capture_output=True, text=True)
+                assert result.returncode == 0 and not result.stderr, f"{' '.join(command)}\n{result.stderr}"
+                (directory / "building.so").rename(target)
         _LIBRARIES[key] = Native(ctypes.CDLL(str(target)), architecture)
     return _LIBRARIES[key]
 

@@ -4,11 +4,11 @@
 ``native_models`` holds ``Operator.fmu`` and the Cobot and Controller FMUs of every
 built-in architecture and of the example cart, built once per test session with
 :func:`cobotfmi.native.build_native_all` into a session tmp dir. It is a fixture
-here, imported by each test module, rather than in a tests/native/conftest.py: a
+here, imported by each test module, rather than in a conftest.py of tests/native/: a
 second ``conftest`` module would shadow tests/conftest.py, which tests import by name
 (``from conftest import ...``). Importing the fixture into several modules gives one
-fixture definition per module, so the build itself is cached here, per session
-base directory. The pythonfmu FMUs of the same session are tests/conftest.py's
+fixture definition per module; the build itself is made once per run
+(tests/shared_builds.py). The pythonfmu FMUs of the same run are tests/conftest.py's
 ``models``.
 """
 
@@ -27,7 +27,7 @@ HARNESS = Path(__file__).with_name("native_harness.py")
 
 OK, WARNING, DISCARD, ERROR = 0, 1, 2, 3
 
-#: Every native FMU file name of the session build (tests/native/conftest.py).
+#: Every native FMU file name of the session build (native_models).
 NATIVE_FMUS = ["Operator.fmu", "JibCobot.fmu", "JibController.fmu", "ScooterCobot.fmu",
                "ScooterController.fmu", "UnicycleCobot.fmu", "UnicycleController.fmu",
                "TwoWheelCartCobot.fmu", "TwoWheelCartController.fmu"]
@@ -39,22 +39,17 @@ def load_cart():
     return load_architecture(CART_FILE)
 
 
-_BUILDS = {}
-
-
 @pytest.fixture(scope="session")
 def native_models(tmp_path_factory):
-    """Every native FMU of the project and of the example cart, built once per session."""
+    """Every native FMU of the project and of the example cart, built once per test run
+    and shared by the run's workers (tests/shared_builds.py)."""
     if shutil.which("cc") is None and shutil.which("gcc") is None:
         pytest.skip("no C compiler: the native FMUs cannot be built")
-    key = str(tmp_path_factory.getbasetemp())
-    if key not in _BUILDS:
-        from cobotfmi.cobots import ARCHITECTURES
-        from cobotfmi.native import build_native_all
-        directory = tmp_path_factory.mktemp("native_models")
-        build_native_all(directory, list(ARCHITECTURES.values()) + [load_cart()[0]], progress=None)
-        _BUILDS[key] = directory
-    return _BUILDS[key]
+    from cobotfmi.cobots import ARCHITECTURES
+    from cobotfmi.native import build_native_all
+    from shared_builds import shared_directory
+    return shared_directory(tmp_path_factory, "native_models", lambda directory: build_native_all(
+        directory, list(ARCHITECTURES.values()) + [load_cart()[0]], progress=None))
 
 
 def drive(fmu, tmp_path, actions, timeout=120):

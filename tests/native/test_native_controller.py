@@ -23,6 +23,7 @@ from cobotfmi.core.loop import SteeringLaw
 from cobotfmi.core.paths import make_path
 from cobotfmi.scenarios import SCENARIOS
 from native_core_build import NativeError, compiler, library, project_conftest
+from shared_builds import run_directory
 
 _shared = project_conftest()
 ARCHITECTURES, CART_MODULE, random_unit = _shared.ARCHITECTURES, _shared.CART_MODULE, _shared.random_unit
@@ -36,7 +37,7 @@ LOOP_TOLERANCE = 1e-9
 
 
 def native_for(architecture, tmp_path_factory):
-    return library(architecture, tmp_path_factory.getbasetemp() / "native-core")
+    return library(architecture, run_directory(tmp_path_factory) / "native-core")
 
 
 def close(actual, expected, what, tolerance=CALL_TOLERANCE):

@@ -18,6 +18,7 @@ from cobotfmi.architecture import Architecture, Coordinate, Coupling, Parameter,
 from cobotfmi.core.cvt import Wheel
 from cobotfmi.core.errors import ArchitectureError
 from native_core_build import NativeError, compiler, library, project_conftest
+from shared_builds import run_directory
 
 _shared = project_conftest()
 ARCHITECTURES, random_motion, random_unit = _shared.ARCHITECTURES, _shared.random_motion, _shared.random_unit
@@ -55,7 +56,7 @@ ALL = {**ARCHITECTURES, **_symbolic_architectures()}
 def native_cobot(request, tmp_path_factory):
     """(architecture, Python kinematics, native wrapper, C kinematics, sampler)."""
     architecture, sampler = ALL[request.param]
-    native = library(architecture, tmp_path_factory.getbasetemp() / "native-core")
+    native = library(architecture, run_directory(tmp_path_factory) / "native-core")
     return architecture, architecture.kinematics(), native, native.kinematics(), sampler
 
 
@@ -129,7 +130,7 @@ def test_scooter_takes_both_routes_and_agrees(tmp_path_factory):
     from agreeing) both give Python's T, disagreement and margin."""
     architecture, sampler = ARCHITECTURES["scooter"]
     kin = architecture.kinematics()
-    native = library(architecture, tmp_path_factory.getbasetemp() / "native-core")
+    native = library(architecture, run_directory(tmp_path_factory) / "native-core")
     ckin = native.kinematics()
     rng = np.random.default_rng(3)
     R = sampler(rng)
@@ -159,7 +160,7 @@ def test_steering_angles_speeds_and_rates_agree(native_cobot):
 
 def test_bad_parameters_are_reported_by_name(tmp_path_factory):
     jib, _ = ARCHITECTURES["jib"]
-    native = library(jib, tmp_path_factory.getbasetemp() / "native-core")
+    native = library(jib, run_directory(tmp_path_factory) / "native-core")
     with pytest.raises(ArchitectureError, match="rho"):
         jib.kinematics({"rho": 0.0})
     with pytest.raises(NativeError, match=r"parameter rho = 0 m/rad is outside its range"):
@@ -167,7 +168,7 @@ def test_bad_parameters_are_reported_by_name(tmp_path_factory):
     with pytest.raises(NativeError, match="parameter rho must be finite"):
         native.kinematics([math.nan])
     skid, _ = _symbolic_architectures()["skid"]
-    native_skid = library(skid, tmp_path_factory.getbasetemp() / "native-core")
+    native_skid = library(skid, run_directory(tmp_path_factory) / "native-core")
     with pytest.raises(ArchitectureError, match="b must exceed 0.01"):
         skid.kinematics({"b": 0.005})
     with pytest.raises(NativeError, match="invalid parameters: b must exceed 0.01"):
@@ -176,7 +177,7 @@ def test_bad_parameters_are_reported_by_name(tmp_path_factory):
 
 def test_singular_and_non_finite_configurations_are_reported(tmp_path_factory):
     jib, _ = ARCHITECTURES["jib"]
-    native = library(jib, tmp_path_factory.getbasetemp() / "native-core")
+    native = library(jib, run_directory(tmp_path_factory) / "native-core")
     ckin = native.kinematics()
     native.check_configuration(ckin, [0.5, 0.0])
     with pytest.raises(NativeError, match=r"configuration R = \[0, 0\] is singular: the cart is on the boom"):
@@ -193,7 +194,7 @@ def test_jacobi_svd_matches_numpy(rows, cols, tmp_path_factory):
     values to 1e-14 of the largest, and the right singular vectors up to sign, also for
     nearly rank-deficient matrices (a row that is almost a combination of two others)."""
     import ctypes
-    native = library(ARCHITECTURES["unicycle"][0], tmp_path_factory.getbasetemp() / "native-core")
+    native = library(ARCHITECTURES["unicycle"][0], run_directory(tmp_path_factory) / "native-core")
     rng = np.random.default_rng(rows * 10 + cols)
     for trial in range(30):
         A = rng.normal(size=(rows, cols))
