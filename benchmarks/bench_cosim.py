@@ -25,7 +25,7 @@ multiple of real time and as a speed-up over the pythonfmu FMUs in the engine; f
 jib the controller's and the plant's fmi2DoStep alone; and where the engine's time with
 native FMUs goes per step: its own Python with ctypes calls (the engine column for the
 native system), of which ctypes calls (calls per step x the cost of one ctypes call), against
-the FMUs' own time (the C host's figure). Goals (issue 9): >= 100x real time through the
+the FMUs' own time (the C host's figure). Goals of the native backend: >= 100x real time through the
 engine, >= 1000x through the C host, the jib controller's fmi2DoStep < 1 us.
 
     python benchmarks/bench_cosim.py [--models DIR] [--native-models DIR] [--repeat N]

@@ -11,7 +11,7 @@ run as the pythonfmu FMUs and prints them; this module has no main).
 * :func:`ctypes_call_cost` and :func:`calls_per_step`: where the project's master spends
   its time (its FMI calls per step, the cost of one ctypes call into a native FMU).
 
-Goals (issue 9): >= 100 x real time through the master, >= 1000 x through the C host, the
+Goals of the native backend: >= 100 x real time through the master, >= 1000 x through the C host, the
 jib controller's fmi2DoStep < 1 us.
 """
 

@@ -11,7 +11,7 @@ table gives the largest crossing max(0, -min d) in mm, on the reference engine
 step h (the trigger then includes |v| h a_s), next to the physical bound of a turn at
 the steering-rate limit begun at contact, without anticipation:
 (1 - cos theta)/kappa_max with kappa_max = L/v (the unicycle: phi_dot = v kappa).
-Goal (issue 11): no crossing beyond 1 mm wherever anticipation can avoid it (always,
+Goal of the walls: no crossing beyond 1 mm wherever anticipation can avoid it (always,
 for a cobot that starts turning at the trigger distance).
 
     python benchmarks/bench_walls.py [--step H] [--poles P1 P2] [--limit L]

@@ -261,8 +261,8 @@ def command_analyze(args):
     if not scenarios or any(name in args.scenarios for name in force_driven):
         raise CobotValueError(
             f"analyze checks the outer-loop design of path following at a given speed profile; "
-            f"{', '.join(force_driven)} {'is' if len(force_driven) == 1 else 'are'} force-driven "
-            f"(issue 11): run them with `cobot-fmi run` (docs/force.md has their checks)")
+            f"{', '.join(force_driven)} {'is' if len(force_driven) == 1 else 'are'} force-driven"
+            f": run them with `cobot-fmi run` (docs/force.md has their checks)")
     models = Path(args.models)
     if not all(fmus_present(models, s.architecture) for s in scenarios):
         print(f"cobot-fmi analyze: FMUs missing in {models}; building them there", file=sys.stderr)

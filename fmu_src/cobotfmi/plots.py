@@ -138,7 +138,7 @@ def convergence_figure(built, result, path):
     return _finish(fig, ax, f"{result.scenario_name}: error decay ({result.engine})", path)
 
 
-# -- force-driven cobots (issue 11) -------------------------------------------------------
+# -- force-driven cobots ------------------------------------------------------------------
 
 ARROW_INTERVAL = 0.5  # s between drawn force arrows
 

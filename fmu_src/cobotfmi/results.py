@@ -42,7 +42,7 @@ SCENARIO_COLUMNS = (
     ("wheel_disagreement", "plant.wheel_disagreement", "1", 1),
     ("singularity_margin", "controller.singularity_margin", "1", 1),
 )
-#: The columns of a force-driven scenario's result (issue 11, drive "force") after
+#: The columns of a force-driven scenario's result (drive "force") after
 #: ``time``, in the same form, instead of :data:`SCENARIO_COLUMNS` (the reference engine's
 #: :func:`cobotfmi.simulate.force_columns` reads it);
 #: operator_force: the first n of the Operator's operator_force[1..6].

@@ -69,7 +69,7 @@ class Scenario:
         "walls", "speed").
     drive : str
         "speed" (the operator sets the path speed, the paper's loop) or "force" (the
-        operator applies a force, issue 11; see ``docs/force.md``).
+        operator applies a force; see ``docs/force.md``).
     mass : float
         Payload mass m (kg), force drive.
     rotational_inertia : float
@@ -91,7 +91,7 @@ class Scenario:
     wall_release_force : float
         F_release (N): contact ends when the force points into the free region by more.
     plant_perturbation : dict or PlantPerturbation, optional
-        What the plant does differently from the controller's model (issue 12):
+        What the plant does differently from the controller's model:
         ``{"parameters": {...}, "sideslip": ..., "sensor_noise": {"R", "phi", "seed"}}``,
         see :func:`cobotfmi.core.perturbation.plant_perturbation` and
         ``docs/perturbations.md``. None (default): the nominal plant.
@@ -176,7 +176,7 @@ class Scenario:
         return perturbation, plant_kinematics
 
     def _build_force(self, kinematics, R0, phi0, T0):
-        """The run-time objects of a force-driven scenario (issue 11)."""
+        """The run-time objects of a force-driven scenario."""
         name, n = self.name, kinematics.task_dimension
         try:
             task_inertia(kinematics.maps.TASK_COORDINATES, self.mass, self.rotational_inertia)

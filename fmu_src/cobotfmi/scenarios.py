@@ -17,7 +17,7 @@
     a closed C2 spline through six waypoints around an oval, started outside it
     heading +y, with a speed table; 15 s.
 
-``FORCE_SCENARIOS`` holds the force-driven ones (issue 11, ``docs/force.md``):
+``FORCE_SCENARIOS`` holds the force-driven ones (``docs/force.md``):
 ``unicycle-free``, ``scooter-free`` (free mode under a constant force),
 ``unicycle-wall`` (the operator's hand, the wall x = 1 m) and ``jib-axis-wall``
 (a circular wall r >= 0.3 m about the jib's boom axis).
@@ -34,7 +34,7 @@ from .scenario import Scenario
 SQRT_HALF = math.sqrt(0.5)
 
 SCENARIOS = {}
-#: The force-driven scenarios of issue 11 (kept apart from SCENARIOS: the speed-driven
+#: The force-driven scenarios (kept apart from SCENARIOS: the speed-driven
 #: machinery that iterates over SCENARIOS does not apply to them).
 FORCE_SCENARIOS = {}
 
@@ -102,7 +102,7 @@ _register(Scenario(
     figures=("plane",),
 ))
 
-# -- force-driven cobots (issue 11) -----------------------------------------------------
+# -- force-driven cobots ----------------------------------------------------------------
 
 #: the operator's hand of the wall scenarios: K_h (N/m), B_h (N s/m), F_max (N)
 HAND = {"stiffness": 300.0, "damping": 30.0, "force_limit": 60.0}

@@ -18,7 +18,7 @@ noise is the FMUs' (the same generator and step index), sampled at the communica
 points t_k = k h and held over [t_k, t_k+1) (zero-order hold); the ODE is then solved
 interval by interval, since its right-hand side jumps at every t_k.
 
-Force-driven scenarios (issue 11, ``docs/force.md``) are one ODE on
+Force-driven scenarios (``docs/force.md``) are one ODE on
 (R, phi, w, W, D, s_p, s_p') with the operator force (the hand model too) evaluated
 continuously; the mode switches of walls mode are solve_ivp events (terminal, the
 integration restarts in the new mode): :func:`simulate_force_reference`.
@@ -256,7 +256,7 @@ class _ForceDynamics:
 
 
 def simulate_force_reference(scenario, rtol=1e-10, atol=1e-12, output_interval=None):
-    """The reference simulator of a force-driven scenario (issue 11).
+    """The reference simulator of a force-driven scenario.
 
     One ODE on (R, phi, w, W, D, s_p, s_p'), DOP853; in walls mode the mode switches
     of :class:`~cobotfmi.core.walls.WallModes` are terminal events (contact: wall j's

@@ -21,8 +21,8 @@ loop        The steering law and the cobot's motion: the two halves of Fig. 7.
 components  The same as co-simulation components (what the FMUs wrap).
 operator    Models of the human operator: the path speed s_dot(t), and the forces of
             force-driven cobots (constant, table, the hand model).
-force       Force-driven cobots: task inertia, the energy state, free mode (issue 11).
+force       Force-driven cobots: task inertia, the energy state, free mode.
 walls       Virtual walls: signed distance, anticipation, the free/contact mode machine.
-perturbation Plant perturbations the controller does not know about (issue 12): geometry
+perturbation Plant perturbations the controller does not know about: geometry
             error, sideslip, counter-based seeded sensor noise.
 """

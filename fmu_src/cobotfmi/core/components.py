@@ -19,7 +19,7 @@ with the inputs held constant.
 :class:`OperatorComponent`
     Output s_dot(t) of an operator model at the current communication point.
 :class:`ForceCobotComponent`
-    The force-driven cobot (issue 11): inputs steering rates and the operator force;
+    The force-driven cobot: inputs steering rates and the operator force;
     state R, phi, the energy state w, work and dissipation; outputs from the state.
 :class:`ModeSteeringComponent`
     The mode-aware steering law of a force-driven cobot: path, free or walls
@@ -301,7 +301,7 @@ class OperatorComponent:
 
 
 class ForceCobotComponent:
-    """The force-driven cobot as a co-simulation component (issue 11).
+    """The force-driven cobot as a co-simulation component.
 
     State R (task units), phi (rad), the energy state w = sqrt(T.M T) v (sqrt(J)), the
     work W of the operator force and the damping loss D (J). Inputs, held over a step:
@@ -453,7 +453,7 @@ class ModeOutput:
 
 class ModeSteeringComponent:
     """The steering law of a force-driven cobot as a co-simulation component: path,
-    free or walls mode (issue 11).
+    free or walls mode.
 
     Inputs R (task units), phi (rad), s_dot = the cobot's speed v (length unit/s) and
     the operator force F (N, N m). Outputs (:class:`ModeOutput`) depend directly on the

@@ -1,4 +1,4 @@
-"""Force-driven cobots (issue 11): task inertia, the energy state and free mode.
+"""Force-driven cobots: task inertia, the energy state and free mode.
 
 The operator applies a generalised task-space force F (N, or N m for an angle
 coordinate) to a payload of task inertia M = diag(M_k) (kg for a length coordinate,
@@ -48,7 +48,7 @@ def check_nonnegative(value, name, unit):
 
 
 def task_inertia(task_coordinates, mass, rotational_inertia=None):
-    """Diagonal of the task inertia M (issue 11): M_k = m for a length coordinate,
+    """Diagonal of the task inertia M: M_k = m for a length coordinate,
     J for an angle coordinate (unit rad).
 
     A point payload (jib, unicycle) has M = m I; the Scooter, a planar rigid body
@@ -113,7 +113,7 @@ def free_body_turn_rate(T, v, F, M, b, v0):
     a = M^-1 (F - b v T), a_perp = a - (T.a) T; T'_cmd = a_perp / v if |v| >= v0, else
     a_perp / (sigma v0) with sigma = +1 for v >= 0, -1 otherwise. For |v| >= v0 the
     cobot then moves exactly as the free body M R'' = F - b R' (R'' = v' T + v T' = a):
-    the commanded curvature is kappa N = a_perp / v^2 = (M^-1 F)_perp / v^2 (issue 11).
+    the commanded curvature is kappa N = a_perp / v^2 = (M^-1 F)_perp / v^2.
 
     Parameters
     ----------

@@ -318,7 +318,7 @@ def _check_chord(kinematics, start, end, iterations=40):
                 f"{start.tolist()} and {end.tolist()}): {maps.DOMAIN[index]}")
 
 
-# -- force drive (issue 11) --------------------------------------------------------------
+# -- force drive -------------------------------------------------------------------------
 
 def force_substeps_for(h, steering_rates, v, F, M, least=1, length_unit="m"):
     """Runge-Kutta substeps for a force-driven step of ``h`` s: :func:`substeps_for` with

@@ -97,7 +97,7 @@ def make_operator(spec):
     raise CobotValueError(f"unknown operator type {kind!r}; expected 'constant', 'ramp' or 'table'")
 
 
-# -- operator forces (issue 11: force-driven cobots) ---------------------------------
+# -- operator forces (force-driven cobots) --------------------------------------------
 
 def _finite_force(values, what):
     """A 1-D float array of finite force components (N, or N m for an angle)."""

@@ -17,7 +17,7 @@ settings -> core objects
     :func:`steering_controller` and :func:`operator_model` (used by
     :meth:`cobotfmi.scenario.Scenario.build` and by the FMU slaves).
 
-Force-driven cobots (issue 11, ``docs/force.md``) add the plant's drive
+Force-driven cobots (``docs/force.md``) add the plant's drive
 (:class:`DriveSettings`: :func:`drive_parameters`, :func:`drive_settings`), the
 controller's mode and walls (fields of :class:`ControllerSettings`; the text grammar
 of the ``walls`` String parameter: :func:`format_walls`, :func:`parse_walls`; read back
@@ -160,7 +160,7 @@ def plant_parameters(architecture_values, R0, phi0, drive=None, perturbation=Non
     return params
 
 
-#: the Cobot FMU's perturbation parameters (issue 12), besides the architecture's
+#: the Cobot FMU's perturbation parameters, besides the architecture's
 PERTURBATION_PARAMETERS = ("sideslip", "noise_R", "noise_phi", "noise_seed")
 
 
@@ -657,7 +657,7 @@ def steering_controller(kinematics, settings):
 
 def free_mode_laws(kinematics, settings):
     """The free-mode law and, in mode "walls", the wall mode machine of a controller
-    (issue 11; the one place both are built from :class:`ControllerSettings`).
+    (the one place both are built from :class:`ControllerSettings`).
 
     Returns
     -------
@@ -683,7 +683,7 @@ def free_mode_laws(kinematics, settings):
 
 
 def mode_steering(kinematics, settings):
-    """The mode-aware steering component of a free or walls controller (issue 11).
+    """The mode-aware steering component of a free or walls controller.
 
     Parameters
     ----------

@@ -1,4 +1,4 @@
-"""Plant-side perturbations the controller does not know about (issue 12).
+"""Plant-side perturbations the controller does not know about.
 
 The paper leaves robustness open ("model error, sideslip of the wheels"). Three kinds
 of perturbation act on the *plant* only; the controller keeps its nominal model:

@@ -1,4 +1,4 @@
-"""Virtual walls for force-driven cobots (issue 11), two-dimensional task spaces only.
+"""Virtual walls for force-driven cobots, two-dimensional task spaces only.
 
 A wall is a curve given like a path (line, circle, spline open or closed;
 :func:`cobotfmi.core.paths.make_path`) plus the side that is free, ``"left"`` or
@@ -228,7 +228,7 @@ class ModeDecision:
 
 
 class WallModes:
-    """The mode machine of walls mode (issue 11): free <-> contact with one wall.
+    """The mode machine of walls mode: free <-> contact with one wall.
 
     free -> contact(j) when d_j <= d_trig_j, a_s,j > 0 and n_in,j.F < F_release/2 (the
     nearest such wall); the wall law starts at the closest point with

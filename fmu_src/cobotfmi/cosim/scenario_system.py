@@ -6,7 +6,7 @@ The system (Fig. 7 of the paper, split at its natural interfaces)::
     Cobot.R, Cobot.phi      ──► Controller.R, Controller.phi
     Controller.steering_rate ──► Cobot.steering_rate
 
-A force-driven scenario (issue 11, ``drive = "force"``)::
+A force-driven scenario (``drive = "force"``)::
 
     Operator.operator_force[k] ──► Cobot.operator_force[k], Controller.operator_force[k]
     Cobot.R[k], Cobot.R_dot[k] ──► Operator.R[k], Operator.R_dot[k]   (the hand)
@@ -64,7 +64,7 @@ def operator_parameters(spec):
 
 
 def is_force_driven(scenario):
-    """Whether the operator drives the scenario's cobot by a force (issue 11)."""
+    """Whether the operator drives the scenario's cobot by a force."""
     return getattr(scenario, "drive", "speed") == "force"
 
 

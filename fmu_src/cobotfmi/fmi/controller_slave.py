@@ -22,7 +22,7 @@ class ControllerSlave(ArchitectureSlave):
     steering rates (eqs. 17-19, 22, 26). It integrates s_p and s_p' itself (dynamic
     extension). The steering rates depend directly on all three inputs.
 
-    Modes (parameter mode, issue 11, docs/force.md): 'path' as above; 'free': the
+    Modes (parameter mode, docs/force.md): 'path' as above; 'free': the
     cobot moves as the free body M R'' = F - b R' under the operator force
     operator_force[k], the commanded turn of T being a_perp/v with
     a = M^-1 (F - b v T) (a_perp/(sigma v0) below the caster_speed v0), mapped to
@@ -171,7 +171,7 @@ class ControllerSlave(ArchitectureSlave):
                          "steering-rate limit", getter=self._limited, depends_on=inputs)
 
     def _register_modes(self, phi_in, R_in, inputs):
-        """Free mode and walls (issue 11): parameters, the input operator_force and the
+        """Free mode and walls: parameters, the input operator_force and the
         outputs mode_active, wall_distance, contact_count."""
         length = self.MAPS.LENGTH_UNIT
         self.mode = "path"

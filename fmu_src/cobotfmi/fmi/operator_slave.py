@@ -14,7 +14,7 @@ from .slavebase import CobotSlave
 
 class OperatorSlave(CobotSlave):
     """Human operator: the path speed s_dot(t) along the cobot's allowed direction, or
-    the generalised force F on a force-driven cobot (issue 11, ``docs/force.md``).
+    the generalised force F on a force-driven cobot (``docs/force.md``).
 
     Speed profiles: 'constant' (speed), 'ramp' (the paper's Fig. 8: ramp_low at t = 0 up
     to ramp_high at ramp_peak_time, back to ramp_low at ramp_end_time), 'table'

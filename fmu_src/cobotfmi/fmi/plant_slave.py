@@ -25,7 +25,7 @@ class CobotPlantSlave(ArchitectureSlave):
     largest usable step; so is one whose motion reaches the edge of the domain (the
     jib's boom axis r = 0) between its samples.
 
-    Force drive (parameter drive = 'force', issue 11, docs/force.md): the operator
+    Force drive (parameter drive = 'force', docs/force.md): the operator
     applies the generalised force operator_force[k] (N, N m for an angle coordinate) to
     a payload of task inertia M = diag(M_k) (mass for a length coordinate,
     rotational_inertia for an angle) with damping b along the motion. The plant
@@ -112,7 +112,7 @@ class CobotPlantSlave(ArchitectureSlave):
                       "path length travelled, integral of |s_dot| dt")
 
     def _register_drive(self):
-        """The force drive (issue 11): parameters, the input operator_force and the
+        """The force drive: parameters, the input operator_force and the
         outputs v, R_dot, kinetic_energy, work, dissipation (state only)."""
         n, length = self.MAPS.TASK_DIMENSION, self.MAPS.LENGTH_UNIT
         self.drive = "speed"

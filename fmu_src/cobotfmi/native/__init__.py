@@ -1,5 +1,5 @@
 """Native FMUs: the project's controller, cobot plants and operator as plain C99 FMI 2.0
-co-simulation FMUs that need only the C library and libm at run time (issue 9).
+co-simulation FMUs that need only the C library and libm at run time.
 
 Build time only: generating them imports sympy (the architecture's maps) and pythonfmu
 (the slaves' declarations, from which the interface is taken). Native FMUs live by

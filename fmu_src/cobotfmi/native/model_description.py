@@ -222,7 +222,7 @@ def config_header(variables, identifier, guid, role, architecture=None):
         names = [p[0] for p in architecture.maps().PARAMETERS]
         items = "".join(f"VI_{c_name(n)}, " for n in names)
         lines.append(f"static const int VI_ARCH_PARAMETERS[COBOT_PARAMETER_COUNT + 1] = {{{items}-1}};")
-        # force drive and free mode (issue 11): which task coordinates are angles (their
+        # force drive and free mode: which task coordinates are angles (their
         # M_k is the rotational inertia J, force.task_inertia)
         angles = "".join(f"{int(unit in ANGLE_UNITS)}, " for _, unit, _ in architecture.maps().TASK_COORDINATES)
         lines.append("static const int COBOT_TASK_IS_ANGLE[COBOT_TASK_DIMENSION + 1] = "

@@ -1,7 +1,7 @@
 /* cobot_force.h - the operator's force on the cobot: constant, a piecewise-linear table
  * in time, or the hand model (an impedance pulling towards a hand target that moves
  * through waypoints with minimum-jerk timing); the C mirror of the force profiles of
- * core/operator.py (issue 11, BRIEF item 4).
+ * core/operator.py (the operator's forces on force-driven cobots).
  *
  * The force F has `dimension` (1..COBOT_FORCE_MAX) components, one per task coordinate:
  * N for a length coordinate, N m for an angle coordinate.

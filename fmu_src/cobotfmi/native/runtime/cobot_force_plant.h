@@ -1,4 +1,4 @@
-/* cobot_force_plant.h - the force-driven cobot (issue 11) in C: the mirror of
+/* cobot_force_plant.h - the force-driven cobot in C: the mirror of
  * core/loop.py (force_substeps_for, integrate_force_motion) and core/components.py
  * (ForceCobotComponent), operation for operation.
  *

@@ -1,5 +1,5 @@
-/* cobot_perturbation.h - plant-side perturbations the controller does not know about
- * (issue 12): sideslip per CVT and seeded sensor noise. The C mirror of
+/* cobot_perturbation.h - plant-side perturbations the controller does not know about:
+ * sideslip per CVT and seeded sensor noise. The C mirror of
  * core/perturbation.py (splitmix64, counter_bits, open_uniform, standard_normal,
  * PlantDisturbance) and core/parameters.py plant_disturbance, operation for operation,
  * so that the native plant's noise equals the pythonfmu plant's bit for bit (the same

@@ -1,4 +1,4 @@
-/* cobot_walls.h - free mode and virtual walls of the force-driven cobots (issue 11), the
+/* cobot_walls.h - free mode and virtual walls of the force-driven cobots, the
  * C mirror of core/kinematics.py (turning_rates), core/force.py (free_body_turn_rate),
  * core/walls.py (Wall, largest_curvature, trigger_distance, WallModes) and the walls
  * text grammar of core/parameters.py (parse_walls), operation for operation.

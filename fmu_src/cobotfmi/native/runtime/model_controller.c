@@ -20,7 +20,7 @@
  * becomes the component's state only if the next step comes without new inputs; new
  * inputs discard it, exactly as the Python slave's lazy prediction does.
  *
- * Modes (issue 11; cobot_walls.h): parameter mode "path" (the above), "free" (the
+ * Modes (cobot_walls.h): parameter mode "path" (the above), "free" (the
  * cobot moves as the free body M R'' = F - b R' under the input operator_force, with
  * operator_speed the plant's speed v) or "walls" (free, following a wall of the
  * parameter walls from contact until the operator pushes back into the free region);

@@ -8,7 +8,7 @@
  * table_speeds (m/s): number lists, piecewise linear, held beyond the ends. Output:
  * operator_speed (m/s) = s_dot(t) at the current communication point t.
  *
- * Force profiles (the force-driven cobots, issue 11; cobot_force.h): profile 'force'
+ * Force profiles (the force-driven cobots; cobot_force.h): profile 'force'
  * (force[1..6], constant), 'force_table' (table_times, table_forces: points text of
  * `dimension` coordinates, piecewise linear, held beyond the ends) or 'hand' (the
  * impedance hand_stiffness K_h, hand_damping B_h, hand_force_limit F_max pulling towards

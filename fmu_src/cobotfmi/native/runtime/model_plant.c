@@ -8,14 +8,14 @@
  * phi, T, q, u (over the last step), wheel_disagreement, path_length (integral of
  * |s_dot| dt). No output depends directly on an input.
  *
- * Force drive (issue 11, drive = "force"; cobot_force_plant.h): parameters mass (kg),
+ * Force drive (drive = "force"; cobot_force_plant.h): parameters mass (kg),
  * rotational_inertia (kg m^2), damping (N s/m), v_start (m/s); input operator_force[n]
  * (N, N m per angle coordinate) instead of operator_speed; the speed v along T is
  * integrated from the energy balance. Outputs v, R_dot = v T, kinetic_energy, work,
  * dissipation (J); path_length by the trapezoid of |v|. In speed drive v is the
  * operator_speed held over the last step, R_dot = v T and the energies are 0.
  *
- * Plant perturbations (issue 12, cobot_perturbation.h, docs/perturbations.md): the
+ * Plant perturbations (cobot_perturbation.h, docs/perturbations.md): the
  * component runs on the realised steering angles phi + sideslip and the plant reports
  * phi; R_measured and phi_measured add the sensor noise of the communication step
  * (step_index, saved with the FMU state).
