@@ -292,17 +292,27 @@ def test_sweep_command_writes_tables_and_report(tmp_path, models, capsys):
                          ids=["double", "real", "complex"])
 def test_report_limit_is_where_python_controls_sampled_loop_reaches_the_unit_circle(poles):
     from cobotfmi.core.controller import gains_from_poles
-    from cobotfmi.design import design_outer_loop, spectral_radius
-    from cobotfmi.study.report import outer_loop_limit
-    limit = outer_loop_limit(*gains_from_poles(list(poles)))
+    from cobotfmi.design import design_outer_loop, predict_sampled_data, spectral_radius, zoh_stability_limit
+    limit = zoh_stability_limit(*gains_from_poles(list(poles)))
     design = design_outer_loop(poles=list(poles), n=1)  # control.c2d, not the closed form
     assert spectral_radius(design, limit * (1 - 1e-6)) < 1.0 < spectral_radius(design, limit * (1 + 1e-6))
+    # the report's limit is the analysis's: one scan, one root finder (design.py)
+    assert abs(limit - predict_sampled_data(design).stability_limit) <= 1e-12 * limit
 
 
 def test_double_pole_limit_is_one_over_the_pole():
-    from cobotfmi.study.report import outer_loop_limit
+    from cobotfmi.design import zoh_stability_limit
     # a double pole at -2 (k_p = 4, k_d = 4): the held loop reaches z = -1 at Delta s = 1/2 m
-    assert abs(outer_loop_limit(4.0, 4.0) - 0.5) < 1e-12
+    assert abs(zoh_stability_limit(4.0, 4.0) - 0.5) < 1e-12
+
+
+def test_the_report_has_no_prediction_of_its_own():
+    """study/report.py takes the sampled-data limit from design.py (it had its own scan
+    on another grid, and its own brentq)."""
+    import inspect
+    from cobotfmi.study import report
+    source = inspect.getsource(report)
+    assert "brentq" not in source and "geomspace" not in source and "zoh_stability_limit" in source
 
 
 @pytest.mark.skipif("plant_perturbation" not in {f.name for f in __import__("dataclasses").fields(

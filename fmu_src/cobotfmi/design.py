@@ -534,6 +534,25 @@ def predict_sampled_data(design, agreement_gain=0.0, shift_threshold=SHIFT_THRES
     return SampledDataPrediction(design, stability, shift, float(shift_threshold), g, agreement)
 
 
+def zoh_spectral_radius(k_p, k_d, path_step):
+    """Spectral radius (1) of one axis of the outer loop held over ``path_step``: the
+    eigenvalues of Phi - Gamma K with Phi, Gamma of :func:`zoh_transition` and
+    K = [k_p, k_d] (what :func:`spectral_radius` gives from python-control, in closed
+    form)."""
+    Phi, Gamma = zoh_transition(path_step)
+    return float(np.max(np.abs(np.linalg.eigvals(Phi - Gamma @ np.array([[k_p, k_d]])))))
+
+
+def zoh_stability_limit(k_p, k_d):
+    """:attr:`SampledDataPrediction.stability_limit` of the outer loop with gains
+    K = [k_p, k_d] (m): the same scan and root finder as :func:`predict_sampled_data`,
+    on :func:`zoh_spectral_radius` (no python-control: for the many pole pairs of a
+    study's report)."""
+    scale = 1.0 / max(abs(p) for p in np.roots([1.0, k_d, k_p]))
+    return float(_first_crossing(lambda d: zoh_spectral_radius(k_p, k_d, d), 1.0, scale,
+                                 "the spectral radius"))
+
+
 def zoh_transition(path_step):
     """Phi, Gamma of one axis of y'' = nu held over ``path_step`` (closed form).
 

@@ -118,43 +118,18 @@ def _pole_set(row):
     return (row["pole_1_real"], row["pole_1_imag"], row["pole_2_real"], row["pole_2_imag"])
 
 
-def sampled_radius(k_p, k_d, path_step):
-    """Spectral radius (1) of one axis of the zero-order-hold outer loop, Phi - Gamma K
-    with Phi, Gamma of :func:`cobotfmi.design.zoh_transition` (the closed form of
-    ``control.c2d(..., 'zoh')``) and K = [k_p, k_d]."""
-    from ..design import zoh_transition
-    Phi, Gamma = zoh_transition(path_step)
-    return float(np.max(np.abs(np.linalg.eigvals(Phi - Gamma @ np.array([[k_p, k_d]])))))
-
-
-def outer_loop_limit(k_p, k_d):
-    """The largest Delta s (m) below which the sampled outer loop is stable: the first
-    crossing of :func:`sampled_radius` through 1, scanned up from 1e-6 / max |p| and refined
-    with brentq (what :func:`cobotfmi.design.predict_sampled_data` finds with python-control,
-    at a cost of seconds per pole pair)."""
-    from scipy.optimize import brentq
-    scale = 1.0 / max(abs(p) for p in np.roots([1.0, k_d, k_p]))
-    grid = np.geomspace(1e-6, 1e3, 541) * scale
-    previous = grid[0]
-    for x in grid[1:]:
-        if sampled_radius(k_p, k_d, x) >= 1.0:
-            return float(brentq(lambda d: sampled_radius(k_p, k_d, d) - 1.0, previous, x, xtol=1e-14 * x,
-                                rtol=1e-12))
-        previous = x
-    return math.inf
-
-
 def _prediction(group, pole_set):
     """(outer-loop limit, governing limit, governing loop) of the sampled-data prediction (m):
     the outer loop's limit and, for a redundant cobot, the agreement loop's 2 / g
     (:class:`cobotfmi.design.SampledDataPrediction`)."""
     from ..core.controller import gains_from_poles
+    from ..design import zoh_stability_limit
     from .cases import case_scenario, resolve_scenario
     base = case_scenario(resolve_scenario(group.scenario), dict(group.fixed))
     built = base.build()
     poles = [complex(pole_set[0], pole_set[1]), complex(pole_set[2], pole_set[3])]
     k_p, k_d = gains_from_poles([p.real if p.imag == 0 else p for p in poles])
-    outer = outer_loop_limit(k_p, k_d)
+    outer = zoh_stability_limit(k_p, k_d)
     agreement = 2.0 / base.agreement_gain if built.kinematics.redundant and base.agreement_gain > 0 else math.inf
     if agreement < outer:
         return outer, agreement, "agreement loop"
