@@ -1,4 +1,4 @@
-"""Virtual walls for force-driven cobots (issue 11), two-dimensional task spaces only.
+"""Virtual walls for force-driven cobots, two-dimensional task spaces only.
 
 A wall is a curve given like a path (line, circle, spline open or closed;
 :func:`cobotfmi.core.paths.make_path`) plus the side that is free, ``"left"`` or

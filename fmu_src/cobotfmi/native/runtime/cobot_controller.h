@@ -1,9 +1,9 @@
 /* cobot_controller.h - the path-following steering controller in C.
  *
  * Mirrors, operation for operation, core/controller.py (check_pole_pair, gains_from_poles,
- * linearizing_input, PathFollowingController), core/loop.py (SteeringController with the
+ * linearizing_input, PathFollowingLaw), core/loop.py (SteeringLaw with the
  * wheel agreement of redundant cobots and the steering-rate limit) and
- * core/components.py (ControllerComponent with its dynamic extension s_p, s_p' and the
+ * core/components.py (SteeringComponent with its dynamic extension s_p, s_p' and the
  * prediction for Jacobi masters). Paths come from cobot_paths.h. Functions that can fail
  * return 0 on success, 1 with a message in *m otherwise.
  */
@@ -71,14 +71,14 @@ void cobot_controller_command(const CobotPathController *c, int n, const double 
                               const double *T, double s_p, double s_p_prime, const double *z,
                               CobotCommand *out);
 
-/* PathFollowingController.initial_state: s_p (closest point unless given) and
+/* PathFollowingLaw.initial_state: s_p (closest point unless given) and
  * s_p' (T . T_p unless given); NULL means "not given". */
 void cobot_controller_initial_state(const CobotPathController *c, int n, const double *R,
                                     const double *T, const double *s_p_given,
                                     const double *s_p_prime_given, double *s_p,
                                     double *s_p_prime);
 
-/* -- steering controller (loop.SteeringController) ------------------------------------ */
+/* -- steering controller (loop.SteeringLaw) ------------------------------------ */
 
 typedef struct CobotSteering {
     const CobotKinematics *kinematics;   /* not owned */
@@ -102,7 +102,7 @@ int cobot_steering_init(CobotSteering *s, const CobotKinematics *kinematics,
                         const CobotPathController *controller, double agreement_gain,
                         double steering_rate_limit, CobotMessage *m);
 
-/* SteeringController.evaluate (T_reference may be NULL), z = None. */
+/* SteeringLaw.evaluate (T_reference may be NULL), z = None. */
 int cobot_steering_evaluate(const CobotSteering *s, const double *R, const double *phi,
                             double s_dot, double s_p, double s_p_prime,
                             const double *T_reference, CobotSteeringOutput *out, CobotMessage *m);
@@ -113,11 +113,20 @@ int cobot_steering_evaluate_integral(const CobotSteering *s, const double *R, co
                                      const double *T_reference, CobotSteeringOutput *out,
                                      CobotMessage *m);
 
-/* SteeringController.agreement_errors: phi_i* - phi_i (rad). */
+/* SteeringLaw.agreement_errors: phi_i* - phi_i (rad). */
 int cobot_agreement_errors(const CobotSteering *s, const double *R, const double *T,
                            const double *phi, double *errors, CobotMessage *m);
 
-/* -- co-simulation component (components.ControllerComponent) ------------------------- */
+/* loop.finish_steering_rates, the last two stages of every steering law (path following
+ * in cobot_steering_evaluate, free and walls mode in cobot_walls.c): for a redundant cobot
+ * the agreement term agreement_gain |s_dot| (phi_i* - phi_i), then the clip to the
+ * steering-rate limit, on rates[p] in place; *limited = 1 when a rate was clipped. Only
+ * s->kinematics, agreement_gain and steering_rate_limit are read. */
+int cobot_finish_steering_rates(const CobotSteering *s, const double *R, const double *T,
+                                const double *phi, double s_dot, double *rates, int *limited,
+                                CobotMessage *m);
+
+/* -- co-simulation component (components.SteeringComponent) ------------------------- */
 
 /* Everything that changes over time: plain values, so that it can be copied as bytes. */
 typedef struct CobotControllerState {

@@ -1,4 +1,4 @@
-/* cobot_walls.h - free mode and virtual walls of the force-driven cobots (issue 11), the
+/* cobot_walls.h - free mode and virtual walls of the force-driven cobots, the
  * C mirror of core/kinematics.py (turning_rates), core/force.py (free_body_turn_rate),
  * core/walls.py (Wall, largest_curvature, trigger_distance, WallModes) and the walls
  * text grammar of core/parameters.py (parse_walls), operation for operation.
@@ -43,12 +43,6 @@ enum { COBOT_MODE_PATH = 0, COBOT_MODE_FREE = 1, COBOT_MODE_CONTACT = 2 };
 /* CobotKinematics.turning_rates: steering rates (rad/s) that turn T at T_dot (1/s). */
 void cobot_turning_rates(const CobotKinematics *k, const double *R, const double *T,
                          const double *T_dot, double s_dot, const double *phi, double *rates);
-
-/* loop.finish_steering_rates: the agreement term and the rate clip of the steering law
- * (only s->kinematics, agreement_gain and steering_rate_limit are read). */
-int cobot_finish_steering_rates(const CobotSteering *s, const double *R, const double *T,
-                                const double *phi, double s_dot, double *rates, int *limited,
-                                CobotMessage *m);
 
 /* force.free_body_turn_rate: T_dot[n] (1/s) and a[n] = M^-1 (F - b v T). */
 void cobot_free_body_turn_rate(int n, const double *T, double v, const double *F, const double *M,

@@ -1,5 +1,5 @@
 /* model_plant.c - the cobot (plant) FMU's role model (model.h), the C mirror of
- * fmi/slaves.py CobotPlantSlave over components.PlantComponent (cobot_plant.h).
+ * fmi/plant_slave.py CobotPlantSlave over components.CobotComponent (cobot_plant.h).
  *
  * The cobot in steering space (paper Fig. 7, right): phi(t) = phi + phi_dot (t - t0) and
  * R_dot = T(R, phi) s_dot (eq. 2) by fourth-order Runge-Kutta over each communication
@@ -8,14 +8,14 @@
  * phi, T, q, u (over the last step), wheel_disagreement, path_length (integral of
  * |s_dot| dt). No output depends directly on an input.
  *
- * Force drive (issue 11, drive = "force"; cobot_force_plant.h): parameters mass (kg),
+ * Force drive (drive = "force"; cobot_force_plant.h): parameters mass (kg),
  * rotational_inertia (kg m^2), damping (N s/m), v_start (m/s); input operator_force[n]
  * (N, N m per angle coordinate) instead of operator_speed; the speed v along T is
  * integrated from the energy balance. Outputs v, R_dot = v T, kinetic_energy, work,
  * dissipation (J); path_length by the trapezoid of |v|. In speed drive v is the
  * operator_speed held over the last step, R_dot = v T and the energies are 0.
  *
- * Plant perturbations (issue 12, cobot_perturbation.h, docs/perturbations.md): the
+ * Plant perturbations (cobot_perturbation.h, docs/perturbations.md): the
  * component runs on the realised steering angles phi + sideslip and the plant reports
  * phi; R_measured and phi_measured add the sensor noise of the communication step
  * (step_index, saved with the FMU state).
@@ -175,7 +175,7 @@ static ModelStatus me_outputs(ModelInstance *mi, PlantModel *m);
 static int me_check_setup(ModelInstance *mi, PlantModel *m, CobotMessage *message);
 #endif
 
-/* CobotPlantSlave._build: a PlantComponent from the parameters; publishes its outputs. */
+/* CobotPlantSlave._build: a CobotComponent from the parameters; publishes its outputs. */
 static int build(ModelInstance *mi, PlantModel *m, CobotMessage *message)
 {
     double R0[COBOT_TASK_DIMENSION + 1], phi0[COBOT_CVT_COUNT + 1];
