@@ -136,8 +136,14 @@ def _models_directory(args, attribute):
 
 def command_build(args):
     args.out = _models_directory(args, "out")
-    builder = native.build_native_all if args.backend == "native" else build.build_all
-    fmus = builder(args.out, _architectures(args.architecture), progress=None)
+    if args.backend == "native":
+        fmus = native.build_native_all(args.out, _architectures(args.architecture), progress=None,
+                                       platforms=args.platforms)
+    elif args.platforms != "host":
+        raise ValueError(f"--platforms {args.platforms} needs --backend native (the pythonfmu "
+                         "FMUs carry the binary pythonfmu ships for this machine)")
+    else:
+        fmus = build.build_all(args.out, _architectures(args.architecture), progress=None)
     for fmu in fmus:
         print(f"built {fmu}")
     return 0
@@ -398,6 +404,12 @@ def build_parser():
                    help="also build the FMUs of the ARCHITECTURE declared in FILE.py (repeatable)")
     p.add_argument("--backend", choices=("pythonfmu", "native"), default="pythonfmu",
                    help=BACKEND_HELP)
+    p.add_argument("--platforms", default="host", metavar="host|all|LIST",
+                   help="native: the binaries/ folders to build. host (default): this machine's, "
+                        "with its C compiler; all: linux64 (glibc 2.17), win64, darwin64 "
+                        "(x86_64 + arm64) and aarch64-linux, cross-compiled with zig "
+                        "(pip install 'cobotfmi[cross]'); or a comma-separated LIST of these "
+                        "folders and host")
     p.set_defaults(func=command_build)
     _add_run(sub)
     _add_systems(sub)

@@ -36,12 +36,37 @@
  * 1 if an FMI call fails (the message names the component, call and time),
  * 2 for a bad configuration.
  *
+ * Built for Windows (_WIN32; e.g. zig cc -target x86_64-windows-gnu) it loads
+ * binaries/win64/<id>.dll with LoadLibrary, elsewhere binaries/linux64/<id>.so
+ * with dlopen; the rest is the same C.
+ *
  * The Python FMUs built with pythonfmu need the Python shared library loaded
  * globally before they are (LD_PRELOAD=/path/to/libpython3.X.so.1.0) and
  * their packages (numpy) importable by the embedded interpreter.
  */
 #define _GNU_SOURCE
+#ifdef _WIN32
+#include <windows.h>
+typedef HMODULE Library;
+#define PLATFORM_BINARY "binaries/win64/%s.dll"
+static Library library_open(const char *path) { return LoadLibraryA(path); }
+static void *library_symbol(Library lib, const char *name) { return (void *)GetProcAddress(lib, name); }
+static void library_close(Library lib) { FreeLibrary(lib); }
+static const char *library_error(void)
+{
+    static char text[64];
+    snprintf(text, sizeof text, "LoadLibrary error %lu", (unsigned long)GetLastError());
+    return text;
+}
+#else
 #include <dlfcn.h>
+typedef void *Library;
+#define PLATFORM_BINARY "binaries/linux64/%s.so"
+static Library library_open(const char *path) { return dlopen(path, RTLD_NOW | RTLD_LOCAL); }
+static void *library_symbol(Library lib, const char *name) { return dlsym(lib, name); }
+static void library_close(Library lib) { dlclose(lib); }
+static const char *library_error(void) { return dlerror(); }
+#endif
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -61,7 +86,7 @@ typedef struct {
     char dir[4096];
     char id[256];
     char guid[256];
-    void *lib;
+    Library lib;
     fmi2Component inst;
     int initialized;
     fmi2InstantiateTYPE *instantiate;
@@ -278,9 +303,11 @@ static void read_config(const char *file)
 
 static void *symbol(Component *c, const char *name)
 {
-    void *f = dlsym(c->lib, name);
+    void *f = library_symbol(c->lib, name);
     if (!f) {
-        fprintf(stderr, "host: %s: %s not found in %s/binaries/linux64/%s.so\n", c->name, name, c->dir, c->id);
+        char path[8192];
+        snprintf(path, sizeof path, PLATFORM_BINARY, c->id);
+        fprintf(stderr, "host: %s: %s not found in %s/%s\n", c->name, name, c->dir, path);
         exit(1);
     }
     return f;
@@ -301,10 +328,12 @@ static void check(Component *c, const char *call, fmi2Status status)
 static void load(Component *c)
 {
     char path[8192], uri[8192];
-    snprintf(path, sizeof path, "%s/binaries/linux64/%s.so", c->dir, c->id);
-    c->lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    char binary[4096];
+    snprintf(binary, sizeof binary, PLATFORM_BINARY, c->id);
+    snprintf(path, sizeof path, "%s/%s", c->dir, binary);
+    c->lib = library_open(path);
     if (!c->lib) {
-        fprintf(stderr, "host: %s: cannot load %s: %s\n", c->name, path, dlerror());
+        fprintf(stderr, "host: %s: cannot load %s: %s\n", c->name, path, library_error());
         release();
         exit(1);
     }
@@ -401,7 +430,7 @@ static void release(void)
         c->inst = NULL;
     }
     for (size_t i = n_components; i-- > 0;) {
-        if (components[i].lib) dlclose(components[i].lib);
+        if (components[i].lib) library_close(components[i].lib);
         components[i].lib = NULL;
     }
     fflush(stdout);

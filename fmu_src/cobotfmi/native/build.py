@@ -13,7 +13,9 @@ into a staging directory ``sources/`` with
 compiles them with the system C compiler into ``binaries/linux64/<id>.so``
 (``-std=c99 -O3 -fno-math-errno -fPIC -shared -fvisibility=hidden``, with ``-flto`` where
 the toolchain has it: only the ``fmi2*`` functions are exported; linked against libc and
-libm only), and zips them with the
+libm only) -- or, with ``platforms``, cross-compiles them with ``zig cc`` for ``linux64``
+(glibc 2.17), ``win64``, ``darwin64`` (universal) and ``aarch64-linux`` (:mod:`.cross`) --
+and zips them with the
 modelDescription.xml (listing the sources in ``SourceFiles``, so that any tool can
 compile the FMU for another platform) and ``documentation/index.html``.
 
@@ -36,6 +38,7 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
+from . import cross
 from . import model_description as md
 
 RUNTIME = Path(__file__).resolve().parent / "runtime"
@@ -62,6 +65,19 @@ CFLAGS = ("-std=c99", "-O3", "-fno-math-errno", "-fPIC", "-shared", "-fvisibilit
 #: (inlining across the runtime's files; 8 % less time per Scooter step in the C host).
 LTO_FLAGS = ("-flto",)
 PLATFORM = "linux64"
+#: The hand-compile commands of documentation/index.html and docs/native.md, per toolchain:
+#: (what it builds, the command with {library} and {files}), the files being SourceFiles.
+COMPILE_COMMANDS = (
+    ("Linux, gcc or clang -> binaries/linux64/{identifier}.so",
+     "cc " + " ".join(CFLAGS) + " -I. -o {identifier}.so {files} -lm"),
+    ("macOS, clang -> binaries/darwin64/{identifier}.dylib",
+     "clang " + " ".join(CFLAGS) + " -I. -o {identifier}.dylib {files}"),
+    ("Windows, a Visual Studio developer prompt -> binaries/win64/{identifier}.dll",
+     "cl /nologo /O2 /LD /I. {files} /Fe:{identifier}.dll"),
+    ("any of them from Linux with zig (pip install ziglang), e.g. win64",
+     "python -m ziglang cc -target x86_64-windows-gnu " + " ".join(cross.ZIG_CFLAGS)
+     + " -shared -I. -o {identifier}.dll {files}"),
+)
 
 
 class NativeBuildError(RuntimeError):
@@ -155,6 +171,30 @@ def compile_library(sources_dir, source_files, output, compiler=None):
     return output
 
 
+def compile_commands(identifier, source_files):
+    """[(what, command)] to compile an FMU's ``sources/`` by hand, from its SourceFiles list."""
+    files = " ".join(source_files)
+    return [(what.format(identifier=identifier),
+             command.format(identifier=identifier, files=files)) for what, command in COMPILE_COMMANDS]
+
+
+def documented_compile_commands():
+    """The Markdown block of docs/native.md with every role's commands (one source: ROLE_SOURCES).
+
+    ``python -m cobotfmi.native.build --print-compile-commands`` prints it.
+    """
+    from ..cobots import ARCHITECTURES
+    jib = ARCHITECTURES["Jib"]
+    blocks = []
+    for role, architecture in (("controller", jib), ("cobot", jib), ("operator", None)):
+        identifier = md.model_identifier(role, architecture)
+        lines = [f"# {identifier}; every {md.ROLES[role][2]} FMU compiles these files"]
+        for what, command in compile_commands(identifier, ROLE_SOURCES[role]):
+            lines += [f"# {what}", command]
+        blocks.append("\n".join(lines))
+    return "```sh\n" + "\n\n".join(blocks) + "\n```\n"
+
+
 def documentation(role, architecture, identifier, root):
     """``documentation/index.html``: what the FMU computes, where from, how to rebuild it."""
     cls = md.slave_class(role, architecture)
@@ -169,14 +209,13 @@ def documentation(role, architecture, identifier, root):
                      f"<p>{html.escape(architecture.description)}</p><p>Its kinematic maps, "
                      "derived symbolically from the declaration, are printed as C in "
                      "sources/arch_maps.c.</p>")
-    files = " ".join(f.get("name") for f in root.find("CoSimulation/SourceFiles"))
+    files = [f.get("name") for f in root.find("CoSimulation/SourceFiles")]
+    commands = "".join(f"<li>{html.escape(what)}:<br><code>{html.escape(command)}</code></li>"
+                       for what, command in compile_commands(identifier, files))
     parts.append("<h2>Rebuilding on another platform</h2><p>The sources are in sources/ "
                  "(listed in modelDescription.xml under SourceFiles). With fmpy: "
                  "<code>fmpy.build.build_platform_binary(unzipped_fmu_dir)</code> (CMake). Or "
-                 f"by hand, in sources/: <code>cc -std=c99 -O3 -fno-math-errno -fPIC -shared "
-                 f"-fvisibility=hidden -I. -o {identifier}.so {files} -lm</code> "
-                 "(Windows: <code>cl /O2 /LD /I. "
-                 f"{files} /Fe{identifier}.dll</code>), then put the library into "
+                 f"by hand, in sources/:</p><ul>{commands}</ul><p>then put the library into "
                  "binaries/&lt;platform&gt;/.</p>")
     parts.append("<p>Every variable's unit, description and range are in modelDescription.xml. "
                  "Illegal calls, values that are not finite or out of [min, max], and invalid "
@@ -219,7 +258,29 @@ def _prepare(role, architecture, tmp):
     return guid, root, files
 
 
-def build_native_fmu(role, out_dir, architecture=None, validate=True, compiler=None):
+_HOST_EXTENSION = {"darwin": ".dylib", "win32": ".dll"}.get(sys.platform, ".so")
+
+
+def resolve_platforms(platforms):
+    """``platforms`` (text, or already [(folder, cross)]) as [(folder, cross)].
+
+    Raises
+    ------
+    NativeBuildError
+        For an unknown platform name, or zig missing when one is to be cross-compiled:
+        one line naming what to install.
+    """
+    try:
+        chosen = (cross.parse_platforms(platforms) if isinstance(platforms, str) or platforms is None
+                  else list(platforms))
+        if any(is_cross for _, is_cross in chosen):
+            cross.zig_command()
+    except cross.CrossBuildError as error:
+        raise NativeBuildError(str(error)) from None
+    return chosen
+
+
+def build_native_fmu(role, out_dir, architecture=None, validate=True, compiler=None, platforms="host"):
     """Build one native FMU (``Operator.fmu``, ``<Name>Cobot.fmu`` or ``<Name>Controller.fmu``).
 
     Parameters
@@ -231,6 +292,10 @@ def build_native_fmu(role, out_dir, architecture=None, validate=True, compiler=N
         Required for ``cobot`` and ``controller``.
     validate : bool
         Run ``fmpy.validation.validate_fmu`` on the result.
+    platforms : str or list of (folder, cross)
+        ``"host"`` (the system C compiler into this machine's folder, e.g. linux64),
+        ``"all"`` (zig: linux64, win64, darwin64, aarch64-linux) or a comma-separated list
+        of those folders and ``host`` (:func:`cobotfmi.native.cross.parse_platforms`).
 
     Returns
     -------
@@ -239,22 +304,35 @@ def build_native_fmu(role, out_dir, architecture=None, validate=True, compiler=N
     Raises
     ------
     NativeBuildError
-        No C compiler, a compile error, or validation problems.
+        No C compiler, no zig for a cross build, a compile error, or validation problems.
     """
     if role not in md.ROLES:
         raise NativeBuildError(f"role {role!r}; expected one of {sorted(md.ROLES)}")
     if (role == "operator") != (architecture is None):
         raise NativeBuildError(f"the {role} FMU {'takes no' if role == 'operator' else 'needs an'} "
                                "architecture")
-    compiler = compiler or find_c_compiler()
+    chosen = resolve_platforms(platforms)
+    if any(not is_cross for _, is_cross in chosen):
+        compiler = compiler or find_c_compiler()
     identifier = md.model_identifier(role, architecture)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="cobotfmi-native-") as tmp:
         tmp = Path(tmp)
         guid, root, files = _prepare(role, architecture, tmp)
-        library = compile_library(tmp / "sources", files, tmp / "binaries" / PLATFORM / f"{identifier}.so",
-                                  compiler)
+        libraries = []
+        for folder, is_cross in chosen:
+            platform = cross.PLATFORMS.get(folder)
+            name = platform.library_name(identifier) if platform else f"{identifier}{_HOST_EXTENSION}"
+            library = tmp / "binaries" / folder / name
+            if is_cross:
+                try:
+                    cross.compile_for(folder, tmp / "sources", files, library)
+                except cross.CrossBuildError as error:
+                    raise NativeBuildError(str(error)) from None
+            else:
+                compile_library(tmp / "sources", files, library, compiler)
+            libraries.append((folder, library))
         staged = tmp / f"{identifier}.fmu"
         ET.indent(root)
         with zipfile.ZipFile(staged, "w", zipfile.ZIP_DEFLATED) as archive:
@@ -262,7 +340,8 @@ def build_native_fmu(role, out_dir, architecture=None, validate=True, compiler=N
                              ET.tostring(root, encoding="UTF-8", xml_declaration=True))
             for path in sorted((tmp / "sources").iterdir()):
                 archive.write(path, f"sources/{path.name}")
-            archive.write(library, f"binaries/{PLATFORM}/{library.name}")
+            for folder, library in libraries:
+                archive.write(library, f"binaries/{folder}/{library.name}")
             archive.writestr("documentation/index.html", documentation(role, architecture, identifier, root))
         if validate:
             from fmpy.validation import validate_fmu
@@ -279,16 +358,21 @@ def build_native_architecture_fmus(architecture, out_dir, **options):
     return [build_native_fmu(role, out_dir, architecture, **options) for role in ("cobot", "controller")]
 
 
-def build_native_all(out_dir="models/native", architectures=None, progress=print):
-    """The Operator and, per architecture (default: the built-in ones), its two FMUs."""
+def build_native_all(out_dir="models/native", architectures=None, progress=print, platforms="host"):
+    """The Operator and, per architecture (default: the built-in ones), its two FMUs.
+
+    ``platforms`` as :func:`build_native_fmu` (checked before anything is built).
+    """
     from ..cobots import ARCHITECTURES
     architectures = list(ARCHITECTURES.values()) if architectures is None else list(architectures)
-    compiler = find_c_compiler()
-    fmus = [build_native_fmu("operator", out_dir, compiler=compiler)]
+    chosen = resolve_platforms(platforms)
+    compiler = find_c_compiler() if any(not is_cross for _, is_cross in chosen) else None
+    fmus = [build_native_fmu("operator", out_dir, compiler=compiler, platforms=chosen)]
     if progress:
         progress(f"built {fmus[-1]}")
     for architecture in architectures:
-        for fmu in build_native_architecture_fmus(architecture, out_dir, compiler=compiler):
+        for fmu in build_native_architecture_fmus(architecture, out_dir, compiler=compiler,
+                                                  platforms=chosen):
             fmus.append(fmu)
             if progress:
                 progress(f"built {fmu}")
@@ -323,4 +407,7 @@ def ensure_native_fmus(architectures, out_dir, progress=None):
 
 
 if __name__ == "__main__":  # pragma: no cover - python -m cobotfmi.native.build OUT
-    build_native_all(sys.argv[1] if len(sys.argv) > 1 else "models/native")
+    if sys.argv[1:] == ["--print-compile-commands"]:   # the block of docs/native.md
+        print(documented_compile_commands(), end="")
+    else:
+        build_native_all(sys.argv[1] if len(sys.argv) > 1 else "models/native")

@@ -120,7 +120,7 @@ class _CGenerator(_Generator):
         (out1, expressions1), (out2, expressions2) = first, second
         signature, lines1 = self._c_body(arguments, expressions1)
         _, lines2 = self._c_body(arguments, expressions2)
-        outputs = [f"double *restrict {out1}", f"double *restrict {out2}"]   # no alias: R read once
+        outputs = [f"double *COBOT_RESTRICT {out1}", f"double *COBOT_RESTRICT {out2}"]  # no alias
         body = [f"void {name}({', '.join(signature + outputs)})", "{"]
         body += [f"    (void){a};" for a, _ in arguments]
         for out, lines in ((out1, lines1), (out2, lines2)):

@@ -22,6 +22,16 @@
 #ifndef COBOT_ARCH_H
 #define COBOT_ARCH_H
 
+/* C99's restrict for the generated maps' outputs. MSVC's C mode knows it only as
+ * __restrict (restrict needs /std:c11); a compiler before C99 not at all. */
+#if defined(_MSC_VER) && !defined(__clang__)
+#define COBOT_RESTRICT __restrict
+#elif defined(__STDC_VERSION__) && __STDC_VERSION__ >= 199901L
+#define COBOT_RESTRICT restrict
+#else
+#define COBOT_RESTRICT
+#endif
+
 enum { COBOT_CVT_WHEEL = 0, COBOT_CVT_TETRAHEDRAL = 1, COBOT_CVT_TANGENT_MAP = 2 };
 
 extern const char cobot_arch_name[];

@@ -290,8 +290,7 @@ static int build(ModelInstance *mi, ControllerModel *m, CobotMessage *message)
 }
 
 /* Every output from the component's output and state (the slave's getters). */
-static void write_outputs(ModelInstance *mi, ControllerModel *m, CobotControllerComponent *c,
-                          const CobotSteeringOutput *out)
+static void write_outputs(ModelInstance *mi, CobotControllerComponent *c, const CobotSteeringOutput *out)
 {
     model_scatter(mi, VI_steering_rate, COBOT_CVT_COUNT, out->steering_rates);
     model_scatter(mi, VI_R_p, COBOT_TASK_DIMENSION, out->command.R_p);
@@ -375,7 +374,7 @@ static int outputs_for_inputs(ModelInstance *mi, ControllerModel *m, CobotMessag
         || cobot_controller_component_output(&m->component, &out, message)) {
         return 1;
     }
-    write_outputs(mi, m, &m->component, out);
+    write_outputs(mi, &m->component, out);
     return 0;
 }
 
@@ -442,7 +441,7 @@ static int predicted_outputs(ModelInstance *mi, ControllerModel *m, CobotMessage
         || cobot_controller_component_output(&predicted, &out, message)) {
         return 1;
     }
-    write_outputs(mi, m, &predicted, out);
+    write_outputs(mi, &predicted, out);
     m->pending_state = predicted.state;
     m->pending = 1;
     return 0;
