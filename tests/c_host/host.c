@@ -45,6 +45,11 @@
  * their packages (numpy) importable by the embedded interpreter.
  */
 #define _GNU_SOURCE
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
 #ifdef _WIN32
 #include <windows.h>
 typedef HMODULE Library;
@@ -67,10 +72,6 @@ static void *library_symbol(Library lib, const char *name) { return dlsym(lib, n
 static void library_close(Library lib) { dlclose(lib); }
 static const char *library_error(void) { return dlerror(); }
 #endif
-#include <stdarg.h>
-#include <stdio.h>
-#include <stdlib.h>
-#include <string.h>
 
 #include "fmi2Functions.h"
 
@@ -254,8 +255,9 @@ static void read_config(const char *file)
             Component *target;
             if (sscanf(line, "%*s %4095s %u %4095s %u", a, &svr, b, &tvr) != 4)
                 config_error(file, number, "connect needs SOURCE VR TARGET VR");
-            if ((s = find_component(a)) < 0 || (t = find_component(b)) < 0)
-                config_error(file, number, "connect: unknown component");
+            s = find_component(a);
+            t = find_component(b);
+            if (s < 0 || t < 0) config_error(file, number, "connect: unknown component");
             slot = output_slot(&components[s], svr);
             if (!slot) config_error(file, number, "too many outputs");
             target = &components[t];

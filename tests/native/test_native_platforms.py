@@ -4,7 +4,8 @@
   each with binaries/linux64, win64, darwin64 and aarch64-linux; fmpy validates them.
 * Every binary exports exactly the functions the host build exports (all ``fmi2*``):
   ELF with nm (x86_64) and lief (aarch64), the DLL's export table with pefile, both
-  slices of the universal dylib with lief.
+  slices' export tries of the universal dylib with lief (where zig's linker adds its
+  two header symbols).
 * The linux64 and aarch64-linux binaries need glibc <= 2.17 (the highest ``GLIBC_``
   version of their symbols) and libc/libm only; the DLL imports KERNEL32 and the UCRT
   only; the dylib is x86_64 + arm64, links libSystem only, macOS >= 11, and its arm64
@@ -173,12 +174,25 @@ def test_win64_dll_exports_what_the_host_build_exports_and_imports_only_the_c_ru
     assert all(d == "kernel32.dll" or d.startswith("api-ms-win-crt-") for d in imported), imported
 
 
+#: What zig's Mach-O linker exports besides the code: the image's header and DSO handle,
+#: symbols the linker defines (Apple's ld makes them private; zig has no option to).
+MACHO_LINKER_SYMBOLS = {"__mh_dylib_header", "___dso_handle"}
+
+
+def macho_exports(macho):
+    """The names in a Mach-O file's export trie (what dyld resolves)."""
+    trie = macho.dyld_info if macho.has_dyld_info else macho.dyld_exports_trie
+    return {export.symbol.name for export in trie.exports}
+
+
 @pytest.mark.parametrize("name", NATIVE_FMUS)
-def test_darwin64_dylib_is_universal_and_exports_what_the_host_build_exports(
-        unzipped, native_models, name, tmp_path):
+def test_darwin64_dylib_is_universal_and_exports_the_fmi2_functions(unzipped, native_models, name,
+                                                                     tmp_path):
     """Checked, not run: no macOS here. Both slices: a dylib named @rpath/<id>.dylib that
-    loads libSystem only, for macOS >= 11, exporting the fmi2 functions (Mach-O adds '_')."""
+    loads libSystem only, for macOS >= 11, exporting the host build's fmi2 functions
+    (Mach-O names start with '_') and the two linker symbols; arm64 code-signed."""
     lief = pytest.importorskip("lief")
+    commands = lief.MachO.LoadCommand.TYPE
     fat = lief.MachO.parse(str(binary(unzipped, name, "darwin64")))
     assert fat is not None and fat.size == 2
     slices = {str(fat.at(i).header.cpu_type).split(".")[-1]: fat.at(i) for i in range(fat.size)}
@@ -186,11 +200,13 @@ def test_darwin64_dylib_is_universal_and_exports_what_the_host_build_exports(
     expected = {"_" + s for s in host_exports(native_models, name, tmp_path)}
     for architecture, macho in slices.items():
         assert macho.header.file_type == lief.MachO.Header.FILE_TYPE.DYLIB
-        assert macho.id_dylib.name == f"@rpath/{name[:-4]}.dylib"
-        assert [library.name for library in macho.libraries] == ["/usr/lib/libSystem.B.dylib"]
+        assert [c.name for c in macho.commands if c.command == commands.ID_DYLIB] == [
+            f"@rpath/{name[:-4]}.dylib"]
+        assert [c.name for c in macho.commands if c.command == commands.LOAD_DYLIB] == [
+            "/usr/lib/libSystem.B.dylib"], architecture
         assert macho.build_version.platform == lief.MachO.BuildVersion.PLATFORMS.MACOS
-        assert macho.build_version.minos[:2] == [11, 0], (architecture, macho.build_version.minos)
-        assert {s.name for s in macho.exported_symbols} == expected, architecture
+        assert list(macho.build_version.minos[:2]) == [11, 0], (architecture, macho.build_version.minos)
+        assert macho_exports(macho) == expected | MACHO_LINKER_SYMBOLS, architecture
     assert slices["ARM64"].has_code_signature   # macOS kills unsigned arm64 code
 
 

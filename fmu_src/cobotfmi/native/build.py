@@ -76,7 +76,7 @@ COMPILE_COMMANDS = (
      "cl /nologo /O2 /LD /I. {files} /Fe:{identifier}.dll"),
     ("any of them from Linux with zig (pip install ziglang), e.g. win64",
      "python -m ziglang cc -target x86_64-windows-gnu " + " ".join(cross.ZIG_CFLAGS)
-     + " -shared -I. -o {identifier}.dll {files}"),
+     + " -shared -s -I. -o {identifier}.dll {files}"),
 )
 
 

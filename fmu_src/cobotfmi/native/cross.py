@@ -120,9 +120,9 @@ def parse_platforms(text):
                                   f"'{HOST}', '{ALL}' or a comma-separated list of "
                                   f"{', '.join(PLATFORMS)}")
         if entry[0] in [folder for folder, _ in chosen]:
+            host_too = HOST in words and entry[0] == host_platform()
             raise CrossBuildError(f"--platforms {text!r} names {entry[0]} twice"
-                                  + (" ('host' is it on this machine)" if word == HOST or
-                                     (entry[0] == host_platform() and HOST in words) else ""))
+                                  + (f" ('{HOST}' is {entry[0]} on this machine)" if host_too else ""))
         chosen.append(entry)
     return chosen
 
@@ -190,7 +190,7 @@ def compile_for(platform, sources_dir, source_files, output):
             # zig writes an import library (and more) next to a DLL: keep only the library
             library = Path(tmp) / target / output.name
             library.parent.mkdir()
-            flags = [*ZIG_CFLAGS, "-shared"]
+            flags = [*ZIG_CFLAGS, "-shared", "-s"]   # -s: no debug info (the exports stay)
             if "windows" not in target:
                 flags.append("-fPIC")
             if "macos" in target:
