@@ -133,7 +133,8 @@ def test_linux64_binary_needs_glibc_2_17_at_most_and_only_libc_and_libm(unzipped
     assert versions and max(versions) <= (2, 17), f"{library.name} needs GLIBC_{max(versions)}"
     output = subprocess.run(["objdump", "-p", str(library)], capture_output=True, text=True,
                             check=True).stdout
-    assert sorted(re.findall(r"NEEDED\s+(\S+)", output)) == ["libc.so.6", "libm.so.6"], output
+    needed = set(re.findall(r"NEEDED\s+(\S+)", output))   # libm only where a function uses it
+    assert "libc.so.6" in needed and needed <= {"libc.so.6", "libm.so.6"}, needed
 
 
 @pytest.mark.parametrize("name", NATIVE_FMUS)
@@ -156,7 +157,7 @@ def test_aarch64_linux_binary_is_arm64_needs_glibc_2_17_and_exports_fmi2_only(un
                 for requirement in library.symbols_version_requirement
                 for aux in requirement.get_auxiliary_symbols() if aux.name.startswith("GLIBC_")}
     assert versions and max(versions) <= (2, 17), versions
-    assert sorted(library.libraries) == ["libc.so.6", "libm.so.6"]
+    assert "libc.so.6" in library.libraries and set(library.libraries) <= {"libc.so.6", "libm.so.6"}
     exported = {s.name for s in library.exported_symbols}
     assert exported == host_exports(native_models, name, tmp_path)
 

@@ -321,18 +321,21 @@ def build_native_fmu(role, out_dir, architecture=None, validate=True, compiler=N
         tmp = Path(tmp)
         guid, root, files = _prepare(role, architecture, tmp)
         libraries = []
-        for folder, is_cross in chosen:
+        for folder, _ in chosen:
             platform = cross.PLATFORMS.get(folder)
             name = platform.library_name(identifier) if platform else f"{identifier}{_HOST_EXTENSION}"
-            library = tmp / "binaries" / folder / name
-            if is_cross:
-                try:
-                    cross.compile_for(folder, tmp / "sources", files, library)
-                except cross.CrossBuildError as error:
-                    raise NativeBuildError(str(error)) from None
-            else:
+            libraries.append((folder, tmp / "binaries" / folder / name))
+        for (folder, is_cross), (_, library) in zip(chosen, libraries):
+            if not is_cross:
                 compile_library(tmp / "sources", files, library, compiler)
-            libraries.append((folder, library))
+        crossed = [(folder, library) for (folder, is_cross), (_, library) in zip(chosen, libraries)
+                   if is_cross]
+        if crossed:
+            try:
+                cross.compile_platforms([f for f, _ in crossed], tmp / "sources", files,
+                                        [library for _, library in crossed])
+            except cross.CrossBuildError as error:
+                raise NativeBuildError(str(error)) from None
         staged = tmp / f"{identifier}.fmu"
         ET.indent(root)
         with zipfile.ZipFile(staged, "w", zipfile.ZIP_DEFLATED) as archive:

@@ -34,12 +34,14 @@ seconds.
 
 from __future__ import annotations
 
+import hashlib
 import os
 import shutil
 import struct
 import subprocess
 import sys
 import tempfile
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -172,8 +174,30 @@ def zig_cc(target, arguments, timeout=1800):
         raise CrossBuildError(f"cannot run zig ({' '.join(command[:3])}): {error}") from None
 
 
+def stable_sources(sources_dir, source_files):
+    """A copy of the sources in the zig cache, in a directory named by their digest.
+
+    zig keys its cache of compiled files on their paths as well as their contents: compiled
+    from the same path, an unchanged FMU's files come from the cache (0.2 s instead of 5 s
+    per target and FMU, measured), where a fresh temporary directory would miss it.
+    """
+    sources_dir = Path(sources_dir)
+    digest = hashlib.sha256()
+    names = sorted(p.name for p in sources_dir.iterdir() if p.is_file())
+    for name in names:
+        digest.update(name.encode() + b"\0" + (sources_dir / name).read_bytes() + b"\0")
+    stable = zig_cache_directory() / "cobotfmi-sources" / digest.hexdigest()[:32]
+    if not (stable / ".complete").is_file():
+        stable.mkdir(parents=True, exist_ok=True)
+        for name in names:
+            shutil.copyfile(sources_dir / name, stable / name)
+        (stable / ".complete").write_text("")
+    return stable
+
+
 def compile_for(platform, sources_dir, source_files, output):
-    """Compile the sources into ``output``, the library of one :data:`PLATFORMS` entry.
+    """Compile the sources into ``output``, the library of one :data:`PLATFORMS` entry
+    (the zig targets of a universal dylib in parallel).
 
     Raises
     ------
@@ -183,10 +207,10 @@ def compile_for(platform, sources_dir, source_files, output):
     platform = PLATFORMS[platform] if isinstance(platform, str) else platform
     output = Path(output)
     output.parent.mkdir(parents=True, exist_ok=True)
-    sources = [str(Path(sources_dir) / name) for name in source_files]
+    sources_dir = stable_sources(sources_dir, source_files)
+    sources = [str(sources_dir / name) for name in source_files]
     with tempfile.TemporaryDirectory(prefix="cobotfmi-zig-") as tmp:
-        slices = []
-        for target in platform.zig_targets:
+        def one(target):
             # zig writes an import library (and more) next to a DLL: keep only the library
             library = Path(tmp) / target / output.name
             library.parent.mkdir()
@@ -200,12 +224,22 @@ def compile_for(platform, sources_dir, source_files, output):
             if process.returncode != 0:
                 raise CrossBuildError(f"zig cc -target {target} failed for {output.name}:\n"
                                       f"{process.stderr[-4000:]}")
-            slices.append(library)
+            return library
+        with ThreadPoolExecutor(max_workers=len(platform.zig_targets)) as pool:
+            slices = list(pool.map(one, platform.zig_targets))
         if len(slices) == 1:
             shutil.copyfile(slices[0], output)
         else:
             universal_dylib(slices, output)
     return output
+
+
+def compile_platforms(platforms, sources_dir, source_files, outputs):
+    """:func:`compile_for` of several platforms at once (zig runs one process per target;
+    the machine's cores take them in parallel)."""
+    with ThreadPoolExecutor(max_workers=max(1, min(len(platforms), os.cpu_count() or 1))) as pool:
+        return list(pool.map(lambda pair: compile_for(pair[0], sources_dir, source_files, pair[1]),
+                             zip(platforms, outputs)))
 
 
 #: Mach-O magic numbers (mach-o/loader.h, mach-o/fat.h).
