@@ -193,6 +193,7 @@ def test_darwin64_dylib_is_universal_and_exports_the_fmi2_functions(unzipped, na
     loads libSystem only, for macOS >= 11, exporting the host build's fmi2 functions
     (Mach-O names start with '_') and the two linker symbols; arm64 code-signed."""
     lief = pytest.importorskip("lief")
+    lief.logging.disable()   # its parser reports an empty optional table as an error
     commands = lief.MachO.LoadCommand.TYPE
     fat = lief.MachO.parse(str(binary(unzipped, name, "darwin64")))
     assert fat is not None and fat.size == 2
