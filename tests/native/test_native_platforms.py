@@ -329,24 +329,31 @@ def staged_sources(tmp_path_factory):
     return staged
 
 
-STRICT = ["-std=c99", "-pedantic-errors", "-Wall", "-Wextra", "-Wvla", "-Werror", "-fsyntax-only"]
+STRICT = ["-std=c99", "-pedantic-errors", "-Wall", "-Wextra", "-Wvla", "-Werror"]
 COMPILERS = {"gcc": None, "zig cc linux": "x86_64-linux-gnu.2.17", "zig cc windows": "x86_64-windows-gnu",
              "zig cc macos": "aarch64-macos.11.0"}
 
 
 @pytest.mark.parametrize("compiler", COMPILERS)
-def test_sources_compile_as_strict_c99_without_a_warning(staged_sources, compiler):
+def test_sources_compile_as_strict_c99_without_a_warning(staged_sources, compiler, tmp_path):
+    """gcc checks the syntax only; zig cc (whose -fsyntax-only fails on its own cache) links
+    the library, from the sources' copy in its cache so that a second run is quick."""
+    target = COMPILERS[compiler]
     for key, (directory, files) in staged_sources.items():
-        arguments = [*STRICT, f"-I{directory}", *[str(directory / f) for f in files]]
-        if COMPILERS[compiler] is None:
+        if target is None:
             gcc = shutil.which("gcc")
             if gcc is None:
                 pytest.skip("no gcc")
-            process = subprocess.run([gcc, *arguments], capture_output=True, text=True)
+            process = subprocess.run([gcc, *STRICT, "-fsyntax-only", f"-I{directory}",
+                                      *[str(directory / f) for f in files]], capture_output=True, text=True)
         else:
             if not HAVE_ZIG:
                 pytest.skip("ziglang not installed")
-            process = cross.zig_cc(COMPILERS[compiler], arguments)
+            stable = cross.stable_sources(directory, files)
+            position = ["-fPIC"] if "windows" not in target else []
+            process = cross.zig_cc(target, [*STRICT, *position, "-shared", f"-I{stable}", "-o",
+                                            str(tmp_path / f"{key}.lib"), *[str(stable / f) for f in files],
+                                            "-lm"])
         assert process.returncode == 0 and process.stderr == "", f"{key}:\n{process.stderr[-3000:]}"
 
 
