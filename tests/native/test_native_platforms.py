@@ -215,7 +215,7 @@ def test_darwin64_dylib_is_universal_and_exports_the_fmi2_functions(unzipped, na
 # -- results through the binaries ---------------------------------------------------------
 
 
-@pytest.mark.parametrize("scenario", ["jib-line", "scooter-helix", "unicycle-free"])
+@pytest.mark.parametrize("scenario", ["jib-line", "scooter-helix", "unicycle-spline"])
 def test_cross_built_linux64_binaries_give_the_host_builds_results_bit_for_bit(
         cross_models, native_models, scenario):
     from cobotfmi.cosim import simulate_fmi
@@ -395,7 +395,7 @@ def test_each_fmu_compiled_from_its_documented_command_alone_loads_and_runs(nati
             else "controller")
     example = {"operator": "Operator", "cobot": "JibCobot", "controller": "JibController"}[role]
     lines = documented_block().splitlines()
-    start = lines.index(next(l for l in lines if l.startswith(f"# {example} ")))
+    start = lines.index(next(l for l in lines if l.startswith(f"# {example};")))
     command = next(l for l in lines[start:] if l.startswith("cc "))
     directory = Path(fmpy.extract(str(native_models / name), str(tmp_path / identifier)))
     library = directory / "binaries" / "linux64" / f"{identifier}.so"
