@@ -32,7 +32,8 @@ import numpy as np
 
 from .errors import CobotValueError
 from .geometry import as_finite_vector
-from .force import check_force, check_nonnegative, energy_state, speed_from_energy_state
+from .force import (check_creep_stiffness, check_force, check_nonnegative, creep_step,
+                    energy_state, speed_from_energy_state)
 from .loop import CobotMotion, force_substeps_for, integrate_force_motion, integrate_motion
 from .walls import MODE_CONTACT, MODE_FREE, MODE_NAMES, MODE_PATH
 
@@ -225,6 +226,9 @@ class CobotComponent:
 
     def __init__(self, kinematics, R0, phi0, substeps=1, disturbance=None):
         self.kinematics = kinematics
+        if disturbance is not None and getattr(disturbance, "creep_stiffness", None) is not None:
+            raise CobotValueError("creep_stiffness needs the force-driven plant (drive = "
+                                  "\"force\"): the speed-driven plant carries no forces")
         #: the plant-side perturbation (sideslip, sensor noise), or None
         self.disturbance = disturbance
         #: communication steps since the start: the sensor-noise step index
@@ -350,6 +354,12 @@ class ForceCobotComponent:
         v T (task units/s).
     kinetic_energy, work, dissipation : float
         E = w^2/2, W, D (J); E - E(0) = W - D.
+    creep, lateral_force : ndarray, shape (p,)
+        Creep delta_i (rad) held over the last step and the lateral force lambda_i (N)
+        it was evaluated from (zeros on a rigid plant).
+    creep_dissipation : float
+        Heat of the creeping contacts, sum_i C_i alpha_i^2 |u_i| integrated (J): a
+        diagnostic, not taken from E (``docs/force.md``, kinematic creep).
     """
 
     def __init__(self, kinematics, R0, phi0, M, damping=0.0, v_start=0.0, substeps=1,
@@ -368,6 +378,11 @@ class ForceCobotComponent:
         self.w = energy_state(self.motion.T, self.M, float(v_start))
         self.W = 0.0
         self.D = 0.0
+        self.creep_stiffness = None if disturbance is None else check_creep_stiffness(
+            disturbance.creep_stiffness, kinematics.cvt_count)
+        self.creep = np.zeros(kinematics.cvt_count)
+        self.lateral_force = np.zeros(kinematics.cvt_count)
+        self.creep_dissipation = 0.0
         self.steering_rates = np.zeros(kinematics.cvt_count)
         self.force = np.zeros(kinematics.task_dimension)
         self._update_outputs()
@@ -381,13 +396,35 @@ class ForceCobotComponent:
         motion = self.motion
         substeps = force_substeps_for(h, self.steering_rates, self.v, self.force, self.M,
                                       motion.substeps, self.kinematics.maps.LENGTH_UNIT)
-        motion.R, motion.phi, self.w, self.W, self.D, estimate = integrate_force_motion(
-            self.kinematics, motion.R, motion.phi, motion.T, self.steering_rates, self.force,
-            self.M, self.damping, self.w, self.W, self.D, h, substeps)
+        if self.creep_stiffness is None:
+            motion.R, motion.phi, self.w, self.W, self.D, estimate = integrate_force_motion(
+                self.kinematics, motion.R, motion.phi, motion.T, self.steering_rates, self.force,
+                self.M, self.damping, self.w, self.W, self.D, h, substeps)
+        else:
+            estimate = self._advance_creeping(h, substeps)
         motion.T = estimate.T
         motion.disagreement = estimate.disagreement
         self.step_index += 1
         self._update_outputs()
+
+    def _advance_creeping(self, h, substeps):
+        """One step with kinematic creep: delta from the state at the step's start (on the
+        previous step's creep: one fixed-point pass per step), held over the step."""
+        motion, kin, C = self.motion, self.kinematics, self.creep_stiffness
+        creep, lam, start = creep_step(kin, motion.R, motion.phi, motion.T, self.v,
+                                       self.steering_rates, self.force, self.M, self.damping,
+                                       self.creep, C)
+        alpha = np.array([d * cvt.beta_rate(a) for d, cvt, a in
+                          zip(creep, kin.cvts, motion.phi + creep)])
+        u = kin.coupling_speeds(motion.R, start, self.v, motion.phi + creep)
+        self.creep_dissipation += h * float(np.sum(C * alpha * alpha * np.abs(u)))
+        R, phi, self.w, self.W, self.D, estimate = integrate_force_motion(
+            kin, motion.R, motion.phi + creep, start, self.steering_rates, self.force,
+            self.M, self.damping, self.w, self.W, self.D, h, substeps)
+        motion.R = R
+        motion.phi = phi - creep
+        self.creep, self.lateral_force = creep, lam
+        return estimate
 
     def _update_outputs(self):
         motion, kin = self.motion, self.kinematics
@@ -400,7 +437,7 @@ class ForceCobotComponent:
         self.work = self.W
         self.dissipation = self.D
         self.q = kin.joint_coordinates(motion.R)
-        self.u = kin.coupling_speeds(motion.R, motion.T, self.v, motion.phi)
+        self.u = kin.coupling_speeds(motion.R, motion.T, self.v, motion.phi + self.creep)
         self.disagreement = motion.disagreement
         _measured_outputs(self)
 
@@ -408,7 +445,9 @@ class ForceCobotComponent:
         return {"R": self.motion.R.copy(), "phi": self.motion.phi.copy(), "T": self.motion.T.copy(),
                 "disagreement": self.motion.disagreement, "rates": self.steering_rates.copy(),
                 "force": self.force.copy(), "w": self.w, "W": self.W, "D": self.D,
-                "step_index": self.step_index}
+                "step_index": self.step_index, "creep": self.creep.copy(),
+                "lateral_force": self.lateral_force.copy(),
+                "creep_dissipation": self.creep_dissipation}
 
     def set_state(self, state):
         self.motion.R = np.array(state["R"], dtype=float)
@@ -419,6 +458,10 @@ class ForceCobotComponent:
         self.force = np.array(state["force"], dtype=float)
         self.w, self.W, self.D = float(state["w"]), float(state["W"]), float(state["D"])
         self.step_index = int(state.get("step_index", 0))
+        p = self.kinematics.cvt_count
+        self.creep = np.array(state.get("creep", np.zeros(p)), dtype=float)
+        self.lateral_force = np.array(state.get("lateral_force", np.zeros(p)), dtype=float)
+        self.creep_dissipation = float(state.get("creep_dissipation", 0.0))
         self._update_outputs()
 
 

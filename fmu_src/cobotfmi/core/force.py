@@ -202,3 +202,114 @@ class FreeModeLaw:
         rates, limited = finish_steering_rates(kin, rates, R, T, phi, v, self.agreement_gain,
                                                self.steering_rate_limit)
         return FreeModeOutput(rates, T, T_dot, limited, estimate.disagreement)
+
+
+# -- kinematic creep -----------------------------------------------------------------------
+
+#: time step (s, scaled by 1 + |v| + max |phi_dot|) of the central difference for dT/dt
+CREEP_TURN_STEP = 1e-6
+
+
+def check_creep_stiffness(values, count):
+    """The creep stiffnesses C_i (N/rad) as a float array of ``count``, or None when
+    absent or all 0 (the rigid plant). Each C_i must be finite and >= 0."""
+    if values is None:
+        return None
+    try:
+        values = [float(values)] * count if np.ndim(values) == 0 else [float(c) for c in values]
+    except (TypeError, ValueError):
+        raise CobotValueError(f"creep_stiffness must be numbers (N/rad), got {values!r}") from None
+    if len(values) != count:
+        raise CobotValueError(
+            f"creep_stiffness must have {count} entries (one per CVT, N/rad), got {len(values)}")
+    for c in values:
+        if not (math.isfinite(c) and c >= 0.0):
+            raise CobotValueError(f"creep_stiffness must be finite and >= 0 N/rad, got {c}")
+    if not any(values):
+        return None
+    return np.array(values)
+
+
+def constraint_force(kinematics, R, phi, T, v, steering_rates, F, M, b):
+    """Constraint reaction F_c = M R'' - F + b R' (N, or N m) of the force-driven cobot.
+
+    R'' = v' T + v T' with T' = dT/dt by a central difference of
+    ``task_tangent`` along (R' = v T, phi' = steering_rates) and v' from the energy
+    balance, m_T v' = T.F - b v - v T.M T' (``docs/force.md``, kinematic creep).
+    F_c is returned projected normal to T (T.F_c = 0 exactly in the continuous motion).
+    """
+    eps = CREEP_TURN_STEP / (1.0 + abs(v) + float(np.max(np.abs(steering_rates))))
+    Tp = kinematics.task_tangent(R + (eps * v) * T, phi + eps * steering_rates, T).T
+    Tm = kinematics.task_tangent(R - (eps * v) * T, phi - eps * steering_rates, T).T
+    T_dot = (Tp - Tm) / (2.0 * eps)
+    m_T = float(T @ (M * T))
+    v_dot = (float(T @ F) - b * v - v * float(T @ (M * T_dot))) / m_T
+    Fc = M * (v_dot * T + v * T_dot) - F + (b * v) * T
+    return Fc - T * float(T @ Fc)
+
+
+def lateral_forces(kinematics, R, phi, T, Fc, stiffness=None):
+    """Lateral force lambda_i (N per coupling unit) each CVT carries: F_c = A^T lambda.
+
+    Row i of A is a_i = n_i^T J_i with n_i = (-t_i2, t_i1) the coupling-space normal of
+    CVT i (the direction of increasing beta_i). For p = n - 1 CVTs lambda is unique;
+    for a redundant cobot it is the split of least creep energy sum lambda_i^2 / C_i,
+    lambda = K A (A^T K A + T T^T)^-1 F_c with K = diag(C_i) (K = I if a C_i is 0).
+    """
+    J = kinematics.coupling_jacobians(R)
+    A = np.empty((kinematics.cvt_count, kinematics.task_dimension))
+    for i, (cvt, angle) in enumerate(zip(kinematics.cvts, phi)):
+        t1, t2 = cvt.unit_tangent(angle)
+        A[i] = -t2 * J[i][0] + t1 * J[i][1]
+    K = np.ones(kinematics.cvt_count)
+    if stiffness is not None and np.all(stiffness > 0.0):
+        K = np.array(stiffness, dtype=float)
+    G = A.T @ (K[:, None] * A) + np.outer(T, T)
+    return K * (A @ np.linalg.solve(G, Fc))
+
+
+def creep_angles(kinematics, R, phi, T, v, lam, stiffness):
+    """Creep delta_i (rad of steering angle) of every CVT under its lateral force.
+
+    The coupling direction turns by alpha_i = -sign(u_i) lambda_i / C_i (the contact
+    slips against the force it carries, as a tyre at slip angle alpha under cornering
+    stiffness C_i), i.e. delta_i = alpha_i / (d beta_i / d phi_i); 0 where C_i = 0.
+    """
+    u = kinematics.coupling_speeds(R, T, 1.0 if v >= 0.0 else -1.0, phi)
+    delta = np.zeros(kinematics.cvt_count)
+    for i, (cvt, angle) in enumerate(zip(kinematics.cvts, phi)):
+        if stiffness[i] > 0.0:
+            sense = 1.0 if u[i] >= 0.0 else -1.0
+            delta[i] = -sense * lam[i] / stiffness[i] / cvt.beta_rate(angle)
+    return delta
+
+
+def creep_step(kinematics, R, phi, T, v, steering_rates, F, M, b, previous, stiffness):
+    """The creep held over the next step and the allowed direction it starts on.
+
+    F_c (:func:`constraint_force`) and lambda (:func:`lateral_forces`) at the realised
+    angles phi + previous (the creep of the last step, on which T is), then
+    delta = :func:`creep_angles`, one fixed-point pass per communication step.
+
+    Parameters
+    ----------
+    phi : ndarray, shape (p,)
+        Steering angles without creep (with any constant sideslip), rad.
+    T : ndarray, shape (n,)
+        The allowed direction at phi + previous.
+    previous : ndarray, shape (p,)
+        The creep of the last step (rad).
+    stiffness : ndarray, shape (p,)
+        C_i (N/rad), 0 for a rigid CVT.
+
+    Returns
+    -------
+    delta, lam : ndarray, shape (p,)
+    T_start : ndarray, shape (n,)
+        T(R, phi + delta), oriented like T.
+    """
+    realised = phi + previous
+    Fc = constraint_force(kinematics, R, realised, T, v, steering_rates, F, M, b)
+    lam = lateral_forces(kinematics, R, realised, T, Fc, stiffness)
+    delta = creep_angles(kinematics, R, realised, T, v, lam, stiffness)
+    return delta, lam, kinematics.task_tangent(R, phi + delta, T).T

@@ -17,6 +17,10 @@ Sideslip delta_i (rad) per CVT
     direction turns from beta(phi_i) to beta(phi_i + delta_i), to first order by
     (d beta / d phi) delta_i (for the tetrahedral CVT of eq. 25,
     d beta / d phi = -sqrt2 / (1 + cos^2 phi)). See ``docs/perturbations.md``.
+Kinematic creep C_i (N/rad) per CVT, force-driven plant only
+    CVT i slips sideways by delta_i = F_lat,i / C_i under the lateral force it carries
+    (:func:`~cobotfmi.core.force.creep_angles`): a sideslip whose angle follows the load,
+    0 or absent for a rigid CVT. See ``docs/force.md``.
 Sensor noise
     The measured outputs R_measured = R + sigma_R n_R and phi_measured =
     phi + sigma_phi n_phi, with standard normal n drawn once per communication step
@@ -42,7 +46,7 @@ import numpy as np
 from .errors import CobotValueError
 
 #: keys of a perturbation specification
-PERTURBATION_KEYS = ("parameters", "sideslip", "sensor_noise")
+PERTURBATION_KEYS = ("parameters", "sideslip", "sensor_noise", "creep_stiffness")
 #: keys of its sensor-noise specification
 NOISE_KEYS = ("R", "phi", "seed")
 #: largest |sideslip| (rad): beyond it the CVT would roll against its steering
@@ -143,22 +147,26 @@ class PlantPerturbation:
     sideslip : tuple of float or None
         delta_i (rad), one per CVT; None for none.
     sensor_noise : SensorNoise or None
+    creep_stiffness : tuple of float or None
+        C_i (N/rad), one per CVT, 0 for a rigid one; None when all are rigid.
     """
 
     parameters: Mapping = field(default_factory=dict)
     sideslip: tuple | None = None
     sensor_noise: SensorNoise | None = None
+    creep_stiffness: tuple | None = None
 
     @property
     def is_zero(self):
         """True when the plant is the nominal one."""
-        return not self.parameters and self.sideslip is None and self.sensor_noise is None
+        return (not self.parameters and self.sideslip is None and self.sensor_noise is None
+                and self.creep_stiffness is None)
 
     def disturbance(self):
         """The :class:`PlantDisturbance` of the plant's motion and sensors, or None."""
-        if self.sideslip is None and self.sensor_noise is None:
+        if self.sideslip is None and self.sensor_noise is None and self.creep_stiffness is None:
             return None
-        return PlantDisturbance(self.sideslip, self.sensor_noise)
+        return PlantDisturbance(self.sideslip, self.sensor_noise, self.creep_stiffness)
 
     def as_dict(self):
         """The specification form, read back by :func:`plant_perturbation`."""
@@ -170,6 +178,8 @@ class PlantPerturbation:
         if self.sensor_noise is not None:
             noise = self.sensor_noise
             spec["sensor_noise"] = {"R": list(noise.R), "phi": list(noise.phi), "seed": noise.seed}
+        if self.creep_stiffness is not None:
+            spec["creep_stiffness"] = list(self.creep_stiffness)
         return spec
 
 
@@ -188,7 +198,7 @@ def _vector(value, count, what, unit, nonnegative=False, limit=None):
                                   f"({unit}), got {value!r}") from None
         if len(values) != count:
             raise CobotValueError(f"{what} has {len(values)} entries; expected {count} (one per "
-                                  f"{'CVT' if 'phi' in what or 'sideslip' in what else 'coordinate'})"
+                                  f"{'CVT' if 'phi' in what or 'sideslip' in what or 'creep' in what else 'coordinate'})"
                                   f" or a single number")
     for k, v in enumerate(values):
         if not math.isfinite(v):
@@ -288,7 +298,12 @@ def plant_perturbation(spec, kinematics):
         seed = _seed(raw.get("seed", 0))
         if any(sigma_R) or any(sigma_phi):
             noise = SensorNoise(sigma_R, sigma_phi, seed)
-    return PlantPerturbation(parameters, sideslip, noise)
+    creep = None
+    if spec.get("creep_stiffness") is not None:
+        creep = _vector(spec["creep_stiffness"], p, "creep_stiffness", "N/rad", nonnegative=True)
+        if not any(creep):
+            creep = None
+    return PlantPerturbation(parameters, sideslip, noise, creep)
 
 
 # -- run time ----------------------------------------------------------------------------
@@ -306,11 +321,15 @@ class PlantDisturbance:
     sideslip : sequence of float or None
         delta_i (rad).
     sensor_noise : SensorNoise or None
+    creep_stiffness : sequence of float or None
+        C_i (N/rad), force-driven plant only (:class:`~cobotfmi.core.components.ForceCobotComponent`).
     """
 
-    def __init__(self, sideslip=None, sensor_noise=None):
+    def __init__(self, sideslip=None, sensor_noise=None, creep_stiffness=None):
         self.sideslip = None if sideslip is None else np.array(sideslip, dtype=float)
         self.sensor_noise = sensor_noise
+        self.creep_stiffness = (None if creep_stiffness is None
+                                else np.array(creep_stiffness, dtype=float))
 
     def realised(self, phi):
         """The steering angles whose allowed direction the plant realises, phi + delta."""
