@@ -164,7 +164,7 @@ def plant_parameters(architecture_values, R0, phi0, drive=None, perturbation=Non
 
 
 #: the Cobot FMU's perturbation parameters (issue 12), besides the architecture's
-PERTURBATION_PARAMETERS = ("sideslip", "noise_R", "noise_phi", "noise_seed")
+PERTURBATION_PARAMETERS = ("sideslip", "noise_R", "noise_phi", "noise_seed", "creep_stiffness")
 
 
 def perturbation_parameters(perturbation):
@@ -180,6 +180,8 @@ def perturbation_parameters(perturbation):
         params["noise_R"] = _floats(noise.R)
         params["noise_phi"] = _floats(noise.phi)
         params["noise_seed"] = int(noise.seed)
+    if perturbation.creep_stiffness is not None:
+        params["creep_stiffness"] = _floats(perturbation.creep_stiffness)
     return params
 
 
@@ -193,12 +195,15 @@ def plant_perturbation_of(parameters, nominal_values):
     if disturbance is None:
         return PlantPerturbation(geometry)
     sideslip = None if disturbance.sideslip is None else tuple(float(x) for x in disturbance.sideslip)
-    return PlantPerturbation(geometry, sideslip, disturbance.sensor_noise)
+    creep = (None if disturbance.creep_stiffness is None
+             else tuple(float(x) for x in disturbance.creep_stiffness))
+    return PlantPerturbation(geometry, sideslip, disturbance.sensor_noise, creep)
 
 
 def plant_disturbance(parameters):
     """The run-time :class:`~cobotfmi.core.perturbation.PlantDisturbance` of the Cobot
-    FMU's perturbation parameters (sideslip, noise_R, noise_phi, noise_seed), or None
+    FMU's perturbation parameters (sideslip, noise_R, noise_phi, noise_seed,
+    creep_stiffness), or None
     when they leave the plant's motion and sensors nominal (all zero or absent).
 
     Raises
@@ -230,9 +235,18 @@ def plant_disturbance(parameters):
         if seed < 0:
             raise CobotValueError(f"noise_seed = {seed}; expected an integer >= 0")
         noise = SensorNoise(sigma_R, sigma_phi, seed)
-    if sideslip is None and noise is None:
+    creep = None
+    if parameters.get("creep_stiffness") is not None:
+        creep = tuple(float(x) for x in parameters["creep_stiffness"])
+        for i, c in enumerate(creep, start=1):
+            if not (c >= 0.0 and math.isfinite(c)):
+                raise CobotValueError(f"creep_stiffness[{i}] = {c} N/rad; expected a finite "
+                                      f"stiffness >= 0 (0: a rigid CVT)")
+        if not any(creep):
+            creep = None
+    if sideslip is None and noise is None and creep is None:
         return None
-    return PlantDisturbance(sideslip, noise)
+    return PlantDisturbance(sideslip, noise, creep)
 
 
 def plant_start(parameters):

@@ -171,6 +171,11 @@ class CobotPlantSlave(ArchitectureSlave):
         self.add_real_vector("phi_measured", "output", "continuous", "rad",
                              [f"measured steering angle of {c}: phi plus sensor noise"
                               for c in self.cvt_names], size=p)
+        # registered after the measured outputs: earlier value references stay as they were
+        self.add_real_vector("creep_stiffness", "parameter", "fixed", "N/rad",
+                             [f"creep (cornering) stiffness C of {c}, force drive only: it slips "
+                              f"sideways by lateral force / C; 0 = rigid" for c in self.cvt_names],
+                             start=[0.0] * p, min=0.0)
 
     def _disturbance(self):
         return plant_disturbance(self.values_of(PERTURBATION_PARAMETERS))

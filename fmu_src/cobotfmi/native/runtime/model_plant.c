@@ -110,7 +110,14 @@ static int build_kinematics(ModelInstance *mi, PlantModel *m, CobotMessage *mess
 static int build_perturbation(ModelInstance *mi, PlantModel *m, CobotMessage *message)
 {
     double sideslip[COBOT_CVT_COUNT + 1], noise_R[COBOT_TASK_DIMENSION + 1];
-    double noise_phi[COBOT_CVT_COUNT + 1];
+    double noise_phi[COBOT_CVT_COUNT + 1], creep[COBOT_CVT_COUNT + 1];
+    int i;
+    model_gather(mi, VI_creep_stiffness, COBOT_CVT_COUNT, creep);
+    for (i = 0; i < COBOT_CVT_COUNT; ++i)
+        if (creep[i] != 0.0)
+            return cobot_fail(message, "creep_stiffness[%d] = %g N/rad: kinematic creep is not "
+                              "in the native plant yet; expected 0 (rigid) or the pythonfmu "
+                              "backend", i + 1, creep[i]);
     model_gather(mi, VI_sideslip, COBOT_CVT_COUNT, sideslip);
     model_gather(mi, VI_noise_R, COBOT_TASK_DIMENSION, noise_R);
     model_gather(mi, VI_noise_phi, COBOT_CVT_COUNT, noise_phi);
