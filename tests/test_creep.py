@@ -156,3 +156,51 @@ def test_wall_scenarios_keep_their_crossing_within_a_millimetre_under_creep(name
     assert -np.min(creeping["wall_distance"]) <= 1e-3
     assert abs(np.min(creeping["wall_distance"]) - np.min(rigid["wall_distance"])) < 1e-3
     assert np.max(np.abs(creeping["R[1]"] - rigid["R[1]"])) > 0.0
+
+
+# -- the sweep axis ------------------------------------------------------------------------
+
+def test_creep_stiffness_is_a_sweep_axis():
+    from cobotfmi.study import settings as study_settings
+    from cobotfmi.study.cases import case_scenario, resolve_scenario
+    base = resolve_scenario("unicycle-wall")
+    study_settings.check_name("plant_perturbation.creep_stiffness", base)
+    scenario = case_scenario(base, {"plant_perturbation.creep_stiffness": 2.0e5})
+    assert scenario.plant_perturbation == {"creep_stiffness": 2.0e5}
+    assert scenario.build().perturbation.creep_stiffness == (2.0e5,)
+    assert study_settings.setting_unit("plant_perturbation.creep_stiffness", base) == "N/rad"
+    speed_driven = case_scenario(resolve_scenario("jib-line"), {"plant_perturbation.creep_stiffness": 1e4})
+    with pytest.raises(CobotValueError, match="creep_stiffness needs drive = 'force'"):
+        speed_driven.build()
+
+
+@pytest.fixture(scope="module")
+def unicycle_fmus(tmp_path_factory):
+    """The Unicycle's and the Operator's FMUs, pythonfmu and native."""
+    from cobotfmi import backends
+    root = tmp_path_factory.mktemp("creep_models")
+    backends.ensure_fmus([UNICYCLE], root, "pythonfmu")
+    backends.ensure_fmus([UNICYCLE], root / "native", "native")
+    return root
+
+
+def test_creep_through_the_pythonfmu_plant_is_the_component_run(unicycle_fmus):
+    """creep_stiffness[1] reaches the pythonfmu plant: the FMU run equals the in-process
+    components to 1e-9 m (same Python per-step code, the engine's own stepping)."""
+    from cobotfmi.cosim import simulate_fmi
+    scenario = dataclasses.replace(FORCE_SCENARIOS["unicycle-wall"], duration=2.5,
+                                   plant_perturbation={"creep_stiffness": 1.0e4})
+    fmu = simulate_fmi(scenario, str(unicycle_fmus), step_size=0.01)
+    components = simulate_components(scenario, 0.01)
+    rigid = simulate_components(dataclasses.replace(scenario, plant_perturbation=None), 0.01)
+    for column in ("R[1]", "R[2]", "phi[1]"):
+        assert np.max(np.abs(fmu[column] - components[column])) < 1e-9
+    assert np.max(np.abs(components["R[2]"] - rigid["R[2]"])) > 1e-4
+
+
+def test_the_native_plant_refuses_creep_naming_the_parameter(unicycle_fmus):
+    from cobotfmi.cosim import simulate_fmi
+    scenario = dataclasses.replace(FORCE_SCENARIOS["unicycle-wall"], duration=0.5,
+                                   plant_perturbation={"creep_stiffness": 1.0e4})
+    with pytest.raises(Exception, match=r"creep_stiffness\[1\]"):
+        simulate_fmi(scenario, str(unicycle_fmus / "native"), step_size=0.01)

@@ -152,6 +152,9 @@ class Scenario:
             raise CobotValueError(f"{self.name}: mode = {self.mode!r}; expected one of {list(MODES)}")
         perturbation, plant_kinematics = self._plant(kinematics, R0)
         if self.drive == "speed":
+            if perturbation.creep_stiffness is not None:
+                raise CobotValueError(f"{self.name}: plant_perturbation creep_stiffness needs "
+                                      f"drive = 'force' (creep follows the constraint forces)")
             if self.mode != "path":
                 raise CobotValueError(f"{self.name}: mode {self.mode!r} needs drive = 'force' "
                                       f"(free mode and walls follow the operator's force)")

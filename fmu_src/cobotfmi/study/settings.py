@@ -35,7 +35,9 @@ Model error
     x). Applied after the field settings. The other perturbations are field settings:
     ``plant_perturbation.sideslip`` (rad, every CVT; or ``[...]`` per CVT),
     ``plant_perturbation.sensor_noise.R`` (standard deviation, task units),
-    ``plant_perturbation.sensor_noise.phi`` (rad), ``plant_perturbation.sensor_noise.seed``.
+    ``plant_perturbation.sensor_noise.phi`` (rad), ``plant_perturbation.sensor_noise.seed``,
+    ``plant_perturbation.creep_stiffness`` (N/rad, every CVT; or ``[...]`` per CVT;
+    force-driven scenarios only: kinematic creep, ``docs/force.md``).
 
 Poles are given as two numbers (real poles) or two ``[real, imag]`` pairs or strings
 such as ``"-2+1j"``; a single number ``-a`` means the double pole (-a, -a).
@@ -299,6 +301,7 @@ _UNITS = {"step_size": "s", "duration": "s", "output_interval": "s", "offset": "
           "damping": "1", "natural_rate": "1/m", "poles": "1/m", "operator.speed": "m/s",
           "agreement_gain": "1/m", "steering_rate_limit": "rad/s", "singularity_threshold": "1",
           "s_p0": "m", "s_p_prime0": "1", "plant_perturbation.sideslip": "rad",
+          "plant_perturbation.creep_stiffness": "N/rad",
           "plant_perturbation.sensor_noise.phi": "rad", "phi0": "rad"}
 
 
