@@ -198,9 +198,14 @@ def test_creep_through_the_pythonfmu_plant_is_the_component_run(unicycle_fmus):
     assert np.max(np.abs(components["R[2]"] - rigid["R[2]"])) > 1e-4
 
 
-def test_the_native_plant_refuses_creep_naming_the_parameter(unicycle_fmus):
+def test_native_and_pythonfmu_plants_agree_under_creep(unicycle_fmus):
+    """The two twins of the creeping plant over a run with wall contact, to 1e-9."""
     from cobotfmi.cosim import simulate_fmi
-    scenario = dataclasses.replace(FORCE_SCENARIOS["unicycle-wall"], duration=0.5,
+    scenario = dataclasses.replace(FORCE_SCENARIOS["unicycle-wall"], duration=2.5,
                                    plant_perturbation={"creep_stiffness": 1.0e4})
-    with pytest.raises(Exception, match=r"creep_stiffness\[1\]"):
-        simulate_fmi(scenario, str(unicycle_fmus / "native"), step_size=0.01)
+    python = simulate_fmi(scenario, str(unicycle_fmus), step_size=0.01)
+    native = simulate_fmi(scenario, str(unicycle_fmus / "native"), step_size=0.01)
+    assert native["mode_active"].tolist() == python["mode_active"].tolist()
+    assert np.max(native["mode_active"]) == 2                     # the run reaches the wall
+    for column in ("R[1]", "R[2]", "phi[1]", "v", "kinetic_energy", "work", "u[1]"):
+        assert np.max(np.abs(native[column] - python[column])) < 1e-9, column

@@ -103,6 +103,152 @@ int cobot_integrate_force_motion(const CobotKinematics *k, const double *R, cons
     return 0;
 }
 
+#define CREEP_TURN_STEP 1e-6   /* force.CREEP_TURN_STEP (s) */
+
+int cobot_constraint_force(const CobotKinematics *k, const double *R, const double *phi,
+                           const double *T, double v, const double *steering_rates,
+                           const double *F, const double *M, double b, double *Fc, CobotMessage *m)
+{
+    const int n = k->n, p = k->p;
+    double largest = 0.0, eps, Rp[COBOT_MAX_TASK], Rm[COBOT_MAX_TASK];
+    double phip[COBOT_MAX_CVTS], phim[COBOT_MAX_CVTS], T_dot[COBOT_MAX_TASK], MT[COBOT_MAX_TASK];
+    double m_T, v_dot, TF, TMTd, TFc;
+    CobotTangent plus, minus;
+    int j;
+    for (j = 0; j < p; j++) if (fabs(steering_rates[j]) > largest) largest = fabs(steering_rates[j]);
+    eps = CREEP_TURN_STEP / (1.0 + fabs(v) + largest);
+    for (j = 0; j < n; j++) {
+        Rp[j] = R[j] + (eps * v) * T[j];
+        Rm[j] = R[j] - (eps * v) * T[j];
+    }
+    for (j = 0; j < p; j++) {
+        phip[j] = phi[j] + eps * steering_rates[j];
+        phim[j] = phi[j] - eps * steering_rates[j];
+    }
+    if (cobot_task_tangent(k, Rp, phip, T, &plus, m) || cobot_task_tangent(k, Rm, phim, T, &minus, m)) {
+        return 1;
+    }
+    for (j = 0; j < n; j++) T_dot[j] = (plus.T[j] - minus.T[j]) / (2.0 * eps);
+    m_T = directional_inertia(T, M, n);
+    TF = cobot_dot(T, F, n);
+    for (j = 0; j < n; j++) MT[j] = M[j] * T_dot[j];
+    TMTd = cobot_dot(T, MT, n);
+    v_dot = (TF - b * v - v * TMTd) / m_T;
+    for (j = 0; j < n; j++) Fc[j] = M[j] * (v_dot * T[j] + v * T_dot[j]) - F[j] + (b * v) * T[j];
+    TFc = cobot_dot(T, Fc, n);
+    for (j = 0; j < n; j++) Fc[j] -= T[j] * TFc;
+    return 0;
+}
+
+/* Gaussian elimination with partial pivoting: x = G^-1 y, G n x n (row-major, destroyed). */
+static int solve_small(double *G, double *y, int n, double *x)
+{
+    int i, j, r, best;
+    for (i = 0; i < n; i++) {
+        best = i;
+        for (r = i + 1; r < n; r++) if (fabs(G[r * n + i]) > fabs(G[best * n + i])) best = r;
+        if (!(fabs(G[best * n + i]) > 0.0)) return 1;
+        if (best != i) {
+            double t;
+            for (j = 0; j < n; j++) { t = G[i * n + j]; G[i * n + j] = G[best * n + j]; G[best * n + j] = t; }
+            t = y[i]; y[i] = y[best]; y[best] = t;
+        }
+        for (r = i + 1; r < n; r++) {
+            const double f = G[r * n + i] / G[i * n + i];
+            for (j = i; j < n; j++) G[r * n + j] -= f * G[i * n + j];
+            y[r] -= f * y[i];
+        }
+    }
+    for (i = n - 1; i >= 0; i--) {
+        double acc = y[i];
+        for (j = i + 1; j < n; j++) acc -= G[i * n + j] * x[j];
+        x[i] = acc / G[i * n + i];
+    }
+    return 0;
+}
+
+int cobot_lateral_forces(const CobotKinematics *k, const double *R, const double *phi,
+                         const double *T, const double *Fc, const double *stiffness, double *lam,
+                         CobotMessage *m)
+{
+    const int n = k->n, p = k->p;
+    double J[COBOT_MAX_CVTS * 2 * COBOT_MAX_TASK], A[COBOT_MAX_CVTS * COBOT_MAX_TASK];
+    double K[COBOT_MAX_CVTS], G[COBOT_MAX_TASK * COBOT_MAX_TASK], y[COBOT_MAX_TASK], x[COBOT_MAX_TASK];
+    int i, a, c, all_positive = stiffness != NULL;
+    cobot_arch_coupling_jacobians(R, k->parameters, J);
+    for (i = 0; i < p; i++) {
+        double t[2];
+        cobot_cvt_tangent(k, i, phi[i], t);
+        for (a = 0; a < n; a++) A[i * n + a] = -t[1] * J[(i * 2) * n + a] + t[0] * J[(i * 2 + 1) * n + a];
+        if (stiffness == NULL || !(stiffness[i] > 0.0)) all_positive = 0;
+    }
+    for (i = 0; i < p; i++) K[i] = all_positive ? stiffness[i] : 1.0;
+    for (a = 0; a < n; a++) {
+        for (c = 0; c < n; c++) {
+            double acc = 0.0;
+            for (i = 0; i < p; i++) acc += A[i * n + a] * (K[i] * A[i * n + c]);
+            G[a * n + c] = acc + T[a] * T[c];
+        }
+        y[a] = Fc[a];
+    }
+    if (solve_small(G, y, n, x)) return cobot_fail(m, "lateral_forces: the constraint matrix is singular");
+    for (i = 0; i < p; i++) lam[i] = K[i] * cobot_dot(A + i * n, x, n);
+    return 0;
+}
+
+void cobot_creep_angles(const CobotKinematics *k, const double *R, const double *phi,
+                        const double *T, double v, const double *lam, const double *stiffness,
+                        double *delta)
+{
+    double u[COBOT_MAX_CVTS];
+    int i;
+    cobot_coupling_speeds(k, R, T, v >= 0.0 ? 1.0 : -1.0, phi, u);
+    for (i = 0; i < k->p; i++) {
+        delta[i] = 0.0;
+        if (stiffness[i] > 0.0) {
+            const double sense = u[i] >= 0.0 ? 1.0 : -1.0;
+            delta[i] = -sense * lam[i] / stiffness[i] / cobot_cvt_beta_rate(k, i, phi[i]);
+        }
+    }
+}
+
+int cobot_creep_step(const CobotKinematics *k, const double *R, const double *phi, const double *T,
+                     double v, const double *steering_rates, const double *F, const double *M,
+                     double b, const double *previous, const double *stiffness, double *delta,
+                     double *lam, double *T_start, CobotMessage *m)
+{
+    double realised[COBOT_MAX_CVTS], Fc[COBOT_MAX_TASK], start[COBOT_MAX_CVTS];
+    CobotTangent estimate;
+    int i;
+    for (i = 0; i < k->p; i++) realised[i] = phi[i] + previous[i];
+    if (cobot_constraint_force(k, R, realised, T, v, steering_rates, F, M, b, Fc, m)
+        || cobot_lateral_forces(k, R, realised, T, Fc, stiffness, lam, m)) {
+        return 1;
+    }
+    cobot_creep_angles(k, R, realised, T, v, lam, stiffness, delta);
+    for (i = 0; i < k->p; i++) start[i] = phi[i] + delta[i];
+    if (cobot_task_tangent(k, R, start, T, &estimate, m)) return 1;
+    memcpy(T_start, estimate.T, sizeof(double) * k->n);
+    return 0;
+}
+
+int cobot_force_plant_set_creep(CobotForcePlant *c, const double *stiffness, CobotMessage *m)
+{
+    const int p = c->base.kinematics->p;
+    int i;
+    c->has_creep = 0;
+    for (i = 0; i < p; i++) {
+        const double C = stiffness == NULL ? 0.0 : stiffness[i];
+        if (!(isfinite(C) && C >= 0.0)) {
+            return cobot_fail(m, "creep_stiffness[%d] = %g N/rad; expected a finite stiffness >= 0 "
+                              "(0: a rigid CVT)", i + 1, C);
+        }
+        c->creep_stiffness[i] = C;
+        if (C > 0.0) c->has_creep = 1;
+    }
+    return 0;
+}
+
 void cobot_force_plant_update_outputs(CobotForcePlant *c)
 {
     CobotForcePlantState *s = &c->state;
@@ -113,7 +259,14 @@ void cobot_force_plant_update_outputs(CobotForcePlant *c)
     for (j = 0; j < n; j++) s->R_dot[j] = s->v * s->base.T[j];
     s->kinetic_energy = 0.5 * s->w * s->w;
     cobot_arch_joint_map(s->base.R, k->parameters, s->base.q);
-    cobot_coupling_speeds(k, s->base.R, s->base.T, s->v, s->base.phi, s->base.u);
+    if (c->has_creep) {
+        double realised[COBOT_MAX_CVTS];
+        int i;
+        for (i = 0; i < k->p; i++) realised[i] = s->base.phi[i] + s->creep[i];
+        cobot_coupling_speeds(k, s->base.R, s->base.T, s->v, realised, s->base.u);
+    } else {
+        cobot_coupling_speeds(k, s->base.R, s->base.T, s->v, s->base.phi, s->base.u);
+    }
 }
 
 int cobot_force_plant_init(CobotForcePlant *c, const CobotKinematics *k, const double *R0,
@@ -185,9 +338,33 @@ int cobot_force_plant_advance(CobotForcePlant *c, double h, CobotMessage *m)
     const int substeps = cobot_force_substeps_for(h, s->base.steering_rates, k->p, s->v, s->force, c->M,
                                                   k->n, c->base.substeps, m);
     if (substeps == 0) return 1;
-    if (cobot_integrate_force_motion(k, s->base.R, s->base.phi, s->base.T, s->base.steering_rates,
-                                     s->force, c->M, c->damping, &w, &W, &D, h, substeps, R, phi,
-                                     &estimate, m)) {
+    if (c->has_creep) {   /* ForceCobotComponent._advance_creeping */
+        double delta[COBOT_MAX_CVTS], lam[COBOT_MAX_CVTS], T_start[COBOT_MAX_TASK];
+        double realised[COBOT_MAX_CVTS], u[COBOT_MAX_CVTS], heat = 0.0;
+        int i;
+        if (cobot_creep_step(k, s->base.R, s->base.phi, s->base.T, s->v, s->base.steering_rates,
+                             s->force, c->M, c->damping, s->creep, c->creep_stiffness, delta, lam,
+                             T_start, m)) {
+            return 1;
+        }
+        for (i = 0; i < k->p; i++) realised[i] = s->base.phi[i] + delta[i];
+        cobot_coupling_speeds(k, s->base.R, T_start, s->v, realised, u);
+        for (i = 0; i < k->p; i++) {
+            const double alpha = delta[i] * cobot_cvt_beta_rate(k, i, realised[i]);
+            heat += c->creep_stiffness[i] * alpha * alpha * fabs(u[i]);
+        }
+        if (cobot_integrate_force_motion(k, s->base.R, realised, T_start, s->base.steering_rates,
+                                         s->force, c->M, c->damping, &w, &W, &D, h, substeps, R,
+                                         phi, &estimate, m)) {
+            return 1;
+        }
+        for (i = 0; i < k->p; i++) phi[i] -= delta[i];
+        memcpy(s->creep, delta, sizeof(double) * k->p);
+        memcpy(s->lateral_force, lam, sizeof(double) * k->p);
+        s->creep_dissipation += h * heat;
+    } else if (cobot_integrate_force_motion(k, s->base.R, s->base.phi, s->base.T,
+                                            s->base.steering_rates, s->force, c->M, c->damping,
+                                            &w, &W, &D, h, substeps, R, phi, &estimate, m)) {
         return 1;
     }
     memcpy(s->base.R, R, sizeof(double) * k->n);

@@ -40,12 +40,17 @@ typedef struct CobotForcePlantState {
     double v;                        /* outputs: speed along T (length unit/s), */
     double R_dot[COBOT_MAX_TASK];    /* v T, */
     double kinetic_energy;           /* w^2 / 2 (J) */
+    double creep[COBOT_MAX_CVTS];    /* kinematic creep delta_i held over the last step (rad), */
+    double lateral_force[COBOT_MAX_CVTS];  /* lambda_i it came from (N), */
+    double creep_dissipation;        /* contact heat, sum C_i alpha_i^2 |u_i| dt (J) */
 } CobotForcePlantState;
 
 typedef struct CobotForcePlant {
     CobotPlantComponent base;        /* kinematics, substeps; base.state unused */
     double M[COBOT_MAX_TASK];        /* diagonal task inertia */
     double damping;                  /* b (N s/m) */
+    int has_creep;                   /* some creep_stiffness[i] > 0 */
+    double creep_stiffness[COBOT_MAX_CVTS];   /* C_i (N/rad), 0 = rigid */
     CobotForcePlantState state;
 } CobotForcePlant;
 
@@ -58,6 +63,28 @@ int cobot_force_plant_set_inputs(CobotForcePlant *c, const double *steering_rate
 int cobot_force_plant_advance(CobotForcePlant *c, double h, CobotMessage *m);
 /* v, R_dot, E, q and u from the state (ForceCobotComponent._update_outputs). */
 void cobot_force_plant_update_outputs(CobotForcePlant *c);
+
+/* Kinematic creep (core/force.py; docs/force.md, "Kinematic creep").
+ * constraint_force: F_c = M R'' - F + b v T projected normal to T, T' by a central
+ * difference of task_tangent along (v T, steering rates). */
+int cobot_constraint_force(const CobotKinematics *k, const double *R, const double *phi,
+                           const double *T, double v, const double *steering_rates,
+                           const double *F, const double *M, double b, double *Fc, CobotMessage *m);
+/* lateral_forces: lambda = K A (A^T K A + T T^T)^-1 F_c, rows a_i = n_i^T J_i. */
+int cobot_lateral_forces(const CobotKinematics *k, const double *R, const double *phi,
+                         const double *T, const double *Fc, const double *stiffness, double *lam,
+                         CobotMessage *m);
+/* creep_angles: delta_i = -sign(u_i) lambda_i / C_i / (d beta_i / d phi_i), 0 where C_i = 0. */
+void cobot_creep_angles(const CobotKinematics *k, const double *R, const double *phi,
+                        const double *T, double v, const double *lam, const double *stiffness,
+                        double *delta);
+/* creep_step: delta and lambda on phi + previous, and T_start = T(R, phi + delta). */
+int cobot_creep_step(const CobotKinematics *k, const double *R, const double *phi, const double *T,
+                     double v, const double *steering_rates, const double *F, const double *M,
+                     double b, const double *previous, const double *stiffness, double *delta,
+                     double *lam, double *T_start, CobotMessage *m);
+/* Set the creep stiffnesses (after init; all 0 or NULL: rigid). Fails on C_i < 0 or NaN. */
+int cobot_force_plant_set_creep(CobotForcePlant *c, const double *stiffness, CobotMessage *m);
 
 /* The task inertia diagonal (force.task_inertia): M_k = mass for a length coordinate,
  * rotational_inertia for an angle coordinate (is_angle[k] non-zero: unit "rad"). */

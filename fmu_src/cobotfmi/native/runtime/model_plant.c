@@ -110,20 +110,37 @@ static int build_kinematics(ModelInstance *mi, PlantModel *m, CobotMessage *mess
 static int build_perturbation(ModelInstance *mi, PlantModel *m, CobotMessage *message)
 {
     double sideslip[COBOT_CVT_COUNT + 1], noise_R[COBOT_TASK_DIMENSION + 1];
-    double noise_phi[COBOT_CVT_COUNT + 1], creep[COBOT_CVT_COUNT + 1];
-    int i;
-    model_gather(mi, VI_creep_stiffness, COBOT_CVT_COUNT, creep);
-    for (i = 0; i < COBOT_CVT_COUNT; ++i)
-        if (creep[i] != 0.0)
-            return cobot_fail(message, "creep_stiffness[%d] = %g N/rad: kinematic creep is not "
-                              "in the native plant yet; expected 0 (rigid) or the pythonfmu "
-                              "backend", i + 1, creep[i]);
+    double noise_phi[COBOT_CVT_COUNT + 1];
     model_gather(mi, VI_sideslip, COBOT_CVT_COUNT, sideslip);
     model_gather(mi, VI_noise_R, COBOT_TASK_DIMENSION, noise_R);
     model_gather(mi, VI_noise_phi, COBOT_CVT_COUNT, noise_phi);
     return cobot_perturbation_init(&m->perturbation, COBOT_TASK_DIMENSION, COBOT_CVT_COUNT,
                                    sideslip, noise_R, noise_phi, mi->integers[VI_noise_seed],
                                    message);
+}
+
+/* The creep stiffnesses (core/parameters.py plant_disturbance, ForceCobotComponent):
+ * checked, set on the force-driven plant; a speed-driven plant refuses non-zero ones. */
+static int build_creep(ModelInstance *mi, PlantModel *m, int force_driven, CobotMessage *message)
+{
+    double creep[COBOT_CVT_COUNT + 1];
+    int i, any = 0;
+    model_gather(mi, VI_creep_stiffness, COBOT_CVT_COUNT, creep);
+    for (i = 0; i < COBOT_CVT_COUNT; ++i) {
+        if (!(isfinite(creep[i]) && creep[i] >= 0.0)) {
+            return cobot_fail(message, "creep_stiffness[%d] = %g N/rad; expected a finite stiffness "
+                              ">= 0 (0: a rigid CVT)", i + 1, creep[i]);
+        }
+        if (creep[i] > 0.0) any = 1;
+    }
+    if (!force_driven) {
+        if (any) {
+            return cobot_fail(message, "creep_stiffness needs the force-driven plant (drive = "
+                              "\"force\"): the speed-driven plant carries no forces");
+        }
+        return 0;
+    }
+    return cobot_force_plant_set_creep(&m->force, creep, message);
 }
 
 /* CobotComponent._disturb: the reported phi and the measured outputs. */
@@ -190,6 +207,8 @@ static int build(ModelInstance *mi, PlantModel *m, CobotMessage *message)
                                                   mi->integers[VI_substeps], message)) {
         return cobot_fail_prefix(message, "R_start, phi_start, substeps: ");
     }
+    if (build_creep(mi, m, force_driven, message)) return 1;
+    if (force_driven) cobot_force_plant_update_outputs(&m->force);
     m->force_driven = force_driven;
     m->built = 1;
     publish(mi, m);
@@ -340,6 +359,10 @@ ModelStatus model_state_read(ModelInstance *mi, const void *buffer, size_t size)
             return MODEL_ERROR;
         }
         m->force.base = m->component;
+        if (build_creep(mi, m, 1, &message)) {
+            model_log(mi, MODEL_ERROR, "%s: cannot restore the FMU state: %s", NAME, message.text);
+            return MODEL_ERROR;
+        }
         m->force.state = record.force_state;
     }
     m->built = 1;
