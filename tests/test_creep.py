@@ -176,11 +176,11 @@ def test_creep_stiffness_is_a_sweep_axis():
 
 @pytest.fixture(scope="module")
 def unicycle_fmus(tmp_path_factory):
-    """The Unicycle's and the Operator's FMUs, pythonfmu and native."""
+    """The Unicycle's, the jib's and the Operator's FMUs, pythonfmu and native."""
     from cobotfmi import backends
     root = tmp_path_factory.mktemp("creep_models")
-    backends.ensure_fmus([UNICYCLE], root, "pythonfmu")
-    backends.ensure_fmus([UNICYCLE], root / "native", "native")
+    backends.ensure_fmus([UNICYCLE, JIB], root, "pythonfmu")
+    backends.ensure_fmus([UNICYCLE, JIB], root / "native", "native")
     return root
 
 
@@ -198,10 +198,12 @@ def test_creep_through_the_pythonfmu_plant_is_the_component_run(unicycle_fmus):
     assert np.max(np.abs(components["R[2]"] - rigid["R[2]"])) > 1e-4
 
 
-def test_native_and_pythonfmu_plants_agree_under_creep(unicycle_fmus):
-    """The two twins of the creeping plant over a run with wall contact, to 1e-9."""
+@pytest.mark.parametrize("name", ["unicycle-wall", "jib-axis-wall"])
+def test_native_and_pythonfmu_plants_agree_under_creep(unicycle_fmus, name):
+    """The two twins of the creeping plant over a run with wall contact, to 1e-9
+    (measured 1.6e-14 over the full unicycle-wall run, docs/force.md)."""
     from cobotfmi.cosim import simulate_fmi
-    scenario = dataclasses.replace(FORCE_SCENARIOS["unicycle-wall"], duration=2.5,
+    scenario = dataclasses.replace(FORCE_SCENARIOS[name], duration=2.5,
                                    plant_perturbation={"creep_stiffness": 1.0e4})
     python = simulate_fmi(scenario, str(unicycle_fmus), step_size=0.01)
     native = simulate_fmi(scenario, str(unicycle_fmus / "native"), step_size=0.01)
