@@ -211,3 +211,28 @@ def test_native_and_pythonfmu_plants_agree_under_creep(unicycle_fmus, name):
     assert np.max(native["mode_active"]) == 2                     # the run reaches the wall
     for column in ("R[1]", "R[2]", "phi[1]", "v", "kinetic_energy", "work", "u[1]"):
         assert np.max(np.abs(native[column] - python[column])) < 1e-9, column
+
+
+@pytest.mark.parametrize("backend", ["pythonfmu", "native"])
+def test_fmu_state_round_trip_carries_the_creep(unicycle_fmus, backend):
+    """Saved before the contact of unicycle-wall under creep and restored: the same rows
+    (the held creep and the contact heat are part of the plant's FMU state)."""
+    from cobotfmi.cosim import Engine, scenario_system
+    directory = unicycle_fmus if backend == "pythonfmu" else unicycle_fmus / "native"
+    scenario = dataclasses.replace(FORCE_SCENARIOS["unicycle-wall"],
+                                   plant_perturbation={"creep_stiffness": 1.0e4})
+    description = scenario_system(scenario, models_dir=str(directory))
+    description.stop_time = 2.5
+    with Engine(description, quiet=True) as engine:
+        engine.initialize().step(1500)
+        serialized = engine.serialize_state(engine.get_state())
+        first = engine.rows
+        engine.step(300)
+        expected = engine.recorded[first:].copy()
+        restored = engine.deserialize_state(serialized)
+        engine.set_state(restored)
+        engine.free_state(restored)
+        first = engine.rows
+        engine.step(300)
+        actual = engine.recorded[first:].copy()
+    assert np.array_equal(expected, actual)
