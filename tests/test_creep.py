@@ -4,6 +4,7 @@ delta_i = lambda_i / C_i under the lateral force lambda_i it carries (docs/force
 
 import dataclasses
 import math
+import re
 
 import numpy as np
 import pytest
@@ -236,3 +237,19 @@ def test_fmu_state_round_trip_carries_the_creep(unicycle_fmus, backend):
         engine.step(300)
         actual = engine.recorded[first:].copy()
     assert np.array_equal(expected, actual)
+
+
+@pytest.mark.parametrize("backend", ["pythonfmu", "native"])
+def test_negative_creep_stiffness_is_an_fmi_error_naming_it(unicycle_fmus, backend):
+    from cobotfmi.cosim import SimulationError, run_system, scenario_system
+    directory = unicycle_fmus if backend == "pythonfmu" else unicycle_fmus / "native"
+    description = scenario_system(dataclasses.replace(FORCE_SCENARIOS["unicycle-wall"], duration=0.1),
+                                  models_dir=str(directory))
+    assert "creep_stiffness[1]" not in description.components["plant"].parameters
+    description.components["plant"].parameters["creep_stiffness[1]"] = -1.0
+    with pytest.raises(SimulationError) as caught:
+        run_system(description, quiet=True)
+    assert caught.value.component == "plant" and caught.value.status == 3   # fmi2Error
+    # refused where it is set (below the variable's min 0), naming the variable and the value
+    assert any(re.search(r"'creep_stiffness\[1\]' = -1(\.0)? is outside \[min, max\]", m)
+               for m in caught.value.log_messages), caught.value.log_messages
