@@ -33,7 +33,9 @@ SCANNED = [ROOT / "README.md", ROOT / "build.py", ROOT / "docs", ROOT / "fmu_src
 
 #: CamelCase names of other projects, formats and tools that the prose may name.
 EXTERNAL_NAMES = {
-    "OpenBLAS", "OpenModelica", "SimulationX",  # tools
+    "OpenBLAS", "OpenModelica", "SimulationX", "PyFMI",  # tools
+    "KilledWorker",  # dask.distributed's exception for a task whose workers died
+    "NoneType",  # Python's type of None, as a traceback prints it
     "MiB", "PiB",  # units
     "LogCategories", "ScalarVariables", "ParameterValues",  # FMI and SSP XML elements
     "LogMsg", "PyLogger", "PySlaveInstance", "PyState",  # pythonfmu's C++ classes
@@ -49,7 +51,8 @@ OTHER_FILES = {
     "builder.py", "fmi2slave.py",  # pythonfmu's
     "fmpy/ssp/simulation.py",  # fmpy's
     "math.h",  # libm's
-    "src/fmi2Functions.c",  # the Modelica Reference-FMUs'
+    "mach-o/loader.h", "mach-o/fat.h",  # Apple's SDK headers (Mach-O)
+    "src/fmi2Functions.c", "model.c",  # the Modelica Reference-FMUs'
     # examples of paths in docstrings and documents
     "a.py", "sub/b.py", "a/b.c", "b.c", "my_cobot.py", "stage/cobotfmi_cvt_controller_1a2b3c.py",
     "results/jib-circle-analysis.md", "out/REPORT.md", "file.py",

@@ -43,7 +43,7 @@ from cobotfmi.fmi.packaging import (  # noqa: E402
 )
 from cobotfmi.fmi.slavebase import CobotSlave, Fmi2Status, SlaveError, base_unit_of  # noqa: E402
 
-FMI2_DISCARD, FMI2_ERROR = 2, 3
+FMI2_OK, FMI2_DISCARD, FMI2_ERROR = 0, 2, 3
 
 
 @pytest.fixture(scope="module")
@@ -314,7 +314,8 @@ _ERROR_SCENARIO = textwrap.dedent(r"""
     fmu.freeInstance()
     gc.collect()
 
-    # 2) out-of-range parameter: rejected, reported, first step discarded
+    # 2) out-of-range parameter: rejected and reported by that set call only; the
+    #    instance goes on with the value it had (no error state), its steps are OK
     fmu = start("range", x0=1000.0)
     out["x0_after_bad_set"] = fmu.getReal([vr["x0"]])[0]
     try:
@@ -322,6 +323,7 @@ _ERROR_SCENARIO = textwrap.dedent(r"""
         out["range_step_status"] = 0
     except FMICallException as exc:
         out["range_step_status"] = exc.status
+    out["range_x_after_step"] = fmu.getReal([vr["x"]])[0]
     fmu.terminate()
     fmu.freeInstance()
 
@@ -359,11 +361,15 @@ def test_errors_reach_master_as_status_and_log_and_host_survives(demo_fmu):
     assert out["retry_status"] == FMI2_DISCARD
     assert any("refused: the instance is in error state" in msg for msg in errors)
 
-    # setter errors cannot change the status of fmi2SetReal: reported in the log, first step discarded
+    # a refused set is an error of that call only (docs/fmi.md): logged with fmi2Error (which
+    # the front library, not installed in this bare FMU, would return from fmi2SetReal),
+    # nothing stored, no error state: the first step is OK from the unchanged x0
     assert out["x0_after_bad_set"] == 0.0
-    assert out["range_step_status"] == FMI2_DISCARD
+    assert out["range_step_status"] == FMI2_OK
+    assert out["range_x_after_step"] == 0.0
     range_errors = [msg for name, status, _, msg in logs if name == "range" and status == FMI2_ERROR]
     assert any("'x0' = 1000.0 is outside [min, max] = [-100.0, 100.0] m" in msg for msg in range_errors)
+    assert not any("error state" in msg for msg in range_errors), range_errors
 
     assert out["healthy_x"] == pytest.approx(1.2)
     assert not [entry for entry in logs if entry[0] == "healthy"]

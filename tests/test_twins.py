@@ -104,11 +104,20 @@ def test_each_python_function_has_one_c_implementation():
     assert {name: files for name, files in definitions.items() if len(files) > 1} == {}
     # the path-following steering law ends with the same code as free and walls mode,
     # not with a copy of it (its agreement term and steering-rate clip were copied into
-    # cobot_steering_evaluate)
+    # cobot_steering_evaluate). The law is cobot_steering_evaluate_integral (with the
+    # integral loop's state z); cobot_steering_evaluate is that law with z = NULL and
+    # must delegate to it, or end with finish_rates itself.
     text = (RUNTIME / "cobot_controller.c").read_text()
-    body = text[text.index("int cobot_steering_evaluate("):]
-    body = body[:body.index("\n}\n")]
-    assert "finish_rates(" in body and "limit ?" not in body and "agreement_errors_at(" not in body
+
+    def body_of(name):
+        body = text[text.index(f"int {name}("):]
+        return body[:body.index("\n}\n")]
+
+    law, plain = body_of("cobot_steering_evaluate_integral"), body_of("cobot_steering_evaluate")
+    assert "finish_rates(" in law
+    assert "finish_rates(" in plain or "cobot_steering_evaluate_integral(" in plain
+    for body in (law, plain):
+        assert "limit ?" not in body and "agreement_errors_at(" not in body
 
 
 @pytest.mark.parametrize("source, expected", [

@@ -76,6 +76,7 @@ class Fmu:
         self.directory = directory
         text = (directory / "modelDescription.xml").read_text()
         self.guid = re.search(r'guid="([^"]*)"', text).group(1)
+        self.kinds = re.findall(r'<(CoSimulation|ModelExchange)\b', text)
         identifier = re.search(r'<CoSimulation[^>]*modelIdentifier="([^"]*)"', text).group(1)
         self.vr = {m.group(1): int(m.group(2)) for m in re.finditer(
             r'<ScalarVariable\s[^>]*?name="([^"]*)"[^>]*?valueReference="(\d+)"', text, re.S)}
@@ -148,6 +149,8 @@ def act(fmus, current, states, blobs, kind, args):
     lib, c = fmu.lib, fmu.component
     if kind == "instantiate":
         return _instantiate(fmu, args[0] if args else {})
+    if kind == "declares":  # does the modelDescription.xml declare this kind (ModelExchange, ...)?
+        return None, args[0] in fmu.kinds
     if kind == "setup":
         return lib.fmi2SetupExperiment(c, 0, 0.0, args[0] if args else 0.0, 0, 0.0), None
     if kind in ("enter", "exit", "terminate", "reset"):

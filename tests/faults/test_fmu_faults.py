@@ -102,8 +102,14 @@ CASES = {
     "empty-guid": (
         {"a": "JibCobot.fmu"}, [["instantiate", {"guid": ""}]], None,
         lambda r: instantiation_refused(r[0], "fmuGUID does not match")),
+    # fmi2ModelExchange: refused by an FMU that declares co-simulation only (the pythonfmu
+    # ones), accepted without an error by one that declares <ModelExchange> (the native ones)
     "model-exchange-request": (
-        {"a": "JibCobot.fmu"}, [["instantiate", {"type": 0}]], None,
+        {"a": "JibCobot.fmu"}, [["declares", "ModelExchange"], ["instantiate", {"type": 0}]], None,
+        lambda r: (r[1]["value"] is True and not errors(r[1])) if r[0]["value"]
+        else instantiation_refused(r[1], "fmuType is not fmi2CoSimulation")),
+    "unknown-fmu-type": (
+        {"a": "JibCobot.fmu"}, [["instantiate", {"type": 2}]], None,
         lambda r: instantiation_refused(r[0], "fmuType is not fmi2CoSimulation")),
     "set-fmu-state-null": (
         {"a": "JibCobot.fmu"}, START + [["set_state", None], ["step", 0.002, 0.001]], None,

@@ -209,14 +209,15 @@ class Native:
         return Handle(self, handle, self.lib.h_path_free, keep)
 
     def controller(self, kin, path, poles=(-2.0, -2.0), threshold=0.05, agreement_gain=10.0,
-                   limit=np.inf, is_helix=False, s_p0=None, s_p_prime0=None):
+                   limit=np.inf, is_helix=False, s_p0=None, s_p_prime0=None, outer_loop="paper"):
+        """A controller component; outer_loop "integral" takes three poles (state z)."""
         poles = [complex(z) for z in poles]
         re, im = array([z.real for z in poles]), array([z.imag for z in poles])
         s_p0 = None if s_p0 is None else array([s_p0])
         s_p_prime0 = None if s_p_prime0 is None else array([s_p_prime0])
         handle = self.lib.h_controller_new(
             ctypes.c_void_p(kin.handle), ctypes.c_void_p(path.handle), pointer(re), pointer(im),
-            ctypes.c_double(threshold), ctypes.c_double(agreement_gain), ctypes.c_double(limit),
+            int(outer_loop == "integral"), ctypes.c_double(threshold), ctypes.c_double(agreement_gain), ctypes.c_double(limit),
             int(is_helix), pointer(s_p0), pointer(s_p_prime0), self.message)
         if not handle:
             raise self.error()
@@ -281,14 +282,19 @@ class Native:
         self.lib.h_plant_state(ctypes.c_void_p(plant.handle), *map(pointer, (R, phi, T, q, u, dis)))
         return {"R": R, "phi": phi, "T": T, "q": q, "u": u, "disagreement": dis[0]}
 
-    def closed_loop(self, c, plant, speeds, h):
-        """R, phi, s_p, s_p', rates after each step (rows), and the loop's wall time (s)."""
+    def closed_loop(self, c, plant, speeds, h, sideslip=None):
+        """R, phi, s_p, s_p', rates after each step (rows), and the loop's wall time (s).
+
+        With a sideslip (p angles) the plant, started at phi0 + sideslip, runs on the
+        realised angles, and the controller and the trace get phi = realised - sideslip."""
         speeds = array(speeds)
+        sideslip = None if sideslip is None else array(np.broadcast_to(sideslip, (self.p,)))
         width = self.n + 2 * self.p + 2
         trace = np.zeros((len(speeds), width))
         seconds = np.zeros(1)
         failed = self.lib.h_closed_loop(ctypes.c_void_p(c.handle), ctypes.c_void_p(plant.handle),
-                                        len(speeds), ctypes.c_double(h), pointer(speeds), pointer(trace),
+                                        len(speeds), ctypes.c_double(h), pointer(speeds),
+                                        pointer(sideslip), pointer(trace),
                                         pointer(seconds), self.message)
         if failed:
             raise NativeError(f"step {failed - 1}: {self.message.value.decode()}")

@@ -76,17 +76,26 @@ int h_gains(const double *re, const double *im, double *gains, CobotMessage *m)
 }
 
 /* A SteeringComponent (its steering law, path-following law) on kinematics k and path. */
+/* integral: 0 the paper's loop (two poles), 1 the integral loop (three poles, state z) */
 void *h_controller_new(const CobotKinematics *k, CobotPath *path, const double *re,
-                       const double *im, double threshold, double agreement_gain, double limit,
-                       int is_helix, const double *s_p0, const double *s_p_prime0, CobotMessage *m)
+                       const double *im, int integral, double threshold, double agreement_gain,
+                       double limit, int is_helix, const double *s_p0, const double *s_p_prime0,
+                       CobotMessage *m)
 {
     CobotPathController controller;
     CobotSteering steering;
     CobotControllerComponent *c;
-    double k_p, k_d;
-    if (cobot_gains_from_poles(re, im, &k_p, &k_d, m)
-        || cobot_path_controller_init(&controller, path, k_p, k_d, threshold, m)
-        || cobot_steering_init(&steering, k, &controller, agreement_gain, limit, m)) {
+    double k_i, k_p, k_d;
+    if (integral) {
+        if (cobot_integral_gains_from_poles(re, im, &k_i, &k_p, &k_d, m)
+            || cobot_path_controller_init_integral(&controller, path, k_i, k_p, k_d, threshold, m)) {
+            return NULL;
+        }
+    } else if (cobot_gains_from_poles(re, im, &k_p, &k_d, m)
+               || cobot_path_controller_init(&controller, path, k_p, k_d, threshold, m)) {
+        return NULL;
+    }
+    if (cobot_steering_init(&steering, k, &controller, agreement_gain, limit, m)) {
         return NULL;
     }
     c = malloc(sizeof *c);
@@ -184,18 +193,24 @@ void h_plant_state(const CobotPlantComponent *c, double *R, double *phi, double 
  * the plant holds the controller's rates). trace[step] = R (n), phi (p), s_p, s_p',
  * rates (p) after each step. Returns the step that failed + 1, or 0; *seconds gets the
  * wall time of the loop. */
+/* sideslip (p, NULL: none): the plant runs on the realised angles (started at phi0 +
+ * sideslip by the caller) and reports phi = realised - sideslip, which the controller
+ * reads and the trace records (PlantDisturbance.reported; model_plant.c). */
 int h_closed_loop(CobotControllerComponent *c, CobotPlantComponent *plant, int steps, double h,
-                  const double *speeds, double *trace, double *seconds, CobotMessage *m)
+                  const double *speeds, const double *sideslip, double *trace, double *seconds,
+                  CobotMessage *m)
 {
     const CobotKinematics *k = plant->kinematics;
     const int n = k->n, p = k->p, width = n + p + 2 + p;
     struct timespec start, end;
-    int step;
+    double phi[COBOT_MAX_CVTS];
+    int step, j;
     clock_gettime(CLOCK_MONOTONIC, &start);
     for (step = 0; step < steps; step++) {
         const CobotSteeringOutput *out;
         double rates[COBOT_MAX_CVTS], *row = trace + (size_t)width * step;
-        if (cobot_controller_component_set_inputs(c, plant->state.R, plant->state.phi, speeds[step], m)
+        for (j = 0; j < p; j++) phi[j] = sideslip ? plant->state.phi[j] - sideslip[j] : plant->state.phi[j];
+        if (cobot_controller_component_set_inputs(c, plant->state.R, phi, speeds[step], m)
             || cobot_controller_component_output(c, &out, m)) {
             return step + 1;
         }
@@ -206,7 +221,9 @@ int h_closed_loop(CobotControllerComponent *c, CobotPlantComponent *plant, int s
             return step + 1;
         }
         memcpy(row, plant->state.R, sizeof(double) * n);
-        memcpy(row + n, plant->state.phi, sizeof(double) * p);
+        for (j = 0; j < p; j++) {
+            row[n + j] = sideslip ? plant->state.phi[j] - sideslip[j] : plant->state.phi[j];
+        }
         row[n + p] = c->state.s_p;
         row[n + p + 1] = c->state.s_p_prime;
         memcpy(row + n + p + 2, rates, sizeof(double) * p);

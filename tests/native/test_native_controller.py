@@ -5,8 +5,9 @@ for every cobot and path type, with the singularity bound, the steering-rate lim
 reversals and the wheel agreement of redundant cobots (1e-12); the Jacobi prediction; the
 plant's integrator with substeps; and a whole closed loop of 2000 steps of controller
 and plant in C against the same loop of the Python components, for every paper scenario
-and the cart example, plus one with reversals and a steering-rate limit (1e-9 on R,
-phi, s_p, s_p' and the steering rates).
+and the cart example (the slip scenarios with the integral loop's state z and the plant's
+sideslip), plus one with reversals and a steering-rate limit (1e-9 on R, phi, s_p, s_p'
+and the steering rates).
 """
 
 import dataclasses
@@ -92,14 +93,20 @@ def python_component(kin, spec, s_p0, s_p_prime0, limit=math.inf, threshold=0.05
 def compare_outputs(native, c, component, what):
     out = native.controller_output(c)
     expected = component.output
-    close(out["rates"], expected.steering_rates, f"{what}: steering rates")
+    # s_p'' = -(T . w) / c with c = T . T_p (bounded below by the threshold): M^-1 amplifies
+    # the rounding of T . w by 1 / |c|, and kappa N, s_p'' and the steering rates carry it
+    c_used = max(abs(expected.command.singularity_margin),
+                 component.steering.path_following.singularity_threshold)
+    conditioned = CALL_TOLERANCE * max(1.0, 1.0 / c_used)
+    close(out["rates"], expected.steering_rates, f"{what}: steering rates", conditioned)
     close(out["T"], expected.T, f"{what}: T")
-    close(out["kN"], expected.command.kN, f"{what}: kappa N")
+    close(out["kN"], expected.command.kN, f"{what}: kappa N", conditioned)
     close(out["R_p"], expected.command.R_p, f"{what}: R_p")
     close(out["dR"], expected.command.dR, f"{what}: dR")
-    close([out["s_p_ddot"], out["margin"], out["disagreement"], out["progress_ratio_rate"]],
-          [expected.command.s_p_ddot, expected.command.singularity_margin, expected.disagreement,
-           expected.progress_ratio_rate], f"{what}: scalars")
+    close([out["s_p_ddot"], out["progress_ratio_rate"]],
+          [expected.command.s_p_ddot, expected.progress_ratio_rate], f"{what}: s_p''", conditioned)
+    close([out["margin"], out["disagreement"]],
+          [expected.command.singularity_margin, expected.disagreement], f"{what}: scalars")
     assert (out["limited"], out["rate_limited"]) == (expected.command.limited, expected.rate_limited), what
     return out
 
@@ -253,14 +260,20 @@ def test_closed_loop_of_2000_steps_agrees(name, tmp_path_factory):
     c = native.controller(ckin, path, poles=scenario.poles, threshold=scenario.singularity_threshold,
                           agreement_gain=scenario.agreement_gain, limit=scenario.steering_rate_limit,
                           is_helix=scenario.path["type"] == "helix", s_p0=scenario.s_p0,
-                          s_p_prime0=scenario.s_p_prime0)
-    plant = native.plant(ckin, built.R0, built.phi0)
+                          s_p_prime0=scenario.s_p_prime0, outer_loop=scenario.outer_loop)
+    # the plant perturbation: the slip scenarios' sideslip (no sensor noise, no creep here)
+    disturbance = built.perturbation and built.perturbation.disturbance()
+    assert disturbance is None or (disturbance.sensor_noise is None
+                                   and getattr(disturbance, "creep_stiffness", None) is None), name
+    sideslip = None if disturbance is None else disturbance.sideslip
+    plant = native.plant(ckin, built.R0, built.phi0 if sideslip is None else built.phi0 + sideslip)
     state = native.plant_state(plant)
-    native.controller_set_inputs(c, state["R"], state["phi"], speeds[0])
+    reported = state["phi"] if sideslip is None else state["phi"] - sideslip
+    native.controller_set_inputs(c, state["R"], reported, speeds[0])
     native.controller_initialize(c)
     initial = native.controller_state(c)
     close([initial["s_p"], initial["s_p_prime"]], [built.s_p0, built.s_p_prime0], "initial state")
-    trace, _ = native.closed_loop(c, plant, speeds, h)
+    trace, _ = native.closed_loop(c, plant, speeds, h, sideslip)
     n, p = kin.task_dimension, kin.cvt_count
     columns = {"R": slice(0, n), "phi": slice(n, n + p), "s_p": slice(n + p, n + p + 1),
                "s_p_prime": slice(n + p + 1, n + p + 2), "steering rates": slice(n + p + 2, None)}

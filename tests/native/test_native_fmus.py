@@ -426,18 +426,20 @@ def test_build_and_run_choose_the_native_backend_and_its_directory(monkeypatch, 
     from cobotfmi.cli import main
     calls = []
     monkeypatch.setattr(cobotfmi.native, "build_native_all",
-                        lambda out, architectures, progress=None: calls.append((out, architectures)) or [])
+                        lambda out, architectures, progress=None, platforms="host":
+                        calls.append((out, architectures, platforms)) or [])
     monkeypatch.chdir(tmp_path)
     assert main(["build", "--backend", "native"]) == 0
     assert main(["build", "--backend", "native", "--out", "elsewhere", "--architecture", str(CART_FILE)]) == 0
-    assert [out for out, _ in calls] == ["models/native", "elsewhere"]
+    assert [out for out, _, _ in calls] == ["models/native", "elsewhere"]
+    assert [platforms for _, _, platforms in calls] == ["host", "host"]
     assert "TwoWheelCart" in [a.name for a in calls[1][1]]
     script = subprocess.run([sys.executable, str(ROOT / "build.py"), "--help"], capture_output=True, text=True)
     assert "--backend {pythonfmu,native}" in script.stdout
     ensured = []
     monkeypatch.setattr("cobotfmi.backends.ensure_native_fmus",
                         lambda architectures, out, progress=None: ensured.append((list(architectures), out)))
-    monkeypatch.setattr("cobotfmi.cli.simulate_fmi", lambda *a, **k: (_ for _ in ()).throw(
+    monkeypatch.setattr("cobotfmi.cosim.simulate_fmi", lambda *a, **k: (_ for _ in ()).throw(
         FileNotFoundError("stop here")))
     assert main(["run", "jib-line", "--backend", "native", "--no-figures"]) == 2
     assert [(a[0].name, out) for a, out in ensured] == [("Jib", "models/native")]

@@ -317,7 +317,12 @@ def test_wall_geometry_matches_python(unicycle, rng):
             # a dot product of unit vectors: exact to the ulp of its terms, 1
             assert_close_ulp(lib.approach_sine(T, v, n_in), W.approach_sine(T, v, n_in), scale=1.0,
                              what="approach sine")
-            assert close(W.turn_direction(T, n_in), lib.turn_direction(T, n_in))[0]
+            # N_turn = (n_in - T (T . n_in)) / |...|: the difference cancels as n_in nears
+            # +-T, so the ulps of its terms (of 1) grow by 1 / |n_in - T (T . n_in)|
+            unnormalised = float(np.hypot(*(n_in - T * float(T @ n_in))))
+            amplification = 1.0 / unnormalised if unnormalised >= 1e-12 else 1.0
+            assert_close_ulp(lib.turn_direction(T, n_in), W.turn_direction(T, n_in),
+                             scale=max(1.0, amplification), what="turn direction")
             for limit in (math.inf, 3.0, 0.4):
                 a = W.largest_curvature(kinematics, R, T, phi, v, n_in, limit)
                 b = lib.largest_curvature(ckin, R, T, phi, v, n_in, limit)
@@ -345,7 +350,7 @@ def test_walls_refuse_complex_poles(unicycle):
 from cobotfmi.cosim import run_system, scenario_system, simulate_fmi  # noqa: E402
 from cobotfmi.scenarios import FORCE_SCENARIOS  # noqa: E402
 from native_fmi_support import native_models  # noqa: E402,F401  (session fixture)
-from native_fmi_support import ERROR, OK, drive, errors_in  # noqa: E402
+from native_fmi_support import ERROR, OK, WARNING, drive, errors_in  # noqa: E402
 
 AGREEMENT = 1e-9
 
@@ -587,7 +592,14 @@ def test_walls_controller_state_round_trip_in_contact(native_models, tmp_path):
     actions = ([["instantiate"], ["setup"]] + [["set", *v] for v in setup] + [["enter"], ["exit"]]
                + steps[:5] + [["get_state", "s"]] + steps[5:] + [["set_state", "s"]] + replay + END)
     reports = drive(native_models / "UnicycleController.fmu", tmp_path, actions)
-    assert all(r["status"] == OK for r in reports), [(r["action"], r["log"]) for r in reports if r["status"]]
+    # the first step starts bounding the command (T . T_p = 0 at the start): fmi2Warning,
+    # docs/fmi.md "fmi2Warning"; every other call, the restored steps too, is fmi2OK
+    bounding = reports.index(next(r for r in reports if r["action"][0] == "step"))
+    assert reports[bounding]["status"] == WARNING, (reports[bounding]["status"], reports[bounding]["log"])
+    assert any(status == WARNING and "below the singularity threshold" in text
+               for status, text in reports[bounding]["log"]), reports[bounding]["log"]
+    others = [r for k, r in enumerate(reports) if k != bounding]
+    assert all(r["status"] == OK for r in others), [(r["action"], r["log"]) for r in others if r["status"]]
     values = [r["value"] for r in reports if r["action"][0] == "get"]
     first, second = values[:12], values[12:]   # 4 values per step: 3 steps, then 2 again
     assert first[0] == 2 and first[1] == 1, f"not in contact after the first step: {first[:4]}"

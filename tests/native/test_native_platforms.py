@@ -323,7 +323,9 @@ def staged_sources(tmp_path_factory):
                                ("controller", cart)):
         key = md.model_identifier(role, architecture)
         directory = tmp_path_factory.mktemp(key)
-        variables = md.variables_of(md.pythonfmu_description(role, architecture))
+        # the description the build compiles against (native/build.py, _prepare)
+        variables = md.variables_of(md.with_model_exchange(md.pythonfmu_description(role, architecture),
+                                                           role, architecture))
         staged[key] = (directory, native_build.stage_sources(directory, role, architecture,
                                                              variables=variables))
     return staged

@@ -383,6 +383,10 @@ def config_header(variables, identifier, guid, role, architecture=None):
                      f"{{{angles}-1}};")
     states = model_exchange_states(role, architecture, variables)
     if role in MODEL_EXCHANGE_ROLES:
+        lacking = [d for _, d, _ in states if c_name(d) not in seen]
+        if lacking:
+            raise ValueError(f"the {role} FMU's variables lack the model-exchange derivatives "
+                             f"{lacking}: take them from with_model_exchange(description)")
         derivatives = "".join(f"VI_{c_name(d)}, " for _, d, _ in states)
         lines += ["", "/* model exchange (fmi2_model_exchange.h): the continuous states' derivatives */",
                   "#define COBOT_MODEL_EXCHANGE 1",
