@@ -47,6 +47,30 @@ def check_outer_loop(outer_loop):
     return outer_loop
 
 
+def _stable_poles(poles, words, count, wrong_count):
+    """``poles`` as ``count`` finite complex numbers in the open left half-plane (1/m).
+
+    ``words`` spells the count in the messages; ``wrong_count(n)`` is the message for n
+    poles. Raises :class:`ControllerDesignError` naming what was wrong.
+    """
+    if isinstance(poles, (str, bytes)):
+        raise ControllerDesignError(f"poles must be {words} numbers (1/m), got {poles!r}")
+    try:
+        p = [complex(x) for x in poles]
+    except (TypeError, ValueError):
+        raise ControllerDesignError(f"poles must be {words} numbers (1/m), got {poles!r}") from None
+    if len(p) != count:
+        raise ControllerDesignError(wrong_count(len(p)))
+    if not all(cmath.isfinite(x) for x in p):
+        raise ControllerDesignError(f"poles must be finite, got {poles!r}")
+    unstable = [x for x in p if not x.real < 0.0]
+    if unstable:
+        raise ControllerDesignError(
+            f"poles must lie in the open left half-plane (real part < 0, in 1/m) for the "
+            f"error to decay along the path; got {format_poles(unstable)}")
+    return p
+
+
 def check_pole_pair(poles):
     """Validate one pole pair per axis and return it in a canonical form.
 
@@ -67,23 +91,9 @@ def check_pole_pair(poles):
         If there are not exactly two finite poles in the open left half-plane, or
         complex poles are not a conjugate pair.
     """
-    if isinstance(poles, (str, bytes)):
-        raise ControllerDesignError(f"poles must be two numbers (1/m), got {poles!r}")
-    try:
-        p = [complex(x) for x in poles]
-    except (TypeError, ValueError):
-        raise ControllerDesignError(f"poles must be two numbers (1/m), got {poles!r}") from None
-    if len(p) != 2:
-        raise ControllerDesignError(
-            f"each axis of y'' = nu is second order and needs exactly 2 poles, got {len(p)}: "
-            f"{poles!r} (the same pair is placed on every axis)")
-    if not all(cmath.isfinite(x) for x in p):
-        raise ControllerDesignError(f"poles must be finite, got {poles!r}")
-    unstable = [x for x in p if not x.real < 0.0]
-    if unstable:
-        raise ControllerDesignError(
-            f"poles must lie in the open left half-plane (real part < 0, in 1/m) for the "
-            f"error to decay along the path; got {format_poles(unstable)}")
+    p = _stable_poles(poles, "two", 2, lambda count: (
+        f"each axis of y'' = nu is second order and needs exactly 2 poles, got {count}: "
+        f"{poles!r} (the same pair is placed on every axis)"))
     scale = max(1.0, abs(p[0]), abs(p[1]))
     if p[0].imag != 0.0 or p[1].imag != 0.0:
         if abs(p[0] - p[1].conjugate()) > REPEATED_POLE_TOLERANCE * scale or p[0].imag == 0.0:
@@ -165,23 +175,9 @@ def check_pole_triple(poles):
         If there are not exactly three finite poles in the open left half-plane, or the
         complex ones are not one conjugate pair.
     """
-    if isinstance(poles, (str, bytes)):
-        raise ControllerDesignError(f"poles must be three numbers (1/m), got {poles!r}")
-    try:
-        p = [complex(x) for x in poles]
-    except (TypeError, ValueError):
-        raise ControllerDesignError(f"poles must be three numbers (1/m), got {poles!r}") from None
-    if len(p) != 3:
-        raise ControllerDesignError(
-            f"each axis of the integral outer loop (z' = dR, y'' = nu) is third order and needs "
-            f"exactly 3 poles, got {len(p)}: {poles!r} (the same poles are placed on every axis)")
-    if not all(cmath.isfinite(x) for x in p):
-        raise ControllerDesignError(f"poles must be finite, got {poles!r}")
-    unstable = [x for x in p if not x.real < 0.0]
-    if unstable:
-        raise ControllerDesignError(
-            f"poles must lie in the open left half-plane (real part < 0, in 1/m) for the "
-            f"error to decay along the path; got {format_poles(unstable)}")
+    p = _stable_poles(poles, "three", 3, lambda count: (
+        f"each axis of the integral outer loop (z' = dR, y'' = nu) is third order and needs "
+        f"exactly 3 poles, got {count}: {poles!r} (the same poles are placed on every axis)"))
     real = [x for x in p if x.imag == 0.0]
     pair = [x for x in p if x.imag != 0.0]
     if len(pair) == 0:
